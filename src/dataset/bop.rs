@@ -1,0 +1,285 @@
+//! The BOP dataset layout (`lm`, `lmo`, and the project's synthetic data).
+//!
+//! Files read: `models/models_info.json` and `models/obj_{id:06}.ply`,
+//! `models_eval/` (optional, same files), `camera.json` (optional image
+//! size), `test_targets_bop19.json`, and per target scene
+//! `test/{scene:06}/scene_gt.json`, `scene_gt_info.json` (optional: visible
+//! fractions) and `scene_camera.json`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use serde::de::DeserializeOwned;
+
+use super::{
+    Dataset, DatasetKind, DatasetReader, GtInstance, ImageGt, ImageId, ModelInfoRecord, ObjectInfo,
+    ObjectModel, Target, camera_matrix, gt_pose, parse_id,
+};
+use crate::error::{Error, Result, read_file};
+use crate::math::Camera;
+
+/// Name of the targets file of the BOP'19 protocol.
+pub const TARGETS_FILE: &str = "test_targets_bop19.json";
+
+/// Reader of BOP datasets.
+pub struct BopReader;
+
+#[derive(Deserialize)]
+struct GtRecord {
+    #[serde(rename = "cam_R_m2c")]
+    cam_r_m2c: Vec<f64>,
+    cam_t_m2c: Vec<f64>,
+    obj_id: u32,
+}
+
+#[derive(Deserialize)]
+struct GtInfoRecord {
+    visib_fract: f64,
+}
+
+#[derive(Deserialize)]
+struct CameraRecord {
+    #[serde(rename = "cam_K")]
+    cam_k: Vec<f64>,
+    #[serde(default = "one")]
+    depth_scale: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+#[derive(Deserialize)]
+struct ImageSizeRecord {
+    width: u32,
+    height: u32,
+}
+
+#[derive(Deserialize)]
+struct TargetRecord {
+    scene_id: u32,
+    im_id: u32,
+    obj_id: u32,
+    inst_count: u32,
+}
+
+/// Reads and deserializes a JSON file, naming the file, line and column in errors.
+pub(crate) fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
+    let bytes = read_file(path)?;
+    serde_json::from_slice(&bytes).map_err(|e| Error::data(path, format!("malformed JSON: {e}")))
+}
+
+/// Reads one model folder's info and mesh paths.
+fn read_models(dir: &Path) -> Result<BTreeMap<u32, ObjectModel>> {
+    let info_path = dir.join("models_info.json");
+    let records: BTreeMap<String, ModelInfoRecord> = read_json(&info_path)?;
+    let mut models = BTreeMap::new();
+    for (key, record) in records {
+        let id = parse_id(&info_path, &key)?;
+        let info = record.into_info(&info_path, &key)?;
+        let path = dir.join(format!("obj_{id:06}.ply"));
+        if !path.is_file() {
+            return Err(Error::read(
+                &path,
+                std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    "model listed in models_info.json is missing",
+                ),
+            ));
+        }
+        models.insert(id, ObjectModel { path, info });
+    }
+    if models.is_empty() {
+        return Err(Error::data(&info_path, "lists no objects"));
+    }
+    Ok(models)
+}
+
+impl DatasetReader for BopReader {
+    fn name(&self) -> &'static str {
+        "bop"
+    }
+
+    fn detect(&self, root: &Path) -> bool {
+        root.join("models").join("models_info.json").is_file()
+    }
+
+    fn read(&self, root: &Path, kind: DatasetKind) -> Result<Dataset> {
+        let full = read_models(&root.join("models"))?;
+        let eval_dir = root.join("models_eval");
+        let mut eval = if eval_dir.join("models_info.json").is_file() {
+            read_models(&eval_dir)?
+        } else {
+            BTreeMap::new()
+        };
+        let objects = full
+            .into_iter()
+            .map(|(id, full)| {
+                (
+                    id,
+                    ObjectInfo {
+                        id,
+                        full,
+                        eval: eval.remove(&id),
+                    },
+                )
+            })
+            .collect::<BTreeMap<_, _>>();
+
+        let size_path = root.join("camera.json");
+        let (width, height) = if size_path.is_file() {
+            let size: ImageSizeRecord = read_json(&size_path)?;
+            (size.width, size.height)
+        } else {
+            let lm = Camera::linemod();
+            (lm.width, lm.height)
+        };
+
+        let targets_path = root.join(TARGETS_FILE);
+        let target_records: Vec<TargetRecord> = read_json(&targets_path)?;
+        let mut scene_ids: Vec<u32> = target_records.iter().map(|t| t.scene_id).collect();
+        scene_ids.sort_unstable();
+        scene_ids.dedup();
+
+        let mut images = BTreeMap::new();
+        for scene_id in scene_ids {
+            read_scene(
+                &root.join("test").join(format!("{scene_id:06}")),
+                scene_id,
+                width,
+                height,
+                &mut images,
+            )?;
+        }
+
+        let mut targets = Vec::with_capacity(target_records.len());
+        for (i, t) in target_records.iter().enumerate() {
+            let image = ImageId {
+                scene_id: t.scene_id,
+                im_id: t.im_id,
+            };
+            let what = format!(
+                "target {i} (scene {}, image {}, object {})",
+                t.scene_id, t.im_id, t.obj_id
+            );
+            if !images.contains_key(&image) {
+                return Err(Error::data(
+                    &targets_path,
+                    format!("{what}: the scene's scene_gt.json has no such image"),
+                ));
+            }
+            if !objects.contains_key(&t.obj_id) {
+                return Err(Error::data(
+                    &targets_path,
+                    format!("{what}: models_info.json has no such object"),
+                ));
+            }
+            if t.inst_count == 0 {
+                return Err(Error::data(
+                    &targets_path,
+                    format!("{what}: inst_count is 0"),
+                ));
+            }
+            targets.push(Target {
+                image,
+                obj_id: t.obj_id,
+                inst_count: t.inst_count,
+            });
+        }
+        targets.sort();
+        if let Some(w) = targets
+            .windows(2)
+            .find(|w| w[0].image == w[1].image && w[0].obj_id == w[1].obj_id)
+        {
+            return Err(Error::data(
+                &targets_path,
+                format!(
+                    "scene {} image {} object {} is listed twice",
+                    w[0].image.scene_id, w[0].image.im_id, w[0].obj_id
+                ),
+            ));
+        }
+        Ok(Dataset {
+            root: root.to_path_buf(),
+            format: self.name(),
+            kind,
+            objects,
+            images,
+            targets,
+        })
+    }
+}
+
+/// Reads one scene folder's ground truth into `images`.
+fn read_scene(
+    dir: &Path,
+    scene_id: u32,
+    width: u32,
+    height: u32,
+    images: &mut BTreeMap<ImageId, ImageGt>,
+) -> Result<()> {
+    let gt_path = dir.join("scene_gt.json");
+    let gt: BTreeMap<String, Vec<GtRecord>> = read_json(&gt_path)?;
+    let info_path: PathBuf = dir.join("scene_gt_info.json");
+    let info: Option<BTreeMap<String, Vec<GtInfoRecord>>> = if info_path.is_file() {
+        Some(read_json(&info_path)?)
+    } else {
+        None
+    };
+    let camera_path = dir.join("scene_camera.json");
+    let cameras: BTreeMap<String, CameraRecord> = read_json(&camera_path)?;
+    for (key, records) in gt {
+        let im_id = parse_id(&gt_path, &key)?;
+        let camera = cameras.get(&key).ok_or_else(|| {
+            Error::data(
+                &camera_path,
+                format!("has no camera for image {key} of scene_gt.json"),
+            )
+        })?;
+        let camera = Camera {
+            k: camera_matrix(&camera_path, &format!("image {key}"), &camera.cam_k)?,
+            width,
+            height,
+            depth_scale: camera.depth_scale,
+        };
+        let visib = match &info {
+            Some(info) => {
+                let list = info.get(&key).ok_or_else(|| {
+                    Error::data(
+                        &info_path,
+                        format!("has no entry for image {key} of scene_gt.json"),
+                    )
+                })?;
+                if list.len() != records.len() {
+                    return Err(Error::data(
+                        &info_path,
+                        format!(
+                            "image {key} has {} entries but scene_gt.json has {}",
+                            list.len(),
+                            records.len()
+                        ),
+                    ));
+                }
+                list.iter().map(|r| Some(r.visib_fract)).collect()
+            }
+            None => vec![None; records.len()],
+        };
+        let mut instances = Vec::with_capacity(records.len());
+        for (gt_id, (r, visib_fract)) in records.iter().zip(visib).enumerate() {
+            let pose = gt_pose(
+                &gt_path,
+                &format!("image {key}, instance {gt_id}"),
+                &r.cam_r_m2c,
+                &r.cam_t_m2c,
+            )?;
+            instances.push(GtInstance {
+                obj_id: r.obj_id,
+                pose,
+                visib_fract,
+            });
+        }
+        images.insert(ImageId { scene_id, im_id }, ImageGt { camera, instances });
+    }
+    Ok(())
+}

@@ -1,0 +1,423 @@
+//! Scoring saved pose estimates against a dataset's ground truth, as the BOP
+//! toolkit's `eval_calc_errors.py` and `eval_calc_scores.py` do.
+//!
+//! 1. For each target (image, object, `inst_count`), the `inst_count`
+//!    estimates of that object with the highest scores are evaluated (ties
+//!    keep file order); the others are ignored.
+//! 2. Each evaluated estimate gets every error ([`ErrorSet`]) against every
+//!    ground truth of its object in the image, in parallel over estimates.
+//! 3. The valid ground truths of an image are, per target object, its
+//!    `inst_count` most visible instances.
+//! 4. For each criterion, estimates are matched greedily to valid ground
+//!    truths ([`crate::metrics::matching::greedy_match`]); recall is matches
+//!    over valid ground truths. A target without an estimate counts as wrong.
+
+mod models;
+
+pub use models::{EvalModel, load_eval_models};
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use rayon::prelude::*;
+
+use crate::dataset::{Dataset, ImageGt, ImageId};
+use crate::error::{Error, Result};
+use crate::estimates::Estimate;
+use crate::metrics::matching::{
+    Counts, Recall, average_recall, bop19_mspd_thresholds, bop19_mssd_thresholds, greedy_match,
+};
+use crate::metrics::pose_error;
+use crate::progress::Progress;
+use crate::protocol::{AddsDirection, ProtocolSettings};
+
+/// Thresholds of the 5 cm 5 deg criterion: rotation error (deg) and
+/// translation error (mm). (The BOP toolkit's `rete` default of `[5, 5]`
+/// compares millimetres with 5; the literature's criterion is 50 mm.)
+pub const RETE_THRESHOLDS: [f64; 2] = [5.0, 50.0];
+/// Threshold of ADD, ADD-S and ADD(-S) as a fraction of the diameter.
+pub const ADD_THRESHOLD: f64 = 0.1;
+/// Threshold of the 2D projection error (px).
+pub const PROJ_THRESHOLD: f64 = 5.0;
+
+/// Every error of one estimate against one ground truth.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ErrorSet {
+    /// ADD (mm).
+    pub add: f64,
+    /// ADD-S (mm), in the protocol's direction.
+    pub adds: f64,
+    /// ADD(-S) (mm): ADD-S for the protocol's symmetric objects, else ADD.
+    pub ad: f64,
+    /// MSSD (mm).
+    pub mssd: f64,
+    /// MSPD (px).
+    pub mspd: f64,
+    /// Rotation error (deg).
+    pub re: f64,
+    /// Translation error (mm).
+    pub te: f64,
+    /// 2D projection error (px).
+    pub proj: f64,
+}
+
+/// An evaluated estimate and its errors against each ground truth of its object.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EvaluatedEstimate {
+    /// Index of the estimate in the input.
+    pub input_index: usize,
+    /// The image.
+    pub image: ImageId,
+    /// Object id.
+    pub obj_id: u32,
+    /// Confidence score.
+    pub score: f64,
+    /// `(gt_id, errors)` for every ground truth of the object, by `gt_id`.
+    pub errors: Vec<(usize, ErrorSet)>,
+}
+
+/// A correctness criterion scored by recall.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Criterion {
+    /// ADD(-S) < 0.1 d.
+    Ad,
+    /// ADD < 0.1 d.
+    Add,
+    /// ADD-S < 0.1 d.
+    Adi,
+    /// 2D projection error < 5 px.
+    Proj,
+    /// Rotation error < 5 deg and translation error < 50 mm.
+    Rete,
+}
+
+impl Criterion {
+    /// All criteria, in output order.
+    pub const ALL: [Criterion; 5] = [
+        Criterion::Ad,
+        Criterion::Add,
+        Criterion::Adi,
+        Criterion::Proj,
+        Criterion::Rete,
+    ];
+
+    /// The BOP toolkit's name of the error (`ad`, `add`, `adi`, `proj`, `rete`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Criterion::Ad => "ad",
+            Criterion::Add => "add",
+            Criterion::Adi => "adi",
+            Criterion::Proj => "proj",
+            Criterion::Rete => "rete",
+        }
+    }
+
+    /// The threshold, in words.
+    pub fn threshold_text(self) -> &'static str {
+        match self {
+            Criterion::Ad | Criterion::Add | Criterion::Adi => "error < 0.1 x diameter",
+            Criterion::Proj => "error < 5 px",
+            Criterion::Rete => "rotation error < 5 deg and translation error < 50 mm",
+        }
+    }
+}
+
+/// The result of an evaluation.
+pub struct Evaluation {
+    /// The protocol settings used.
+    pub settings: ProtocolSettings,
+    /// Estimates read.
+    pub estimates_read: usize,
+    /// Evaluated estimates, sorted by image, object and decreasing score.
+    pub evaluated: Vec<EvaluatedEstimate>,
+    /// Valid ground truths (targets) per object.
+    pub targets: BTreeMap<u32, u64>,
+    /// Valid ground truths per object left without any evaluated estimate.
+    pub missed: BTreeMap<u32, u64>,
+    /// Recall of each criterion.
+    pub recall: BTreeMap<Criterion, Recall>,
+    /// MSSD recall at each BOP'19 threshold.
+    pub mssd_recalls: Vec<Recall>,
+    /// MSPD recall at each BOP'19 threshold.
+    pub mspd_recalls: Vec<Recall>,
+    /// Average recall of MSSD (BOP'19).
+    pub ar_mssd: f64,
+    /// Average recall of MSPD (BOP'19).
+    pub ar_mspd: f64,
+    /// The models evaluated with.
+    pub models: BTreeMap<u32, EvalModel>,
+}
+
+impl Evaluation {
+    /// Number of targets (valid ground truths).
+    pub fn target_count(&self) -> u64 {
+        self.targets.values().sum()
+    }
+
+    /// Number of targets without an estimate.
+    pub fn missed_count(&self) -> u64 {
+        self.missed.values().sum()
+    }
+}
+
+/// One target's work: its ground truths and its evaluated estimates.
+struct TargetGroup {
+    image: ImageId,
+    obj_id: u32,
+    /// `gt_id`s of the object in the image and whether each is valid.
+    gts: Vec<(usize, bool)>,
+    /// Indices into the evaluated list.
+    evaluated: std::ops::Range<usize>,
+}
+
+/// Scores `estimates` (read from `source`, named in errors) on `dataset`.
+pub fn evaluate(
+    dataset: &Dataset,
+    estimates: &[Estimate],
+    source: &Path,
+    settings: &ProtocolSettings,
+    progress: &dyn Progress,
+) -> Result<Evaluation> {
+    for e in estimates {
+        if !dataset.objects.contains_key(&e.obj_id) {
+            let known = dataset
+                .objects
+                .keys()
+                .map(u32::to_string)
+                .collect::<Vec<_>>()
+                .join(", ");
+            return Err(Error::data(
+                source,
+                format!(
+                    "line {}: object id {} is not in the dataset (its objects: {known})",
+                    e.line, e.obj_id
+                ),
+            ));
+        }
+    }
+    let mut by_target: BTreeMap<(ImageId, u32), Vec<usize>> = BTreeMap::new();
+    for (i, e) in estimates.iter().enumerate() {
+        by_target.entry((e.image, e.obj_id)).or_default().push(i);
+    }
+
+    let valid = valid_ground_truths(dataset);
+    let mut groups = Vec::with_capacity(dataset.targets.len());
+    let mut jobs: Vec<usize> = Vec::new();
+    for target in &dataset.targets {
+        let image = &dataset.images[&target.image];
+        let gts = image
+            .instances
+            .iter()
+            .enumerate()
+            .filter(|(_, g)| g.obj_id == target.obj_id)
+            .map(|(gt_id, _)| (gt_id, valid[&target.image][gt_id]))
+            .collect();
+        let start = jobs.len();
+        if let Some(candidates) = by_target.get(&(target.image, target.obj_id)) {
+            let mut sorted = candidates.clone();
+            sorted.sort_by(|&a, &b| estimates[b].score.total_cmp(&estimates[a].score));
+            sorted.truncate(target.inst_count as usize);
+            jobs.extend(sorted);
+        }
+        groups.push(TargetGroup {
+            image: target.image,
+            obj_id: target.obj_id,
+            gts,
+            evaluated: start..jobs.len(),
+        });
+    }
+
+    let obj_ids: BTreeSet<u32> = dataset.targets.iter().map(|t| t.obj_id).collect();
+    let models = load_eval_models(dataset, settings, &obj_ids)?;
+
+    progress.begin("scoring estimates", jobs.len() as u64);
+    let evaluated: Vec<EvaluatedEstimate> = jobs
+        .par_iter()
+        .map(|&i| {
+            let est = &estimates[i];
+            let image = &dataset.images[&est.image];
+            let model = &models[&est.obj_id];
+            let errors = image
+                .instances
+                .iter()
+                .enumerate()
+                .filter(|(_, g)| g.obj_id == est.obj_id)
+                .map(|(gt_id, g)| (gt_id, pair_errors(model, image, settings, est, &g.pose)))
+                .collect();
+            progress.advance(1);
+            EvaluatedEstimate {
+                input_index: i,
+                image: est.image,
+                obj_id: est.obj_id,
+                score: est.score,
+                errors,
+            }
+        })
+        .collect();
+    progress.end();
+
+    let mut targets = BTreeMap::new();
+    let mut missed = BTreeMap::new();
+    for g in &groups {
+        let n_valid = g.gts.iter().filter(|(_, v)| *v).count() as u64;
+        *targets.entry(g.obj_id).or_insert(0) += n_valid;
+        *missed.entry(g.obj_id).or_insert(0) += n_valid.saturating_sub(g.evaluated.len() as u64);
+    }
+
+    let scorer = Scorer {
+        groups: &groups,
+        evaluated: &evaluated,
+        models: &models,
+        dataset,
+    };
+    let recall = Criterion::ALL
+        .iter()
+        .map(|&c| {
+            let r = match c {
+                Criterion::Ad => {
+                    scorer.recall(&[ADD_THRESHOLD], |e, m, _| [e.ad / m.diameter, 0.0])
+                }
+                Criterion::Add => {
+                    scorer.recall(&[ADD_THRESHOLD], |e, m, _| [e.add / m.diameter, 0.0])
+                }
+                Criterion::Adi => {
+                    scorer.recall(&[ADD_THRESHOLD], |e, m, _| [e.adds / m.diameter, 0.0])
+                }
+                Criterion::Proj => scorer.recall(&[PROJ_THRESHOLD], |e, _, _| [e.proj, 0.0]),
+                Criterion::Rete => scorer.recall(&RETE_THRESHOLDS, |e, _, _| [e.re, e.te]),
+            };
+            (c, r)
+        })
+        .collect();
+    let mssd_recalls: Vec<Recall> = bop19_mssd_thresholds()
+        .iter()
+        .map(|&th| scorer.recall(&[th], |e, m, _| [e.mssd / m.diameter, 0.0]))
+        .collect();
+    let mspd_recalls: Vec<Recall> = bop19_mspd_thresholds()
+        .iter()
+        .map(|&th| {
+            scorer.recall(&[th], |e, _, im| {
+                [640.0 / f64::from(im.camera.width) * e.mspd, 0.0]
+            })
+        })
+        .collect();
+    Ok(Evaluation {
+        settings: settings.clone(),
+        estimates_read: estimates.len(),
+        ar_mssd: average_recall(&mssd_recalls),
+        ar_mspd: average_recall(&mspd_recalls),
+        evaluated,
+        targets,
+        missed,
+        recall,
+        mssd_recalls,
+        mspd_recalls,
+        models,
+    })
+}
+
+/// Every error of `est` against the ground-truth pose `gt`.
+fn pair_errors(
+    model: &EvalModel,
+    image: &ImageGt,
+    settings: &ProtocolSettings,
+    est: &Estimate,
+    gt: &crate::math::Pose,
+) -> ErrorSet {
+    let p = &model.points;
+    let te = pose_error::translation_error_mm(&est.pose, gt);
+    let far = settings.far_estimates_infinite && !(te < model.diameter);
+    let (add, adds, mssd) = if far {
+        (f64::INFINITY, f64::INFINITY, f64::INFINITY)
+    } else {
+        let adds = match settings.adds_direction {
+            AddsDirection::GroundTruthToEstimate => {
+                pose_error::adds_gt_to_est(p, &model.index, &est.pose, gt)
+            }
+            AddsDirection::EstimateToGroundTruth => {
+                pose_error::adds_est_to_gt(p, &model.index, &est.pose, gt)
+            }
+        };
+        (
+            pose_error::add(p, &est.pose, gt),
+            adds,
+            pose_error::mssd(p, &model.symmetries, &est.pose, gt),
+        )
+    };
+    ErrorSet {
+        add,
+        adds,
+        ad: if model.symmetric { adds } else { add },
+        mssd,
+        mspd: pose_error::mspd(p, &model.symmetries, &image.camera, &est.pose, gt),
+        re: pose_error::rotation_error_deg(&est.pose, gt),
+        te,
+        proj: pose_error::projection_error_px(p, &image.camera, &est.pose, gt),
+    }
+}
+
+/// For each image, whether each ground truth is valid: per target object,
+/// the `inst_count` instances with the largest visible fraction (ties and
+/// unknown fractions keep file order).
+fn valid_ground_truths(dataset: &Dataset) -> BTreeMap<ImageId, Vec<bool>> {
+    let mut wanted: BTreeMap<ImageId, BTreeMap<u32, u32>> = BTreeMap::new();
+    for t in &dataset.targets {
+        wanted
+            .entry(t.image)
+            .or_default()
+            .insert(t.obj_id, t.inst_count);
+    }
+    wanted
+        .into_iter()
+        .map(|(image_id, mut to_add)| {
+            let instances = &dataset.images[&image_id].instances;
+            let mut order: Vec<usize> = (0..instances.len()).collect();
+            let visib = |i: usize| instances[i].visib_fract.unwrap_or(0.0);
+            order.sort_by(|&a, &b| visib(b).total_cmp(&visib(a)));
+            let mut valid = vec![false; instances.len()];
+            for gt_id in order {
+                if let Some(left) = to_add.get_mut(&instances[gt_id].obj_id).filter(|n| **n > 0) {
+                    *left -= 1;
+                    valid[gt_id] = true;
+                }
+            }
+            (image_id, valid)
+        })
+        .collect()
+}
+
+/// Matches and counts for one criterion.
+struct Scorer<'a> {
+    groups: &'a [TargetGroup],
+    evaluated: &'a [EvaluatedEstimate],
+    models: &'a BTreeMap<u32, EvalModel>,
+    dataset: &'a Dataset,
+}
+
+impl Scorer<'_> {
+    /// Recall with `thresholds` of the normalised error `error`.
+    fn recall(
+        &self,
+        thresholds: &[f64],
+        error: impl Fn(&ErrorSet, &EvalModel, &ImageGt) -> [f64; 2],
+    ) -> Recall {
+        let mut counts: BTreeMap<u32, Counts> = BTreeMap::new();
+        for g in self.groups {
+            let c = counts.entry(g.obj_id).or_default();
+            c.targets += g.gts.iter().filter(|(_, v)| *v).count() as u64;
+            let ests = &self.evaluated[g.evaluated.clone()];
+            if ests.is_empty() {
+                continue;
+            }
+            let model = &self.models[&g.obj_id];
+            let image = &self.dataset.images[&g.image];
+            let scores: Vec<f64> = ests.iter().map(|e| e.score).collect();
+            let valid: Vec<bool> = g.gts.iter().map(|&(_, v)| v).collect();
+            let matches = greedy_match(&scores, &valid, thresholds, |e, k| {
+                error(&ests[e].errors[k].1, model, image)
+            });
+            c.true_positives += matches.iter().flatten().filter(|&&k| valid[k]).count() as u64;
+        }
+        Recall::from_counts(counts)
+    }
+}

@@ -1,0 +1,25 @@
+//! posebench: evaluation of 6D object pose estimation on LINEMOD and
+//! Occlusion LINEMOD, with scores that match the official toolkits.
+//!
+//! The library reads datasets ([`dataset`]), meshes ([`mesh`]) and saved
+//! estimates ([`estimates`]), scores them under a named [`protocol`] with the
+//! [`metrics`] of the BOP toolkit ([`evaluation`]), and renders the run's
+//! files ([`report`]). The command line (`src/cli`) is a thin layer over it.
+//!
+//! Frame convention (see [`math`]): a pose maps the model frame to the camera
+//! frame, `x_cam = R x_model + t`, in millimetres.
+#![deny(missing_docs)]
+
+pub mod backend;
+pub mod dataset;
+pub mod error;
+pub mod estimates;
+pub mod evaluation;
+pub mod math;
+pub mod mesh;
+pub mod metrics;
+pub mod progress;
+pub mod protocol;
+pub mod report;
+
+pub use error::{Error, Result};

@@ -1,0 +1,53 @@
+//! `errors.csv`: one row per evaluated estimate and ground-truth pair (the
+//! pairs of the BOP toolkit's error files).
+
+use std::fmt::Write;
+
+use super::{RunContext, RunReport, csv_float};
+use crate::error::Result;
+
+/// The per-pair error table.
+pub struct ErrorsCsv;
+
+/// Columns of `errors.csv`.
+pub const COLUMNS: &str = "scene_id,im_id,obj_id,gt_id,est_score,visib_fract,diameter_mm,add_mm,adds_mm,ad_mm,mssd_mm,mspd_px,re_deg,te_mm,proj_px";
+
+impl RunReport for ErrorsCsv {
+    fn file_name(&self) -> &'static str {
+        "errors.csv"
+    }
+
+    fn render(&self, run: &RunContext) -> Result<Vec<u8>> {
+        let mut out = String::with_capacity(160 * (run.evaluation.evaluated.len() + 1));
+        out.push_str(COLUMNS);
+        out.push('\n');
+        for est in &run.evaluation.evaluated {
+            let image = &run.dataset.images[&est.image];
+            let diameter = run.evaluation.models[&est.obj_id].diameter;
+            for (gt_id, e) in &est.errors {
+                let visib = image.instances[*gt_id].visib_fract;
+                let f = |v: f64| csv_float(Some(v));
+                // Writing to a String cannot fail.
+                let _ = writeln!(
+                    out,
+                    "{},{},{},{gt_id},{},{},{},{},{},{},{},{},{},{},{}",
+                    est.image.scene_id,
+                    est.image.im_id,
+                    est.obj_id,
+                    f(est.score),
+                    csv_float(visib),
+                    f(diameter),
+                    f(e.add),
+                    f(e.adds),
+                    f(e.ad),
+                    f(e.mssd),
+                    f(e.mspd),
+                    f(e.re),
+                    f(e.te),
+                    f(e.proj),
+                );
+            }
+        }
+        Ok(out.into_bytes())
+    }
+}

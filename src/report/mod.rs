@@ -1,0 +1,81 @@
+//! The files of a run directory, one [`RunReport`] per file format, and
+//! atomic writing.
+//!
+//! Reports render to bytes; [`write_run`] renders all of them first, then
+//! writes each to a temporary name and renames it, so a failed or
+//! interrupted run leaves no partial file.
+
+mod errors_csv;
+mod summary_json;
+mod table_md;
+
+pub use errors_csv::ErrorsCsv;
+pub use summary_json::SummaryJson;
+pub use table_md::TableMarkdown;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::dataset::Dataset;
+use crate::error::{Error, Result};
+use crate::evaluation::Evaluation;
+
+/// What a run report is made from.
+pub struct RunContext<'a> {
+    /// The evaluation.
+    pub evaluation: &'a Evaluation,
+    /// The dataset scored on.
+    pub dataset: &'a Dataset,
+    /// The backend, as given (`poses:FILE.csv`).
+    pub backend: String,
+}
+
+/// One file of a run directory.
+pub trait RunReport: Sync {
+    /// The file name inside the run directory.
+    fn file_name(&self) -> &'static str;
+    /// The file's content.
+    fn render(&self, run: &RunContext) -> Result<Vec<u8>>;
+}
+
+/// The files every run writes.
+pub const RUN_REPORTS: &[&dyn RunReport] = &[&ErrorsCsv, &SummaryJson, &TableMarkdown];
+
+/// Renders every report, then writes them into `out_dir` (created if
+/// needed). Returns the paths written.
+pub fn write_run(out_dir: &Path, run: &RunContext) -> Result<Vec<PathBuf>> {
+    let rendered = RUN_REPORTS
+        .iter()
+        .map(|r| Ok((out_dir.join(r.file_name()), r.render(run)?)))
+        .collect::<Result<Vec<_>>>()?;
+    std::fs::create_dir_all(out_dir).map_err(|e| Error::write(out_dir, e))?;
+    for (path, bytes) in &rendered {
+        write_atomic(path, bytes)?;
+    }
+    Ok(rendered.into_iter().map(|(p, _)| p).collect())
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and
+/// a rename, so readers see either the old file or the whole new one.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| Error::write(path, e))?;
+    tmp.write_all(bytes)
+        .and_then(|()| tmp.as_file().sync_all())
+        .map_err(|e| Error::write(path, e))?;
+    tmp.persist(path).map_err(|e| Error::write(path, e.error))?;
+    Ok(())
+}
+
+/// Formats a float for CSV: shortest round-trip form, `inf` for infinity,
+/// empty for a missing value.
+fn csv_float(v: Option<f64>) -> String {
+    match v {
+        None => String::new(),
+        Some(v) if v == f64::INFINITY => "inf".to_string(),
+        Some(v) => v.to_string(),
+    }
+}

@@ -1,0 +1,186 @@
+//! `summary.json`: the protocol, the counts, and every recall and average
+//! recall of the run.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use super::{RunContext, RunReport};
+use crate::error::{Error, Result};
+use crate::evaluation::Criterion;
+use crate::metrics::matching::{Recall, bop19_mspd_thresholds, bop19_mssd_thresholds};
+use crate::protocol::{AddsDirection, PointSelection};
+
+/// The run summary.
+pub struct SummaryJson;
+
+#[derive(Serialize)]
+struct Summary<'a> {
+    tool: String,
+    protocol: &'static str,
+    protocol_settings: Settings,
+    dataset: DatasetSummary,
+    backend: &'a str,
+    estimates: usize,
+    targets: u64,
+    evaluated: usize,
+    missed: u64,
+    per_object_targets: &'a BTreeMap<u32, u64>,
+    per_object_missed: &'a BTreeMap<u32, u64>,
+    ad: RecallSummary,
+    add: RecallSummary,
+    adi: RecallSummary,
+    proj: RecallSummary,
+    rete: RecallSummary,
+    bop19: Bop19,
+    models: BTreeMap<u32, ModelSummary>,
+}
+
+#[derive(Serialize)]
+struct Settings {
+    model_set: &'static str,
+    points: String,
+    adds_direction: &'static str,
+    symmetric_object_ids: Vec<u32>,
+    far_estimates: &'static str,
+    seed: Option<u64>,
+}
+
+#[derive(Serialize)]
+struct DatasetSummary {
+    path: String,
+    format: &'static str,
+    kind: &'static str,
+}
+
+#[derive(Serialize)]
+struct RecallSummary {
+    criterion: &'static str,
+    per_object: BTreeMap<u32, f64>,
+    mean_object: f64,
+    overall: f64,
+    true_positives: u64,
+}
+
+impl From<&Recall> for RecallSummary {
+    fn from(r: &Recall) -> Self {
+        RecallSummary {
+            criterion: "",
+            per_object: r.per_object.clone(),
+            mean_object: r.mean_object,
+            overall: r.overall,
+            true_positives: r.counts.values().map(|c| c.true_positives).sum(),
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct Bop19 {
+    ar_mssd: f64,
+    ar_mspd: f64,
+    ar_vsd: Option<f64>,
+    ar: Option<f64>,
+    mssd_thresholds: Vec<f64>,
+    mssd_recalls: Vec<f64>,
+    mspd_thresholds_px: Vec<f64>,
+    mspd_recalls: Vec<f64>,
+}
+
+#[derive(Serialize)]
+struct ModelSummary {
+    file: String,
+    model_set: &'static str,
+    diameter_mm: f64,
+    vertices: usize,
+    points: usize,
+    symmetric: bool,
+    symmetry_transformations: usize,
+}
+
+impl RunReport for SummaryJson {
+    fn file_name(&self) -> &'static str {
+        "summary.json"
+    }
+
+    fn render(&self, run: &RunContext) -> Result<Vec<u8>> {
+        let ev = run.evaluation;
+        let s = &ev.settings;
+        let recall = |c: Criterion| RecallSummary {
+            criterion: c.threshold_text(),
+            ..RecallSummary::from(&ev.recall[&c])
+        };
+        let summary = Summary {
+            tool: format!("posebench {}", env!("CARGO_PKG_VERSION")),
+            protocol: s.protocol.name(),
+            protocol_settings: Settings {
+                model_set: s.model_set.folder(),
+                points: match s.points {
+                    PointSelection::AllVertices => "every vertex".to_string(),
+                    PointSelection::SeededRandom { count } => {
+                        format!("{count} seeded random vertices per object")
+                    }
+                },
+                adds_direction: match s.adds_direction {
+                    AddsDirection::GroundTruthToEstimate => "ground truth to estimate",
+                    AddsDirection::EstimateToGroundTruth => "estimate to ground truth",
+                },
+                symmetric_object_ids: s.symmetric_object_ids.iter().copied().collect(),
+                far_estimates: if s.far_estimates_infinite {
+                    "ADD, ADD-S and MSSD are infinite when |t_e - t_g| >= diameter"
+                } else {
+                    "computed"
+                },
+                seed: matches!(s.points, PointSelection::SeededRandom { .. }).then_some(s.seed),
+            },
+            dataset: DatasetSummary {
+                path: run.dataset.root.display().to_string(),
+                format: run.dataset.format,
+                kind: run.dataset.kind.name(),
+            },
+            backend: &run.backend,
+            estimates: ev.estimates_read,
+            targets: ev.target_count(),
+            evaluated: ev.evaluated.len(),
+            missed: ev.missed_count(),
+            per_object_targets: &ev.targets,
+            per_object_missed: &ev.missed,
+            ad: recall(Criterion::Ad),
+            add: recall(Criterion::Add),
+            adi: recall(Criterion::Adi),
+            proj: recall(Criterion::Proj),
+            rete: recall(Criterion::Rete),
+            bop19: Bop19 {
+                ar_mssd: ev.ar_mssd,
+                ar_mspd: ev.ar_mspd,
+                ar_vsd: None,
+                ar: None,
+                mssd_thresholds: bop19_mssd_thresholds(),
+                mssd_recalls: ev.mssd_recalls.iter().map(|r| r.overall).collect(),
+                mspd_thresholds_px: bop19_mspd_thresholds(),
+                mspd_recalls: ev.mspd_recalls.iter().map(|r| r.overall).collect(),
+            },
+            models: ev
+                .models
+                .iter()
+                .map(|(&id, m)| {
+                    (
+                        id,
+                        ModelSummary {
+                            file: m.path.display().to_string(),
+                            model_set: m.model_set.folder(),
+                            diameter_mm: m.diameter,
+                            vertices: m.vertex_count,
+                            points: m.points.len(),
+                            symmetric: m.symmetric,
+                            symmetry_transformations: m.symmetries.len(),
+                        },
+                    )
+                })
+                .collect(),
+        };
+        let mut bytes = serde_json::to_vec_pretty(&summary)
+            .map_err(|e| Error::Config(format!("cannot serialize the summary: {e}")))?;
+        bytes.push(b'\n');
+        Ok(bytes)
+    }
+}
