@@ -86,6 +86,20 @@ impl Pose {
         Point3::from(self.rotation.tr_mul(&(y.coords - self.translation)))
     }
 
+    /// The inverse transformation, camera to model frame. Uses the true
+    /// matrix inverse, so that it undoes a slightly non-orthonormal rotation
+    /// (float32 estimates) exactly; the transpose where `R` is singular.
+    pub fn inverse(&self) -> Pose {
+        let rotation = self
+            .rotation
+            .try_inverse()
+            .unwrap_or_else(|| self.rotation.transpose());
+        Pose {
+            rotation,
+            translation: -(rotation * self.translation),
+        }
+    }
+
     /// The composition `self ∘ other` (apply `other` first).
     pub fn compose(&self, other: &Pose) -> Pose {
         Pose {

@@ -16,6 +16,7 @@ use crate::math::Point3;
 pub struct NearestVertexIndex {
     points: Vec<PVec>,
     bvh: Bvh,
+    coherent_order: Vec<usize>,
 }
 
 impl NearestVertexIndex {
@@ -25,7 +26,19 @@ impl NearestVertexIndex {
         let points: Vec<PVec> = vertices.iter().map(|v| PVec::new(v.x, v.y, v.z)).collect();
         let leaves: Vec<Aabb> = points.iter().map(|&p| Aabb::new(p, p)).collect();
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
-        NearestVertexIndex { points, bvh }
+        let coherent_order = morton_order(vertices);
+        NearestVertexIndex {
+            points,
+            bvh,
+            coherent_order,
+        }
+    }
+
+    /// The vertex indices in Z-order (Morton order of a 2^16 grid over the
+    /// bounding box): consecutive vertices are close, so querying the posed
+    /// vertices in this order keeps the previous answer a tight hint.
+    pub fn coherent_order(&self) -> &[usize] {
+        &self.coherent_order
     }
 
     /// Number of indexed vertices.
@@ -38,29 +51,64 @@ impl NearestVertexIndex {
         self.points.is_empty()
     }
 
-    /// Distance from `query` (model frame) to the nearest vertex.
+    /// The nearest vertex to `query` (model frame): its distance and index.
     ///
-    /// `hint` is any vertex index; its distance bounds the search from above
-    /// (best-first search prunes every box farther than the best so far). For
-    /// ADD-S the hint is the query's own vertex, whose distance is the ADD
-    /// residual, so good poses are searched in a few steps. The answer does
-    /// not depend on the hint.
-    pub fn nearest_distance(&self, query: &Point3, hint: usize) -> f64 {
+    /// `hints` are vertex indices (at least one); the nearest of them bounds
+    /// the search from above (best-first search prunes every box farther than
+    /// the best so far). For ADD-S the hints are the query's own vertex, whose
+    /// distance is the ADD residual, and the previous query's answer, which is
+    /// close when consecutive queries are close. The answer does not depend
+    /// on the hints, except which of several equidistant vertices is named.
+    pub fn nearest(&self, query: &Point3, hints: &[usize]) -> (f64, usize) {
         let q = PVec::new(query.x, query.y, query.z);
-        let hint_sq = self.points[hint].distance_squared(q);
-        if hint_sq == 0.0 {
-            return 0.0;
+        let (mut best_sq, mut best_index) = (f64::INFINITY, usize::MAX);
+        for &h in hints {
+            let d = self.points[h].distance_squared(q);
+            if d < best_sq {
+                (best_sq, best_index) = (d, h);
+            }
         }
-        let best = self.bvh.find_best(
-            hint_sq.next_up(),
-            |node: &BvhNode, _| {
-                let d = (node.mins() - q).max(q - node.maxs()).max(PVec::ZERO);
-                d.length_squared()
-            },
-            |leaf, _| Some(self.points[leaf as usize].distance_squared(q)),
-        );
-        best.map_or(hint_sq, |(_, d_sq)| d_sq).sqrt()
+        if best_sq > 0.0 {
+            let found = self.bvh.find_best(
+                best_sq,
+                |node: &BvhNode, _| {
+                    let d = (node.mins() - q).max(q - node.maxs()).max(PVec::ZERO);
+                    d.length_squared()
+                },
+                |leaf, _| Some(self.points[leaf as usize].distance_squared(q)),
+            );
+            if let Some((leaf, d_sq)) = found {
+                (best_sq, best_index) = (d_sq, leaf as usize);
+            }
+        }
+        (best_sq.sqrt(), best_index)
     }
+}
+
+/// Vertex indices sorted by the Morton code of their cell in a 2^16 grid
+/// over the bounding box (ties by index).
+fn morton_order(vertices: &[Point3]) -> Vec<usize> {
+    let mut lo = Point3::new(f64::INFINITY, f64::INFINITY, f64::INFINITY);
+    let mut hi = Point3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for v in vertices {
+        lo = lo.inf(v);
+        hi = hi.sup(v);
+    }
+    let extent = (hi - lo).max().max(f64::MIN_POSITIVE);
+    let cell = |c: f64, l: f64| (((c - l) / extent * 65535.0) as u64).min(65535);
+    let code = |v: &Point3| {
+        let (x, y, z) = (cell(v.x, lo.x), cell(v.y, lo.y), cell(v.z, lo.z));
+        let mut m = 0u64;
+        for bit in 0..16 {
+            m |= ((x >> bit) & 1) << (3 * bit)
+                | ((y >> bit) & 1) << (3 * bit + 1)
+                | ((z >> bit) & 1) << (3 * bit + 2);
+        }
+        m
+    };
+    let mut order: Vec<usize> = (0..vertices.len()).collect();
+    order.sort_by_key(|&i| (code(&vertices[i]), i));
+    order
 }
 
 #[cfg(test)]
@@ -92,9 +140,14 @@ mod tests {
                 .map(|v| (v - q).norm_squared())
                 .fold(f64::INFINITY, f64::min)
                 .sqrt();
-            let hint = rng.random_range(0..vertices.len());
-            assert_eq!(index.nearest_distance(&q, hint), brute);
+            let hints = [
+                rng.random_range(0..vertices.len()),
+                rng.random_range(0..vertices.len()),
+            ];
+            let (d, i) = index.nearest(&q, &hints);
+            assert_eq!(d, brute);
+            assert_eq!((vertices[i] - q).norm(), brute);
         }
-        assert_eq!(index.nearest_distance(&vertices[3], 3), 0.0);
+        assert_eq!(index.nearest(&vertices[3], &[3]), (0.0, 3));
     }
 }

@@ -20,14 +20,20 @@ pub fn add(points: &[Point3], est: &Pose, gt: &Pose) -> f64 {
 /// ADD-S as BOP computes it (`adi`, mm): the mean over the ground-truth-posed
 /// points of the distance to the nearest estimate-posed point. `index` must
 /// be built over `points`.
+///
+/// The search runs in the estimate's model frame (each query mapped back by
+/// the inverse pose); the distance to the vertex found is then measured in
+/// the camera frame, exactly as the toolkit's k-d tree measures it.
 pub fn adds_gt_to_est(points: &[Point3], index: &NearestVertexIndex, est: &Pose, gt: &Pose) -> f64 {
-    let d: Vec<f64> = points
-        .iter()
-        .enumerate()
-        .map(|(i, x)| {
-            index.nearest_distance(&est.inverse_transform_point(&gt.transform_point(x)), i)
-        })
-        .collect();
+    let to_model = est.inverse();
+    let mut d = vec![0.0; points.len()];
+    let mut previous = 0;
+    for &i in index.coherent_order() {
+        let y = gt.transform_point(&points[i]);
+        let (_, nearest) = index.nearest(&to_model.transform_point(&y), &[i, previous]);
+        d[i] = (y - est.transform_point(&points[nearest])).norm();
+        previous = nearest;
+    }
     numpy_mean(&d)
 }
 

@@ -1,0 +1,51 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+/// The `shared/` folder beside the project, or `None` (with a note) when it
+/// is absent outside CI. In CI (`CI=true`) its absence fails the test.
+pub fn shared_dir() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("shared");
+    if dir.join("lmo").is_dir() && dir.join("peer").is_dir() {
+        return Some(dir);
+    }
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!(
+            "../shared (with lmo/ and peer/) is required in CI but was not found at {}",
+            dir.display()
+        );
+    }
+    eprintln!("skipping: ../shared not found beside the project");
+    None
+}
+
+/// The MegaPose estimates of the peer data.
+pub fn megapose_csv(shared: &Path) -> PathBuf {
+    shared.join("peer/bop_toolkit_lmo/cnos-fastsammegapose_lmo-test_16ab01bd-f020-4194-9750-d42fc7f875d2.csv")
+}
+
+/// The ground truth written as a results file.
+pub fn ground_truth_csv(shared: &Path) -> PathBuf {
+    shared.join("peer/bop_toolkit_lmo/gt-pbrreal-rgb-mmodel_lmo-test_lmo.csv")
+}
+
+/// Copies a folder tree (files are copied, not linked, and made writable).
+pub fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_tree(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), &target).unwrap();
+            let mut perms = std::fs::metadata(&target).unwrap().permissions();
+            #[allow(clippy::permissions_set_readonly_false)]
+            perms.set_readonly(false);
+            std::fs::set_permissions(&target, perms).unwrap();
+        }
+    }
+}
