@@ -1,0 +1,373 @@
+//! The `posebench` binary: run-eval end to end on real LM-O data,
+//! determinism across thread counts, and one-line errors for bad input.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use assert_cmd::Command;
+use serde_json::Value;
+
+fn posebench() -> Command {
+    Command::cargo_bin("posebench").unwrap()
+}
+
+fn run_eval(dataset: &Path, csv: &Path, out: &Path, extra: &[&str]) -> assert_cmd::assert::Assert {
+    posebench()
+        .args(extra)
+        .arg("run-eval")
+        .arg("--dataset")
+        .arg(dataset)
+        .arg("--backend")
+        .arg(format!("poses:{}", csv.display()))
+        .arg("--out")
+        .arg(out)
+        .assert()
+}
+
+#[test]
+fn run_eval_writes_errors_summary_and_table_that_name_the_protocol() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    run_eval(
+        &shared.join("lmo"),
+        &common::megapose_csv(&shared),
+        &out,
+        &[],
+    )
+    .success();
+    let summary: Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["protocol"], "bop");
+    assert_eq!(summary["targets"], 1445);
+    assert_eq!(summary["evaluated"], 1205);
+    assert_eq!(summary["missed"], 240);
+    assert_eq!(summary["bop19"]["ar_mssd"], 0.49411764705882344);
+    assert_eq!(summary["bop19"]["ar_mspd"], 0.6067128027681661);
+    assert!(summary["bop19"]["ar_vsd"].is_null());
+    assert_eq!(summary["ad"]["per_object"]["12"], 0.08);
+    for key in ["ad", "add", "adi", "proj", "rete"] {
+        assert!(
+            summary[key]["mean_object"].is_f64() && summary[key]["overall"].is_f64(),
+            "{key}"
+        );
+    }
+    let errors = std::fs::read_to_string(out.join("errors.csv")).unwrap();
+    let mut lines = errors.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "scene_id,im_id,obj_id,gt_id,est_score,visib_fract,diameter_mm,add_mm,adds_mm,ad_mm,mssd_mm,mspd_px,re_deg,te_mm,proj_px"
+    );
+    assert_eq!(lines.count(), 1205);
+    let table = std::fs::read_to_string(out.join("table.md")).unwrap();
+    assert!(table.contains("protocol bop"));
+    assert!(table.contains("| ape (1) | 38.3 | 175 |"));
+    assert!(table.contains("| eggbox* (10) | 62.8 |"));
+    assert!(table.contains("| **Mean over objects** | **44.9** |"));
+    assert!(table.contains("| Mean over frames (weighted) | 44.5 | 1445 | 240 |"));
+}
+
+#[test]
+fn outputs_are_byte_identical_at_any_thread_count() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    for protocol in ["bop", "densefusion"] {
+        let one = tmp.path().join(format!("{protocol}-1"));
+        let two = tmp.path().join(format!("{protocol}-2"));
+        let csv = common::megapose_csv(&shared);
+        run_eval(&shared.join("lmo"), &csv, &one, &["--threads", "1"]).success();
+        posebench()
+            .args([
+                "--threads",
+                "2",
+                "run-eval",
+                "--protocol",
+                protocol,
+                "--seed",
+                "0",
+                "--dataset",
+            ])
+            .arg(shared.join("lmo"))
+            .arg("--backend")
+            .arg(format!("poses:{}", csv.display()))
+            .arg("--out")
+            .arg(&two)
+            .assert()
+            .success();
+        if protocol == "bop" {
+            for file in ["errors.csv", "summary.json", "table.md"] {
+                assert_eq!(
+                    std::fs::read(one.join(file)).unwrap(),
+                    std::fs::read(two.join(file)).unwrap(),
+                    "{file}"
+                );
+            }
+        } else {
+            let again = tmp.path().join("densefusion-again");
+            posebench()
+                .args([
+                    "--threads",
+                    "1",
+                    "run-eval",
+                    "--protocol",
+                    "densefusion",
+                    "--dataset",
+                ])
+                .arg(shared.join("lmo"))
+                .arg("--backend")
+                .arg(format!("poses:{}", csv.display()))
+                .arg("--out")
+                .arg(&again)
+                .assert()
+                .success();
+            for file in ["errors.csv", "summary.json", "table.md"] {
+                assert_eq!(
+                    std::fs::read(again.join(file)).unwrap(),
+                    std::fs::read(two.join(file)).unwrap(),
+                    "{file}"
+                );
+            }
+            let summary = std::fs::read_to_string(two.join("summary.json")).unwrap();
+            assert!(summary.contains("\"protocol\": \"densefusion\""));
+            assert!(summary.contains("500 seeded random vertices per object"));
+        }
+    }
+}
+
+/// A one-object copy of the LM-O data (ape) under `tmp/lmo`, and its estimates.
+fn mini_lmo(shared: &Path, tmp: &Path) -> (PathBuf, PathBuf) {
+    let lmo = shared.join("lmo");
+    let root = tmp.join("lmo");
+    for set in ["models", "models_eval"] {
+        std::fs::create_dir_all(root.join(set)).unwrap();
+        std::fs::copy(
+            lmo.join(set).join("obj_000001.ply"),
+            root.join(set).join("obj_000001.ply"),
+        )
+        .unwrap();
+        std::fs::write(
+            root.join(set).join("models_info.json"),
+            r#"{"1": {"diameter": 102.099, "min_x": -37.9343, "min_y": -38.7996, "min_z": -45.8845, "size_x": 75.8686, "size_y": 77.5992, "size_z": 91.769}}"#,
+        )
+        .unwrap();
+    }
+    std::fs::copy(lmo.join("camera.json"), root.join("camera.json")).unwrap();
+    let targets: Vec<Value> =
+        serde_json::from_slice(&std::fs::read(lmo.join("test_targets_bop19.json")).unwrap())
+            .unwrap();
+    let ape: Vec<&Value> = targets.iter().filter(|t| t["obj_id"] == 1).collect();
+    std::fs::write(
+        root.join("test_targets_bop19.json"),
+        serde_json::to_vec(&ape).unwrap(),
+    )
+    .unwrap();
+    std::fs::create_dir_all(root.join("test/000002")).unwrap();
+    for f in ["scene_gt.json", "scene_gt_info.json", "scene_camera.json"] {
+        std::fs::copy(
+            lmo.join("test/000002").join(f),
+            root.join("test/000002").join(f),
+        )
+        .unwrap();
+    }
+    let csv = std::fs::read_to_string(common::megapose_csv(shared)).unwrap();
+    let mut lines = csv.lines();
+    let mut mini = format!("{}\n", lines.next().unwrap());
+    for line in lines.filter(|l| l.split(',').nth(2) == Some("1")) {
+        mini.push_str(line);
+        mini.push('\n');
+    }
+    let est = tmp.join("ape_lmo-test.csv");
+    std::fs::write(&est, mini).unwrap();
+    (root, est)
+}
+
+/// Runs run-eval and checks the bad-input contract: exit code 2, one line on
+/// stderr that starts with `error:` and contains every `needle`, no panic,
+/// and no output folder.
+fn assert_bad_input(dataset: &Path, csv: &Path, out: &Path, needles: &[&str]) {
+    let output = run_eval(dataset, csv, out, &[])
+        .code(2)
+        .get_output()
+        .clone();
+    let stderr = String::from_utf8(output.stderr).unwrap();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr}");
+    assert!(stderr.starts_with("error: "), "{stderr}");
+    for needle in needles {
+        assert!(stderr.contains(needle), "'{needle}' missing from: {stderr}");
+    }
+    assert!(!out.exists(), "no partial output for: {stderr}");
+}
+
+#[test]
+fn bad_input_gives_a_one_line_error_naming_the_file_and_no_output() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let (dataset, csv) = mini_lmo(&shared, tmp.path());
+    let out = tmp.path().join("out");
+    run_eval(&dataset, &csv, &out, &[]).success();
+    std::fs::remove_dir_all(&out).unwrap();
+
+    let good = std::fs::read_to_string(&csv).unwrap();
+    let header = good.lines().next().unwrap().to_string();
+    let first = good.lines().nth(1).unwrap().to_string();
+    let fields: Vec<&str> = first.split(',').collect();
+    let with = |i: usize, value: &str| {
+        let mut f = fields.clone();
+        f[i] = value;
+        format!("{header}\n{}\n", f.join(","))
+    };
+    let bad_csv = |name: &str, text: &str| {
+        let path = tmp.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let cases: Vec<(PathBuf, Vec<&str>)> = vec![
+        (
+            tmp.path().join("missing.csv"),
+            vec!["cannot read", "missing.csv", "No such file"],
+        ),
+        (bad_csv("empty.csv", ""), vec!["empty.csv", "is empty"]),
+        (
+            bad_csv("header.csv", "a,b,c\n1,2,3\n"),
+            vec!["header.csv", "line 1: header"],
+        ),
+        (
+            bad_csv("short.csv", &format!("{header}\n2,3,1\n")),
+            vec!["short.csv", "line 2", "3 fields, expected 7"],
+        ),
+        (
+            bad_csv("scaled.csv", &with(4, "2 0 0 0 2 0 0 0 2")),
+            vec!["scaled.csv", "line 2", "not orthonormal"],
+        ),
+        (
+            bad_csv("nan.csv", &with(4, "NaN 0 0 0 1 0 0 0 1")),
+            vec!["nan.csv", "line 2", "NaN"],
+        ),
+        (
+            bad_csv("eight.csv", &with(4, "1 0 0 0 1 0 0 0")),
+            vec!["eight.csv", "line 2", "R has 8 values"],
+        ),
+        (
+            bad_csv("unknown.csv", &with(2, "99")),
+            vec![
+                "unknown.csv",
+                "line 2",
+                "object id 99 is not in the dataset",
+            ],
+        ),
+        (
+            bad_csv("score.csv", &with(3, "high")),
+            vec!["score.csv", "line 2", "score 'high' is not a number"],
+        ),
+    ];
+    for (path, needles) in &cases {
+        assert_bad_input(&dataset, path, &out, needles);
+    }
+
+    // Broken dataset files, each in a fresh copy.
+    let broken = |name: &str, damage: &dyn Fn(&Path)| {
+        let copy = tmp.path().join(name).join("lmo");
+        common::copy_tree(&dataset, &copy);
+        damage(&copy);
+        copy
+    };
+    let truncate = |path: PathBuf, keep: usize| {
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..keep.min(bytes.len())]).unwrap();
+    };
+    let d = broken("ply", &|d| {
+        truncate(d.join("models_eval/obj_000001.ply"), 5000)
+    });
+    assert_bad_input(&d, &csv, &out, &["obj_000001.ply"]);
+    let d = broken("json", &|d| {
+        truncate(d.join("test/000002/scene_gt.json"), 3000)
+    });
+    assert_bad_input(&d, &csv, &out, &["scene_gt.json", "malformed JSON"]);
+    let d = broken("camera", &|d| {
+        std::fs::remove_file(d.join("test/000002/scene_camera.json")).unwrap()
+    });
+    assert_bad_input(&d, &csv, &out, &["scene_camera.json", "cannot read"]);
+    let d = broken("info", &|d| {
+        std::fs::write(
+            d.join("models_eval/models_info.json"),
+            r#"{"1": {"diameter": -1}}"#,
+        )
+        .unwrap()
+    });
+    assert_bad_input(
+        &d,
+        &csv,
+        &out,
+        &["models_info.json", "object 1", "diameter"],
+    );
+    let d = broken("targets", &|d| {
+        std::fs::write(
+            d.join("test_targets_bop19.json"),
+            r#"[{"scene_id": 2, "im_id": 99999, "obj_id": 1, "inst_count": 1}]"#,
+        )
+        .unwrap()
+    });
+    assert_bad_input(&d, &csv, &out, &["test_targets_bop19.json", "image 99999"]);
+    let d = broken("gt", &|d| {
+        let path = d.join("test/000002/scene_gt.json");
+        let text =
+            std::fs::read_to_string(&path)
+                .unwrap()
+                .replacen("[0.87547542, ", "[8.7547542, ", 1);
+        std::fs::write(&path, text).unwrap();
+    });
+    assert_bad_input(
+        &d,
+        &csv,
+        &out,
+        &["scene_gt.json", "image 3, instance 0", "not orthonormal"],
+    );
+    assert_bad_input(&tmp.path().join("nowhere"), &csv, &out, &["nowhere"]);
+    let unnamed = broken("kind", &|_| {}).parent().unwrap().join("unnamed");
+    std::fs::rename(tmp.path().join("kind/lmo"), &unnamed).unwrap();
+    assert_bad_input(&unnamed, &csv, &out, &["--dataset-kind"]);
+}
+
+#[test]
+fn usage_errors_exit_with_code_two() {
+    posebench()
+        .args(["run-eval", "--dataset", "x"])
+        .assert()
+        .code(2);
+    posebench()
+        .args([
+            "run-eval",
+            "--dataset",
+            "x",
+            "--backend",
+            "onnx:m.onnx",
+            "--out",
+            "o",
+        ])
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("unknown backend 'onnx:m.onnx'"));
+    posebench()
+        .args([
+            "run-eval",
+            "--dataset",
+            "x",
+            "--backend",
+            "poses:a.csv",
+            "--out",
+            "o",
+            "--protocol",
+            "pvnet",
+        ])
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("unknown protocol 'pvnet'"));
+}
