@@ -329,7 +329,8 @@ impl ModelInfoRecord {
                 ));
             };
             let axis = Vector3::from(axis);
-            if !(axis.norm() > 0.0) || !offset.iter().all(|v| v.is_finite()) {
+            let axis_ok = axis.norm().is_finite() && axis.norm() > 0.0;
+            if !axis_ok || !offset.iter().all(|v| v.is_finite()) {
                 return Err(Error::data(
                     path,
                     format!("object {key}: symmetries_continuous[{i}] has a zero or NaN axis"),

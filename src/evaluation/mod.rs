@@ -326,7 +326,9 @@ fn pair_errors(
 ) -> ErrorSet {
     let p = &model.points;
     let te = pose_error::translation_error_mm(&est.pose, gt);
-    let far = settings.far_estimates_infinite && !(te < model.diameter);
+    // As the toolkit: the spheres overlap only when `te < diameter`.
+    let spheres_overlap = te < model.diameter;
+    let far = settings.far_estimates_infinite && !spheres_overlap;
     let (add, adds, mssd) = if far {
         (f64::INFINITY, f64::INFINITY, f64::INFINITY)
     } else {
