@@ -12,10 +12,18 @@ fn posebench() -> Command {
     Command::cargo_bin("posebench").unwrap()
 }
 
-fn run_eval(dataset: &Path, csv: &Path, out: &Path, extra: &[&str]) -> assert_cmd::assert::Assert {
+/// Runs `posebench [global] run-eval --dataset .. --backend poses:CSV --out .. [local]`.
+fn run_eval_with(
+    dataset: &Path,
+    csv: &Path,
+    out: &Path,
+    global: &[&str],
+    local: &[&str],
+) -> assert_cmd::assert::Assert {
     posebench()
-        .args(extra)
+        .args(global)
         .arg("run-eval")
+        .args(local)
         .arg("--dataset")
         .arg(dataset)
         .arg("--backend")
@@ -23,6 +31,10 @@ fn run_eval(dataset: &Path, csv: &Path, out: &Path, extra: &[&str]) -> assert_cm
         .arg("--out")
         .arg(out)
         .assert()
+}
+
+fn run_eval(dataset: &Path, csv: &Path, out: &Path, global: &[&str]) -> assert_cmd::assert::Assert {
+    run_eval_with(dataset, csv, out, global, &[])
 }
 
 #[test]
@@ -76,67 +88,26 @@ fn outputs_are_byte_identical_at_any_thread_count() {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
+    let csv = common::megapose_csv(&shared);
+    let lmo = shared.join("lmo");
     for protocol in ["bop", "densefusion"] {
+        let local = ["--protocol", protocol, "--seed", "0"];
         let one = tmp.path().join(format!("{protocol}-1"));
         let two = tmp.path().join(format!("{protocol}-2"));
-        let csv = common::megapose_csv(&shared);
-        run_eval(&shared.join("lmo"), &csv, &one, &["--threads", "1"]).success();
-        posebench()
-            .args([
-                "--threads",
-                "2",
-                "run-eval",
-                "--protocol",
-                protocol,
-                "--seed",
-                "0",
-                "--dataset",
-            ])
-            .arg(shared.join("lmo"))
-            .arg("--backend")
-            .arg(format!("poses:{}", csv.display()))
-            .arg("--out")
-            .arg(&two)
-            .assert()
-            .success();
-        if protocol == "bop" {
-            for file in ["errors.csv", "summary.json", "table.md"] {
-                assert_eq!(
-                    std::fs::read(one.join(file)).unwrap(),
-                    std::fs::read(two.join(file)).unwrap(),
-                    "{file}"
-                );
-            }
-        } else {
-            let again = tmp.path().join("densefusion-again");
-            posebench()
-                .args([
-                    "--threads",
-                    "1",
-                    "run-eval",
-                    "--protocol",
-                    "densefusion",
-                    "--dataset",
-                ])
-                .arg(shared.join("lmo"))
-                .arg("--backend")
-                .arg(format!("poses:{}", csv.display()))
-                .arg("--out")
-                .arg(&again)
-                .assert()
-                .success();
-            for file in ["errors.csv", "summary.json", "table.md"] {
-                assert_eq!(
-                    std::fs::read(again.join(file)).unwrap(),
-                    std::fs::read(two.join(file)).unwrap(),
-                    "{file}"
-                );
-            }
-            let summary = std::fs::read_to_string(two.join("summary.json")).unwrap();
-            assert!(summary.contains("\"protocol\": \"densefusion\""));
-            assert!(summary.contains("500 seeded random vertices per object"));
+        run_eval_with(&lmo, &csv, &one, &["--threads", "1"], &local).success();
+        run_eval_with(&lmo, &csv, &two, &["--threads", "2"], &local).success();
+        for file in ["errors.csv", "summary.json", "table.md"] {
+            assert_eq!(
+                std::fs::read(one.join(file)).unwrap(),
+                std::fs::read(two.join(file)).unwrap(),
+                "{protocol} {file}"
+            );
         }
+        let summary = std::fs::read_to_string(two.join("summary.json")).unwrap();
+        assert!(summary.contains(&format!("\"protocol\": \"{protocol}\"")));
     }
+    let summary = std::fs::read_to_string(tmp.path().join("densefusion-1/summary.json")).unwrap();
+    assert!(summary.contains("500 seeded random vertices per object"));
 }
 
 /// A one-object copy of the LM-O data (ape) under `tmp/lmo`, and its estimates.

@@ -13,8 +13,8 @@ use serde::Deserialize;
 use serde::de::DeserializeOwned;
 
 use super::{
-    Dataset, DatasetKind, DatasetReader, GtInstance, ImageGt, ImageId, ModelInfoRecord, ObjectInfo,
-    ObjectModel, Target, camera_matrix, gt_pose, parse_id,
+    CameraRecord, Dataset, DatasetKind, DatasetReader, GtInstance, ImageGt, ImageId,
+    ModelInfoRecord, ObjectInfo, ObjectModel, PoseRecord, Target, camera_matrix, gt_pose, parse_id,
 };
 use crate::error::{Error, Result, read_file};
 use crate::math::Camera;
@@ -26,28 +26,8 @@ pub const TARGETS_FILE: &str = "test_targets_bop19.json";
 pub struct BopReader;
 
 #[derive(Deserialize)]
-struct GtRecord {
-    #[serde(rename = "cam_R_m2c")]
-    cam_r_m2c: Vec<f64>,
-    cam_t_m2c: Vec<f64>,
-    obj_id: u32,
-}
-
-#[derive(Deserialize)]
 struct GtInfoRecord {
     visib_fract: f64,
-}
-
-#[derive(Deserialize)]
-struct CameraRecord {
-    #[serde(rename = "cam_K")]
-    cam_k: Vec<f64>,
-    #[serde(default = "one")]
-    depth_scale: f64,
-}
-
-fn one() -> f64 {
-    1.0
 }
 
 #[derive(Deserialize)]
@@ -220,7 +200,7 @@ fn read_scene(
     images: &mut BTreeMap<ImageId, ImageGt>,
 ) -> Result<()> {
     let gt_path = dir.join("scene_gt.json");
-    let gt: BTreeMap<String, Vec<GtRecord>> = read_json(&gt_path)?;
+    let gt: BTreeMap<String, Vec<PoseRecord>> = read_json(&gt_path)?;
     let info_path: PathBuf = dir.join("scene_gt_info.json");
     let info: Option<BTreeMap<String, Vec<GtInfoRecord>>> = if info_path.is_file() {
         Some(read_json(&info_path)?)

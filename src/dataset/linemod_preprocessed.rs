@@ -15,38 +15,17 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use serde::Deserialize;
 use serde::de::DeserializeOwned;
 
 use super::{
-    Dataset, DatasetKind, DatasetReader, GtInstance, ImageGt, ImageId, ModelInfoRecord, ObjectInfo,
-    ObjectModel, Target, camera_matrix, gt_pose,
+    CameraRecord, Dataset, DatasetKind, DatasetReader, GtInstance, ImageGt, ImageId,
+    ModelInfoRecord, ObjectInfo, ObjectModel, PoseRecord, Target, camera_matrix, gt_pose,
 };
 use crate::error::{Error, Result, read_text};
 use crate::math::Camera;
 
 /// Reader of DenseFusion's `Linemod_preprocessed`.
 pub struct LinemodPreprocessedReader;
-
-#[derive(Deserialize)]
-struct GtRecord {
-    #[serde(rename = "cam_R_m2c")]
-    cam_r_m2c: Vec<f64>,
-    cam_t_m2c: Vec<f64>,
-    obj_id: u32,
-}
-
-#[derive(Deserialize)]
-struct InfoRecord {
-    #[serde(rename = "cam_K")]
-    cam_k: Vec<f64>,
-    #[serde(default = "one")]
-    depth_scale: f64,
-}
-
-fn one() -> f64 {
-    1.0
-}
 
 /// Reads and deserializes a YAML file, naming the file in errors.
 fn read_yaml<T: DeserializeOwned>(path: &Path) -> Result<T> {
@@ -138,9 +117,9 @@ fn read_object_folder(
         })
         .collect::<Result<Vec<u32>>>()?;
     let gt_path = dir.join("gt.yml");
-    let gt: BTreeMap<u32, Vec<GtRecord>> = read_yaml(&gt_path)?;
+    let gt: BTreeMap<u32, Vec<PoseRecord>> = read_yaml(&gt_path)?;
     let info_path = dir.join("info.yml");
-    let info: BTreeMap<u32, InfoRecord> = read_yaml(&info_path)?;
+    let info: BTreeMap<u32, CameraRecord> = read_yaml(&info_path)?;
     let lm = Camera::linemod();
     for frame in frames {
         let records = gt.get(&frame).ok_or_else(|| {

@@ -267,6 +267,30 @@ pub fn open_dataset(root: &Path, kind: Option<DatasetKind>) -> Result<Dataset> {
     reader.read(root, kind)
 }
 
+/// A ground-truth pose entry as both BOP (`scene_gt.json`) and DenseFusion
+/// (`gt.yml`) write it (other keys, such as `obj_bb`, are ignored).
+#[derive(Deserialize)]
+struct PoseRecord {
+    #[serde(rename = "cam_R_m2c")]
+    cam_r_m2c: Vec<f64>,
+    cam_t_m2c: Vec<f64>,
+    obj_id: u32,
+}
+
+/// A camera entry as both BOP (`scene_camera.json`) and DenseFusion
+/// (`info.yml`) write it.
+#[derive(Deserialize)]
+struct CameraRecord {
+    #[serde(rename = "cam_K")]
+    cam_k: Vec<f64>,
+    #[serde(default = "unit_depth_scale")]
+    depth_scale: f64,
+}
+
+fn unit_depth_scale() -> f64 {
+    1.0
+}
+
 /// Models-info entry as both BOP (`.json`) and DenseFusion (`.yml`) write it.
 #[derive(Deserialize)]
 struct ModelInfoRecord {

@@ -75,17 +75,7 @@ pub fn projection_error_px(points: &[Point3], camera: &Camera, est: &Pose, gt: &
 /// must hold the identity (see [`super::symmetry::symmetry_transformations`]).
 pub fn mssd(points: &[Point3], symmetries: &[Pose], est: &Pose, gt: &Pose) -> f64 {
     let posed_est: Vec<Point3> = points.iter().map(|x| est.transform_point(x)).collect();
-    symmetries
-        .iter()
-        .map(|sym| {
-            let gt_sym = gt.compose(sym);
-            points
-                .iter()
-                .zip(&posed_est)
-                .map(|(x, e)| (e - gt_sym.transform_point(x)).norm())
-                .fold(f64::NEG_INFINITY, f64::max)
-        })
-        .fold(f64::INFINITY, f64::min)
+    min_over_symmetries(points, symmetries, gt, |i, y| (posed_est[i] - y).norm())
 }
 
 /// MSPD (px): MSSD with projected pixel positions instead of 3D points.
@@ -94,14 +84,26 @@ pub fn mspd(points: &[Point3], symmetries: &[Pose], camera: &Camera, est: &Pose,
         .iter()
         .map(|x| camera.project(&est.transform_point(x)))
         .collect();
+    min_over_symmetries(points, symmetries, gt, |i, y| {
+        pixel_distance(proj_est[i], camera.project(y))
+    })
+}
+
+/// `min_S max_i distance(i, R_g S x_i + t_g)`.
+fn min_over_symmetries(
+    points: &[Point3],
+    symmetries: &[Pose],
+    gt: &Pose,
+    distance: impl Fn(usize, &Point3) -> f64,
+) -> f64 {
     symmetries
         .iter()
         .map(|sym| {
             let gt_sym = gt.compose(sym);
             points
                 .iter()
-                .zip(&proj_est)
-                .map(|(x, &e)| pixel_distance(e, camera.project(&gt_sym.transform_point(x))))
+                .enumerate()
+                .map(|(i, x)| distance(i, &gt_sym.transform_point(x)))
                 .fold(f64::NEG_INFINITY, f64::max)
         })
         .fold(f64::INFINITY, f64::min)
