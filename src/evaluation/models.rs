@@ -17,8 +17,6 @@ use crate::protocol::{PointSelection, ProtocolSettings};
 
 /// One object's model, prepared for the metrics.
 pub struct EvalModel {
-    /// Object id.
-    pub obj_id: u32,
     /// The mesh file read.
     pub path: PathBuf,
     /// The model set actually used.
@@ -55,7 +53,6 @@ pub fn load_eval_models(
             Ok((
                 obj_id,
                 EvalModel {
-                    obj_id,
                     path: model.path.clone(),
                     model_set,
                     diameter: model.info.diameter,

@@ -41,16 +41,6 @@ impl NearestVertexIndex {
         &self.coherent_order
     }
 
-    /// Number of indexed vertices.
-    pub fn len(&self) -> usize {
-        self.points.len()
-    }
-
-    /// True when no vertex is indexed.
-    pub fn is_empty(&self) -> bool {
-        self.points.is_empty()
-    }
-
     /// The nearest vertex to `query` (model frame): its distance and index.
     ///
     /// `hints` are vertex indices (at least one); the nearest of them bounds
