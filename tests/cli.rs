@@ -313,32 +313,24 @@ fn usage_errors_exit_with_code_two() {
         .args(["run-eval", "--dataset", "x"])
         .assert()
         .code(2);
-    posebench()
-        .args([
-            "run-eval",
-            "--dataset",
-            "x",
-            "--backend",
-            "onnx:m.onnx",
-            "--out",
-            "o",
-        ])
-        .assert()
-        .code(2)
-        .stderr(predicates::str::contains("unknown backend 'onnx:m.onnx'"));
-    posebench()
-        .args([
-            "run-eval",
-            "--dataset",
-            "x",
-            "--backend",
-            "poses:a.csv",
-            "--out",
-            "o",
-            "--protocol",
-            "pvnet",
-        ])
-        .assert()
-        .code(2)
-        .stderr(predicates::str::contains("unknown protocol 'pvnet'"));
+    for (backend, protocol, message) in [
+        ("onnx:m.onnx", "bop", "unknown backend 'onnx:m.onnx'"),
+        ("poses:a.csv", "pvnet", "unknown protocol 'pvnet'"),
+    ] {
+        posebench()
+            .args([
+                "run-eval",
+                "--dataset",
+                "x",
+                "--backend",
+                backend,
+                "--out",
+                "o",
+                "--protocol",
+                protocol,
+            ])
+            .assert()
+            .code(2)
+            .stderr(predicates::str::contains(message));
+    }
 }
