@@ -15,11 +15,13 @@ pub mod dataset;
 pub mod error;
 pub mod estimates;
 pub mod evaluation;
+pub mod keypoints;
 pub mod math;
 pub mod mesh;
 pub mod metrics;
 pub mod progress;
 pub mod protocol;
+pub mod render;
 pub mod report;
 
 pub use error::{Error, Result};

@@ -1,0 +1,409 @@
+//! Triangle setup (clipping, projection to fixed point) and the banded
+//! z-buffer fill behind [`super::render`].
+
+use rayon::prelude::*;
+
+use super::{DEFAULT_COLOUR, Render, RenderObject, RenderOptions};
+use crate::math::{Camera, Matrix3, Point3, Vector3};
+
+/// Sub-pixel resolution of screen coordinates (1/256 px).
+const SUBPIXEL: i64 = 256;
+/// Guard band around the image (px): geometry is clipped this far outside
+/// the image so that fixed-point coordinates stay far from overflow
+/// (|coordinate| < 2^27, edge-function products < 2^56).
+const GUARD_BAND: f64 = 262_144.0;
+/// Image rows per parallel band.
+const BAND_ROWS: usize = 16;
+
+/// A clipped polygon vertex: camera-frame position and colour.
+#[derive(Clone, Copy)]
+struct ClipVertex {
+    position: Point3,
+    colour: [f64; 3],
+}
+
+/// A plane `normal · p + offset >= 0` that bounds the visible volume.
+#[derive(Clone, Copy)]
+struct ClipPlane {
+    normal: Vector3,
+    offset: f64,
+}
+
+impl ClipPlane {
+    fn distance(&self, p: &Point3) -> f64 {
+        self.normal.dot(&p.coords) + self.offset
+    }
+}
+
+/// A triangle ready to fill: fixed-point screen vertices (counter-clockwise
+/// in the sense of a positive `edge(v0, v1, v2)`), its plane as `1/z` over
+/// the image, and per-vertex attributes.
+struct ScreenTriangle {
+    /// 1 + object index.
+    object: u16,
+    v: [[i64; 2]; 3],
+    /// Twice the signed area (positive).
+    area2: i64,
+    /// `1/z = inv_z[0] u + inv_z[1] v + inv_z[2]` at pixel `(u, v)`.
+    inv_z: [f64; 3],
+    /// Unit normal (camera frame), for the incidence angle.
+    normal: Vector3,
+    /// Colour over z at each vertex and 1/z at each vertex (perspective-correct
+    /// interpolation).
+    colour_over_z: [[f64; 3]; 3],
+    vertex_inv_z: [f64; 3],
+    /// Pixel bounding box, inclusive, clamped to the image.
+    x_range: (i64, i64),
+    y_range: (i64, i64),
+    /// Edge biases of the top-left rule (0 on top-left edges, 1 otherwise).
+    bias: [i64; 3],
+}
+
+/// A pixel of the z-buffer while rendering.
+#[derive(Clone, Copy)]
+struct Fragment {
+    z: f64,
+    object: u16,
+    incidence: f32,
+    colour: [f32; 3],
+}
+
+const EMPTY: Fragment = Fragment {
+    z: f64::INFINITY,
+    object: 0,
+    incidence: 0.0,
+    colour: [0.0; 3],
+};
+
+/// `edge(a, b, p)`: twice the signed area of `(a, b, p)`; positive when `p`
+/// is on the inner side of the edge `a -> b` of a positive triangle.
+#[inline]
+fn edge(a: [i64; 2], b: [i64; 2], p: [i64; 2]) -> i64 {
+    (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+}
+
+/// Top-left rule for an edge `a -> b` of a positive triangle in y-down
+/// screen coordinates: a top edge is horizontal and goes right, a left edge
+/// goes up.
+fn is_top_left(a: [i64; 2], b: [i64; 2]) -> bool {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    (dy == 0 && dx > 0) || dy < 0
+}
+
+fn clip_planes(camera: &Camera, near: f64) -> [ClipPlane; 5] {
+    let k = &camera.k;
+    let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+    [
+        ClipPlane {
+            normal: Vector3::z(),
+            offset: -near,
+        },
+        // u >= -G, u <= W + G, v >= -G, v <= H + G, multiplied by z > 0.
+        ClipPlane {
+            normal: Vector3::new(k[(0, 0)], k[(0, 1)], k[(0, 2)] + GUARD_BAND),
+            offset: 0.0,
+        },
+        ClipPlane {
+            normal: Vector3::new(-k[(0, 0)], -k[(0, 1)], w + GUARD_BAND - k[(0, 2)]),
+            offset: 0.0,
+        },
+        ClipPlane {
+            normal: Vector3::new(0.0, k[(1, 1)], k[(1, 2)] + GUARD_BAND),
+            offset: 0.0,
+        },
+        ClipPlane {
+            normal: Vector3::new(0.0, -k[(1, 1)], h + GUARD_BAND - k[(1, 2)]),
+            offset: 0.0,
+        },
+    ]
+}
+
+/// Sutherland-Hodgman clipping of a convex polygon against one plane. The
+/// intersection of an edge is computed from its endpoints in a canonical
+/// order, so two triangles that share the edge get the same new vertex.
+fn clip_polygon(polygon: &[ClipVertex], plane: &ClipPlane, out: &mut Vec<ClipVertex>) {
+    out.clear();
+    for (i, current) in polygon.iter().enumerate() {
+        let next = &polygon[(i + 1) % polygon.len()];
+        let dc = plane.distance(&current.position);
+        let dn = plane.distance(&next.position);
+        if dc >= 0.0 {
+            out.push(*current);
+        }
+        if (dc >= 0.0) != (dn >= 0.0) {
+            let (a, b, da, db) =
+                if current.position.coords.as_slice() <= next.position.coords.as_slice() {
+                    (current, next, dc, dn)
+                } else {
+                    (next, current, dn, dc)
+                };
+            let s = da / (da - db);
+            let mix = |x: f64, y: f64| x + s * (y - x);
+            out.push(ClipVertex {
+                position: Point3::new(
+                    mix(a.position.x, b.position.x),
+                    mix(a.position.y, b.position.y),
+                    mix(a.position.z, b.position.z),
+                ),
+                colour: [
+                    mix(a.colour[0], b.colour[0]),
+                    mix(a.colour[1], b.colour[1]),
+                    mix(a.colour[2], b.colour[2]),
+                ],
+            });
+        }
+    }
+}
+
+/// Clips, projects and sets up the triangles of one face.
+fn setup_face(
+    camera: &Camera,
+    k_inverse: &Matrix3,
+    planes: &[ClipPlane],
+    object: u16,
+    corners: [ClipVertex; 3],
+    out: &mut Vec<ScreenTriangle>,
+) {
+    let [a, b, c] = corners.map(|v| v.position);
+    let normal = (b - a).cross(&(c - a));
+    let norm = normal.norm();
+    if !(norm > 0.0 && norm.is_finite()) {
+        return;
+    }
+    let normal = normal / norm;
+    let plane_offset = normal.dot(&a.coords);
+    if plane_offset.abs() < 1e-12 {
+        return; // seen edge-on: covers no area
+    }
+    // 1/z along the ray K^-1 (u, v, 1) is (n · K^-1 (u, v, 1)) / (n · a).
+    let m = k_inverse.transpose() * normal / plane_offset;
+
+    let mut polygon = corners.to_vec();
+    let mut scratch = Vec::with_capacity(8);
+    for plane in planes {
+        if polygon.iter().all(|v| plane.distance(&v.position) >= 0.0) {
+            continue;
+        }
+        clip_polygon(&polygon, plane, &mut scratch);
+        std::mem::swap(&mut polygon, &mut scratch);
+        if polygon.len() < 3 {
+            return;
+        }
+    }
+    let projected: Vec<([i64; 2], f64, [f64; 3])> = polygon
+        .iter()
+        .map(|v| {
+            let [u, w] = camera.project(&v.position);
+            let fixed = [
+                (u * SUBPIXEL as f64).round() as i64,
+                (w * SUBPIXEL as f64).round() as i64,
+            ];
+            let inv_z = 1.0 / v.position.z;
+            (fixed, inv_z, v.colour.map(|c| c * inv_z))
+        })
+        .collect();
+    let (width, height) = (i64::from(camera.width), i64::from(camera.height));
+    for i in 1..projected.len() - 1 {
+        let mut tri = [projected[0], projected[i], projected[i + 1]];
+        let mut area2 = edge(tri[0].0, tri[1].0, tri[2].0);
+        if area2 == 0 {
+            continue;
+        }
+        if area2 < 0 {
+            tri.swap(1, 2);
+            area2 = -area2;
+        }
+        let v = [tri[0].0, tri[1].0, tri[2].0];
+        let floor_px = |x: i64| x.div_euclid(SUBPIXEL);
+        let ceil_px = |x: i64| -(-x).div_euclid(SUBPIXEL);
+        let xs = v.map(|p| p[0]);
+        let ys = v.map(|p| p[1]);
+        let x_range = (
+            ceil_px(*xs.iter().min().unwrap_or(&0)).max(0),
+            floor_px(*xs.iter().max().unwrap_or(&0)).min(width - 1),
+        );
+        let y_range = (
+            ceil_px(*ys.iter().min().unwrap_or(&0)).max(0),
+            floor_px(*ys.iter().max().unwrap_or(&0)).min(height - 1),
+        );
+        if x_range.0 > x_range.1 || y_range.0 > y_range.1 {
+            continue;
+        }
+        // Edge k is opposite vertex k.
+        let bias = [(1, 2), (2, 0), (0, 1)].map(|(s, e)| i64::from(!is_top_left(v[s], v[e])));
+        out.push(ScreenTriangle {
+            object,
+            v,
+            area2,
+            inv_z: [m.x, m.y, m.z],
+            normal,
+            colour_over_z: [tri[0].2, tri[1].2, tri[2].2],
+            vertex_inv_z: [tri[0].1, tri[1].1, tri[2].1],
+            x_range,
+            y_range,
+            bias,
+        });
+    }
+}
+
+/// Sets up every triangle of every object, in object and face order.
+fn setup(camera: &Camera, objects: &[RenderObject<'_>], near: f64) -> Vec<ScreenTriangle> {
+    let planes = clip_planes(camera, near);
+    let k_inverse = camera.k.try_inverse().unwrap_or_else(Matrix3::identity);
+    let mut triangles = Vec::new();
+    for (index, object) in objects.iter().enumerate() {
+        let mesh = object.mesh;
+        let positions: Vec<Point3> = mesh
+            .vertices
+            .iter()
+            .map(|x| object.pose.transform_point(x))
+            .collect();
+        let colour = |i: u32| -> [f64; 3] {
+            let c = mesh
+                .colors
+                .as_ref()
+                .map_or(DEFAULT_COLOUR, |c| c[i as usize]);
+            c.map(f64::from)
+        };
+        let id = u16::try_from(index + 1).unwrap_or(u16::MAX);
+        let per_face: Vec<Vec<ScreenTriangle>> = mesh
+            .faces
+            .par_chunks(1024)
+            .map(|faces| {
+                let mut out = Vec::with_capacity(faces.len());
+                for f in faces {
+                    let corners = f.map(|i| ClipVertex {
+                        position: positions[i as usize],
+                        colour: colour(i),
+                    });
+                    setup_face(camera, &k_inverse, &planes, id, corners, &mut out);
+                }
+                out
+            })
+            .collect();
+        triangles.extend(per_face.into_iter().flatten());
+    }
+    triangles
+}
+
+/// Fills one band of rows starting at `row0`.
+fn fill_band(
+    band: &mut [Fragment],
+    row0: i64,
+    width: i64,
+    triangles: &[ScreenTriangle],
+    k_inverse: &Matrix3,
+    options: &RenderOptions,
+) {
+    let row1 = row0 + (band.len() as i64) / width - 1;
+    for t in triangles {
+        let (y0, y1) = (t.y_range.0.max(row0), t.y_range.1.min(row1));
+        if y0 > y1 {
+            continue;
+        }
+        let [v0, v1, v2] = t.v;
+        let inv_area = 1.0 / t.area2 as f64;
+        for y in y0..=y1 {
+            let p = [t.x_range.0 * SUBPIXEL, y * SUBPIXEL];
+            let mut e = [edge(v1, v2, p), edge(v2, v0, p), edge(v0, v1, p)];
+            // Change of each edge function per pixel step in x.
+            let step = [
+                -(v2[1] - v1[1]) * SUBPIXEL,
+                -(v0[1] - v2[1]) * SUBPIXEL,
+                -(v1[1] - v0[1]) * SUBPIXEL,
+            ];
+            let row = &mut band[((y - row0) * width) as usize..((y - row0 + 1) * width) as usize];
+            for x in t.x_range.0..=t.x_range.1 {
+                if e[0] >= t.bias[0] && e[1] >= t.bias[1] && e[2] >= t.bias[2] {
+                    let (u, v) = (x as f64, y as f64);
+                    let inv_z = t.inv_z[0] * u + t.inv_z[1] * v + t.inv_z[2];
+                    let z = 1.0 / inv_z;
+                    let fragment = &mut row[x as usize];
+                    if z.is_finite()
+                        && z >= options.near * (1.0 - 1e-9)
+                        && z <= options.far
+                        && z < fragment.z
+                    {
+                        let ray = k_inverse * Vector3::new(u, v, 1.0);
+                        let incidence = (t.normal.dot(&ray) / ray.norm()).abs() as f32;
+                        let mut colour = [0.0f32; 3];
+                        if options.shade {
+                            let w = [
+                                e[0] as f64 * inv_area,
+                                e[1] as f64 * inv_area,
+                                e[2] as f64 * inv_area,
+                            ];
+                            let inv_z_vertices = w[0] * t.vertex_inv_z[0]
+                                + w[1] * t.vertex_inv_z[1]
+                                + w[2] * t.vertex_inv_z[2];
+                            for (c, out) in colour.iter_mut().enumerate() {
+                                let over_z = w[0] * t.colour_over_z[0][c]
+                                    + w[1] * t.colour_over_z[1][c]
+                                    + w[2] * t.colour_over_z[2][c];
+                                *out = (over_z / inv_z_vertices) as f32;
+                            }
+                        }
+                        *fragment = Fragment {
+                            z,
+                            object: t.object,
+                            incidence,
+                            colour,
+                        };
+                    }
+                }
+                e[0] += step[0];
+                e[1] += step[1];
+                e[2] += step[2];
+            }
+        }
+    }
+}
+
+/// Renders `objects`; see [`super::render`].
+pub(super) fn rasterize(
+    camera: &Camera,
+    objects: &[RenderObject<'_>],
+    options: &RenderOptions,
+) -> Render {
+    let (width, height) = (camera.width as usize, camera.height as usize);
+    let triangles = setup(camera, objects, options.near);
+    let k_inverse = camera.k.try_inverse().unwrap_or_else(Matrix3::identity);
+    let mut buffer = vec![EMPTY; width * height];
+    if width > 0 {
+        buffer
+            .par_chunks_mut(width * BAND_ROWS)
+            .enumerate()
+            .for_each(|(b, band)| {
+                fill_band(
+                    band,
+                    (b * BAND_ROWS) as i64,
+                    width as i64,
+                    &triangles,
+                    &k_inverse,
+                    options,
+                );
+            });
+    }
+    let drawn = |f: &Fragment| f.object != 0;
+    Render {
+        width: camera.width,
+        height: camera.height,
+        depth: buffer
+            .iter()
+            .map(|f| if drawn(f) { f.z as f32 } else { 0.0 })
+            .collect(),
+        object: buffer.iter().map(|f| f.object).collect(),
+        incidence: buffer.iter().map(|f| f.incidence).collect(),
+        rgb: options.shade.then(|| {
+            buffer
+                .iter()
+                .map(|f| {
+                    // Lambertian shading with a light at the camera.
+                    let shade = 0.35 + 0.65 * f.incidence;
+                    f.colour
+                        .map(|c| (c * shade).round().clamp(0.0, 255.0) as u8)
+                })
+                .collect()
+        }),
+    }
+}
