@@ -15,6 +15,7 @@ pub mod dataset;
 pub mod error;
 pub mod estimates;
 pub mod evaluation;
+pub mod image_io;
 pub mod keypoints;
 pub mod math;
 pub mod mesh;
@@ -23,5 +24,6 @@ pub mod progress;
 pub mod protocol;
 pub mod render;
 pub mod report;
+pub mod synth;
 
 pub use error::{Error, Result};

@@ -6,6 +6,7 @@
 
 mod progress;
 mod run_eval;
+mod synth;
 
 use std::process::ExitCode;
 
@@ -30,6 +31,9 @@ struct Cli {
 enum Command {
     /// Score a model backend's poses on a dataset and write a run directory.
     RunEval(run_eval::Args),
+    /// Write the synthetic RGB-D dataset (BOP layout) that the demo and the
+    /// tests use.
+    Synth(synth::Args),
 }
 
 /// Parses the command line, runs the subcommand and returns the exit code.
@@ -54,6 +58,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
     match cli.command {
         Command::RunEval(args) => run_eval::run(args),
+        Command::Synth(args) => synth::run(args),
     }
 }
 

@@ -13,8 +13,9 @@ use serde::Deserialize;
 use serde::de::DeserializeOwned;
 
 use super::{
-    CameraRecord, Dataset, DatasetKind, DatasetReader, GtInstance, ImageGt, ImageId,
-    ModelInfoRecord, ObjectInfo, ObjectModel, PoseRecord, Target, camera_matrix, gt_pose, parse_id,
+    CameraRecord, Dataset, DatasetKind, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId,
+    ModelInfoRecord, ObjectInfo, ObjectModel, PROVENANCE_FILE, PoseRecord, Provenance, Split,
+    Target, camera_matrix, existing, gt_pose, parse_id,
 };
 use crate::error::{Error, Result, read_file};
 use crate::math::Camera;
@@ -85,7 +86,13 @@ impl DatasetReader for BopReader {
         root.join("models").join("models_info.json").is_file()
     }
 
-    fn read(&self, root: &Path, kind: DatasetKind) -> Result<Dataset> {
+    fn read(&self, root: &Path, kind: DatasetKind, split: Split) -> Result<Dataset> {
+        let provenance_path = root.join(PROVENANCE_FILE);
+        let provenance: Option<Provenance> = if provenance_path.is_file() {
+            Some(read_json(&provenance_path)?)
+        } else {
+            None
+        };
         let full = read_models(&root.join("models"))?;
         let eval_dir = root.join("models_eval");
         let mut eval = if eval_dir.join("models_info.json").is_file() {
@@ -102,6 +109,7 @@ impl DatasetReader for BopReader {
                         id,
                         full,
                         eval: eval.remove(&id),
+                        label: provenance.as_ref().and_then(|p| p.object_names.get(&id).cloned()),
                     },
                 )
             })
@@ -116,70 +124,11 @@ impl DatasetReader for BopReader {
             (lm.width, lm.height)
         };
 
-        let targets_path = root.join(TARGETS_FILE);
-        let target_records: Vec<TargetRecord> = read_json(&targets_path)?;
-        let mut scene_ids: Vec<u32> = target_records.iter().map(|t| t.scene_id).collect();
-        scene_ids.sort_unstable();
-        scene_ids.dedup();
-
         let mut images = BTreeMap::new();
-        for scene_id in scene_ids {
-            read_scene(
-                &root.join("test").join(format!("{scene_id:06}")),
-                scene_id,
-                width,
-                height,
-                &mut images,
-            )?;
-        }
-
-        let mut targets = Vec::with_capacity(target_records.len());
-        for (i, t) in target_records.iter().enumerate() {
-            let image = ImageId {
-                scene_id: t.scene_id,
-                im_id: t.im_id,
-            };
-            let what = format!(
-                "target {i} (scene {}, image {}, object {})",
-                t.scene_id, t.im_id, t.obj_id
-            );
-            if !images.contains_key(&image) {
-                return Err(Error::data(
-                    &targets_path,
-                    format!("{what}: the scene's scene_gt.json has no such image"),
-                ));
-            }
-            if !objects.contains_key(&t.obj_id) {
-                return Err(Error::data(
-                    &targets_path,
-                    format!("{what}: models_info.json has no such object"),
-                ));
-            }
-            if t.inst_count == 0 {
-                return Err(Error::data(
-                    &targets_path,
-                    format!("{what}: inst_count is 0"),
-                ));
-            }
-            targets.push(Target {
-                image,
-                obj_id: t.obj_id,
-                inst_count: t.inst_count,
-            });
-        }
-        targets.sort();
-        if let Some(w) = targets
-            .windows(2)
-            .find(|w| w[0].image == w[1].image && w[0].obj_id == w[1].obj_id)
-        {
-            return Err(Error::data(
-                &targets_path,
-                format!(
-                    "scene {} image {} object {} is listed twice",
-                    w[0].image.scene_id, w[0].image.im_id, w[0].obj_id
-                ),
-            ));
-        }
+        let targets = match split {
+            Split::Test => read_test_targets(root, &objects, width, height, &mut images)?,
+            Split::Train => read_train_targets(root, width, height, &mut images)?,
+        };
         Ok(Dataset {
             root: root.to_path_buf(),
             format: self.name(),
@@ -187,8 +136,126 @@ impl DatasetReader for BopReader {
             objects,
             images,
             targets,
+            split,
+            provenance,
         })
     }
+}
+
+/// Reads the scenes that `test_targets_bop19.json` names, and its targets.
+fn read_test_targets(
+    root: &Path,
+    objects: &BTreeMap<u32, ObjectInfo>,
+    width: u32,
+    height: u32,
+    images: &mut BTreeMap<ImageId, ImageGt>,
+) -> Result<Vec<Target>> {
+    let targets_path = root.join(TARGETS_FILE);
+    let target_records: Vec<TargetRecord> = read_json(&targets_path)?;
+    let mut scene_ids: Vec<u32> = target_records.iter().map(|t| t.scene_id).collect();
+    scene_ids.sort_unstable();
+    scene_ids.dedup();
+    for scene_id in scene_ids {
+        read_scene(
+            &root.join("test").join(format!("{scene_id:06}")),
+            scene_id,
+            width,
+            height,
+            images,
+        )?;
+    }
+    let mut targets = Vec::with_capacity(target_records.len());
+    for (i, t) in target_records.iter().enumerate() {
+        let image = ImageId {
+            scene_id: t.scene_id,
+            im_id: t.im_id,
+        };
+        let what = format!(
+            "target {i} (scene {}, image {}, object {})",
+            t.scene_id, t.im_id, t.obj_id
+        );
+        if !images.contains_key(&image) {
+            return Err(Error::data(
+                &targets_path,
+                format!("{what}: the scene's scene_gt.json has no such image"),
+            ));
+        }
+        if !objects.contains_key(&t.obj_id) {
+            return Err(Error::data(
+                &targets_path,
+                format!("{what}: models_info.json has no such object"),
+            ));
+        }
+        if t.inst_count == 0 {
+            return Err(Error::data(
+                &targets_path,
+                format!("{what}: inst_count is 0"),
+            ));
+        }
+        targets.push(Target {
+            image,
+            obj_id: t.obj_id,
+            inst_count: t.inst_count,
+        });
+    }
+    targets.sort();
+    if let Some(w) = targets
+        .windows(2)
+        .find(|w| w[0].image == w[1].image && w[0].obj_id == w[1].obj_id)
+    {
+        return Err(Error::data(
+            &targets_path,
+            format!(
+                "scene {} image {} object {} is listed twice",
+                w[0].image.scene_id, w[0].image.im_id, w[0].obj_id
+            ),
+        ));
+    }
+    Ok(targets)
+}
+
+/// Reads every scene of `train/`; every instance that is at least 10 %
+/// visible (or of unknown visibility) is a target.
+fn read_train_targets(
+    root: &Path,
+    width: u32,
+    height: u32,
+    images: &mut BTreeMap<ImageId, ImageGt>,
+) -> Result<Vec<Target>> {
+    let dir = root.join(Split::Train.name());
+    let entries = std::fs::read_dir(&dir).map_err(|e| Error::read(&dir, e))?;
+    let mut scene_ids = Vec::new();
+    for entry in entries {
+        let entry = entry.map_err(|e| Error::read(&dir, e))?;
+        if let Some(id) = entry.file_name().to_str().and_then(|n| n.parse::<u32>().ok())
+            && entry.path().join("scene_gt.json").is_file()
+        {
+            scene_ids.push(id);
+        }
+    }
+    scene_ids.sort_unstable();
+    if scene_ids.is_empty() {
+        return Err(Error::data(&dir, "has no scene folder with a scene_gt.json"));
+    }
+    for &scene_id in &scene_ids {
+        read_scene(&dir.join(format!("{scene_id:06}")), scene_id, width, height, images)?;
+    }
+    let mut counts: BTreeMap<(ImageId, u32), u32> = BTreeMap::new();
+    for (&image, gt) in images.iter() {
+        for g in &gt.instances {
+            if g.visib_fract.is_none_or(|v| v >= 0.1) {
+                *counts.entry((image, g.obj_id)).or_default() += 1;
+            }
+        }
+    }
+    Ok(counts
+        .into_iter()
+        .map(|((image, obj_id), inst_count)| Target {
+            image,
+            obj_id,
+            inst_count,
+        })
+        .collect())
 }
 
 /// Reads one scene folder's ground truth into `images`.
@@ -259,7 +326,23 @@ fn read_scene(
                 visib_fract,
             });
         }
-        images.insert(ImageId { scene_id, im_id }, ImageGt { camera, instances });
+        let name = format!("{im_id:06}");
+        let files = ImageFiles {
+            rgb: existing(dir.join("rgb").join(format!("{name}.png")))
+                .or_else(|| existing(dir.join("rgb").join(format!("{name}.jpg")))),
+            depth: existing(dir.join("depth").join(format!("{name}.png"))),
+            visible_masks: (0..instances.len())
+                .map(|gt_id| existing(dir.join("mask_visib").join(format!("{name}_{gt_id:06}.png"))))
+                .collect(),
+        };
+        images.insert(
+            ImageId { scene_id, im_id },
+            ImageGt {
+                camera,
+                instances,
+                files,
+            },
+        );
     }
     Ok(())
 }

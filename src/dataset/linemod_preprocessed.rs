@@ -18,8 +18,9 @@ use std::path::Path;
 use serde::de::DeserializeOwned;
 
 use super::{
-    CameraRecord, Dataset, DatasetKind, DatasetReader, GtInstance, ImageGt, ImageId,
-    ModelInfoRecord, ObjectInfo, ObjectModel, PoseRecord, Target, camera_matrix, gt_pose,
+    CameraRecord, Dataset, DatasetKind, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId,
+    ModelInfoRecord, ObjectInfo, ObjectModel, PoseRecord, Split, Target, camera_matrix, existing,
+    gt_pose,
 };
 use crate::error::{Error, Result, read_text};
 use crate::math::Camera;
@@ -42,7 +43,7 @@ impl DatasetReader for LinemodPreprocessedReader {
         root.join("data").is_dir() && root.join("models").join("models_info.yml").is_file()
     }
 
-    fn read(&self, root: &Path, kind: DatasetKind) -> Result<Dataset> {
+    fn read(&self, root: &Path, kind: DatasetKind, split: Split) -> Result<Dataset> {
         let info_path = root.join("models").join("models_info.yml");
         let records: BTreeMap<u32, ModelInfoRecord> = read_yaml(&info_path)?;
         let mut objects = BTreeMap::new();
@@ -64,6 +65,7 @@ impl DatasetReader for LinemodPreprocessedReader {
                     id,
                     full: ObjectModel { path, info },
                     eval: None,
+                    label: None,
                 },
             );
         }
@@ -75,12 +77,15 @@ impl DatasetReader for LinemodPreprocessedReader {
             if !dir.is_dir() {
                 continue;
             }
-            read_object_folder(&dir, obj_id, &mut images, &mut targets)?;
+            read_object_folder(&dir, obj_id, split, &mut images, &mut targets)?;
         }
         if targets.is_empty() {
             return Err(Error::data(
                 root,
-                "no data/NN folder with a test.txt for any object of models_info.yml",
+                format!(
+                    "no data/NN folder with a {}.txt for any object of models_info.yml",
+                    split.name()
+                ),
             ));
         }
         targets.sort();
@@ -91,18 +96,21 @@ impl DatasetReader for LinemodPreprocessedReader {
             objects,
             images,
             targets,
+            split,
+            provenance: None,
         })
     }
 }
 
-/// Reads the test frames of one object folder.
+/// Reads the frames of one split (`test.txt` or `train.txt`) of one object folder.
 fn read_object_folder(
     dir: &Path,
     obj_id: u32,
+    split: Split,
     images: &mut BTreeMap<ImageId, ImageGt>,
     targets: &mut Vec<Target>,
 ) -> Result<()> {
-    let test_path = dir.join("test.txt");
+    let test_path = dir.join(format!("{}.txt", split.name()));
     let frames = read_text(&test_path)?
         .lines()
         .enumerate()
@@ -123,7 +131,7 @@ fn read_object_folder(
     let lm = Camera::linemod();
     for frame in frames {
         let records = gt.get(&frame).ok_or_else(|| {
-            Error::data(&gt_path, format!("has no frame {frame} listed in test.txt"))
+            Error::data(&gt_path, format!("has no frame {frame} listed in {}.txt", split.name()))
         })?;
         let cam = info
             .get(&frame)
@@ -159,7 +167,24 @@ fn read_object_folder(
             scene_id: obj_id,
             im_id: frame,
         };
-        images.insert(image, ImageGt { camera, instances });
+        let name = format!("{frame:04}.png");
+        let mask = existing(dir.join("mask").join(&name));
+        let files = ImageFiles {
+            rgb: existing(dir.join("rgb").join(&name)),
+            depth: existing(dir.join("depth").join(&name)),
+            visible_masks: instances
+                .iter()
+                .map(|g| mask.clone().filter(|_| g.obj_id == obj_id))
+                .collect(),
+        };
+        images.insert(
+            image,
+            ImageGt {
+                camera,
+                instances,
+                files,
+            },
+        );
         targets.push(Target {
             image,
             obj_id,

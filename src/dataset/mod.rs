@@ -9,15 +9,16 @@
 //! [`open_dataset`] detects the layout.
 
 mod bop;
+pub mod bop_write;
 mod linemod_preprocessed;
 
-pub use bop::BopReader;
+pub use bop::{BopReader, TARGETS_FILE};
 pub use linemod_preprocessed::LinemodPreprocessedReader;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::math::{Camera, Pose, Vector3};
@@ -149,6 +150,8 @@ pub struct ObjectInfo {
     pub full: ObjectModel,
     /// The evaluation model, where the dataset has one.
     pub eval: Option<ObjectModel>,
+    /// The dataset's own name for the object, where it gives one.
+    pub label: Option<String>,
 }
 
 impl ObjectInfo {
@@ -161,8 +164,12 @@ impl ObjectInfo {
         }
     }
 
-    /// A display name: the LINEMOD name where the id has one, else `obj_ID`.
+    /// A display name: the dataset's own name, else the LINEMOD name where
+    /// the id has one, else `obj_ID`.
     pub fn name(&self) -> String {
+        if let Some(label) = &self.label {
+            return label.clone();
+        }
         linemod_object_name(self.id).map_or_else(|| format!("obj_{:06}", self.id), str::to_string)
     }
 }
@@ -187,6 +194,22 @@ pub struct GtInstance {
     pub visib_fract: Option<f64>,
 }
 
+/// The image files of one image that exist in the dataset.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ImageFiles {
+    /// The colour image.
+    pub rgb: Option<PathBuf>,
+    /// The depth image (16-bit PNG, units of the camera's `depth_scale`).
+    pub depth: Option<PathBuf>,
+    /// The visible mask of each instance, by `gt_id`.
+    pub visible_masks: Vec<Option<PathBuf>>,
+}
+
+/// Returns `path` when it is a file.
+fn existing(path: PathBuf) -> Option<PathBuf> {
+    path.is_file().then_some(path)
+}
+
 /// The ground truth of one image.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ImageGt {
@@ -194,6 +217,33 @@ pub struct ImageGt {
     pub camera: Camera,
     /// Annotated instances, in file order (their index is the BOP `gt_id`).
     pub instances: Vec<GtInstance>,
+    /// The image's files.
+    pub files: ImageFiles,
+}
+
+/// Which part of a dataset to read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Split {
+    /// The test images, with the dataset's evaluation targets.
+    Test,
+    /// The training images; every instance with a visible fraction of at
+    /// least 0.1 (or unknown) is a target.
+    Train,
+}
+
+impl Split {
+    /// The name (`test`, `train`), which is also the BOP folder name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Split::Test => "test",
+            Split::Train => "train",
+        }
+    }
+
+    /// Parses `test` or `train`.
+    pub fn parse(name: &str) -> Option<Self> {
+        [Split::Test, Split::Train].into_iter().find(|s| s.name() == name)
+    }
 }
 
 /// One evaluation target: find `inst_count` instances of an object in an image.
@@ -205,6 +255,30 @@ pub struct Target {
     pub obj_id: u32,
     /// Number of instances to find.
     pub inst_count: u32,
+}
+
+/// Name of the file in a dataset folder that says how posebench made or
+/// changed it (synthetic data, rendered depth).
+pub const PROVENANCE_FILE: &str = "posebench.json";
+
+/// How posebench made or changed a dataset (`posebench.json`); every report
+/// on such a dataset repeats it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    /// The command that wrote the dataset.
+    pub generator: String,
+    /// The dataset kind (`lm` or `lmo`) to assume when the folder name does
+    /// not tell.
+    #[serde(default)]
+    pub kind: Option<String>,
+    /// Where the depth images come from.
+    pub depth: String,
+    /// Display names of the objects.
+    #[serde(default)]
+    pub object_names: BTreeMap<u32, String>,
+    /// What each scene is.
+    #[serde(default)]
+    pub scenes: BTreeMap<String, String>,
 }
 
 /// A dataset in memory: everything but the meshes and images.
@@ -222,6 +296,10 @@ pub struct Dataset {
     pub images: BTreeMap<ImageId, ImageGt>,
     /// Evaluation targets, sorted.
     pub targets: Vec<Target>,
+    /// The split read.
+    pub split: Split,
+    /// How posebench made or changed the dataset, when it did.
+    pub provenance: Option<Provenance>,
 }
 
 /// A dataset layout.
@@ -230,16 +308,22 @@ pub trait DatasetReader: Sync {
     fn name(&self) -> &'static str;
     /// True when `root` looks like this layout.
     fn detect(&self, root: &Path) -> bool;
-    /// Reads the dataset at `root` as the given kind.
-    fn read(&self, root: &Path, kind: DatasetKind) -> Result<Dataset>;
+    /// Reads one split of the dataset at `root` as the given kind.
+    fn read(&self, root: &Path, kind: DatasetKind, split: Split) -> Result<Dataset>;
 }
 
 /// The dataset layouts the project reads, in detection order.
 pub const DATASET_READERS: &[&dyn DatasetReader] = &[&LinemodPreprocessedReader, &BopReader];
 
-/// Opens a dataset folder: detects its layout and its kind (from the folder
-/// name unless `kind` is given).
+/// Opens the test split of a dataset folder: detects its layout and its
+/// kind (from the folder name, else its `posebench.json`, unless `kind` is
+/// given).
 pub fn open_dataset(root: &Path, kind: Option<DatasetKind>) -> Result<Dataset> {
+    open_dataset_split(root, kind, Split::Test)
+}
+
+/// Opens one split of a dataset folder; see [`open_dataset`].
+pub fn open_dataset_split(root: &Path, kind: Option<DatasetKind>, split: Split) -> Result<Dataset> {
     if !root.is_dir() {
         return Err(Error::read(
             root,
@@ -253,7 +337,17 @@ pub fn open_dataset(root: &Path, kind: Option<DatasetKind>) -> Result<Dataset> {
              Linemod_preprocessed (data/ and models/models_info.yml)",
         )
     })?;
-    let kind = match kind.or_else(|| DatasetKind::infer_from_folder(root)) {
+    let provenance_kind = || {
+        let path = root.join(PROVENANCE_FILE);
+        path.is_file()
+            .then(|| bop::read_json::<Provenance>(&path).ok())
+            .flatten()
+            .and_then(|p| p.kind.as_deref().and_then(DatasetKind::parse))
+    };
+    let kind = match kind
+        .or_else(|| DatasetKind::infer_from_folder(root))
+        .or_else(provenance_kind)
+    {
         Some(kind) => kind,
         None => {
             return Err(Error::Config(format!(
@@ -264,7 +358,7 @@ pub fn open_dataset(root: &Path, kind: Option<DatasetKind>) -> Result<Dataset> {
             )));
         }
     };
-    reader.read(root, kind)
+    reader.read(root, kind, split)
 }
 
 /// A ground-truth pose entry as both BOP (`scene_gt.json`) and DenseFusion

@@ -7,7 +7,7 @@ mod obj;
 mod ply;
 
 pub use obj::ObjFormat;
-pub use ply::PlyFormat;
+pub use ply::{PlyFormat, encode_ply};
 
 use std::path::Path;
 

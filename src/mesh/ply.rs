@@ -152,3 +152,75 @@ fn index_list(p: &Property) -> Option<Vec<u32>> {
         _ => None,
     }
 }
+
+/// Encodes a mesh as a binary little-endian PLY (float coordinates and
+/// normals, uchar colours, int face indices), the layout of BOP models.
+pub fn encode_ply(mesh: &Mesh) -> std::io::Result<Vec<u8>> {
+    use ply_rs_bw::ply::{Addable, ElementDef, Encoding, Ply, PropertyDef, PropertyType, ScalarType};
+
+    let mut ply = Ply::<DefaultElement>::new();
+    ply.header.encoding = Encoding::BinaryLittleEndian;
+    ply.header.comments.push("written by posebench".to_string());
+    let mut vertex = ElementDef::new("vertex".to_string());
+    let scalar_property = |name: &str, t: ScalarType| PropertyDef::new(name.to_string(), PropertyType::Scalar(t));
+    let mut names: Vec<(&str, ScalarType)> = vec![("x", ScalarType::Float), ("y", ScalarType::Float), ("z", ScalarType::Float)];
+    if mesh.normals.is_some() {
+        names.extend([("nx", ScalarType::Float), ("ny", ScalarType::Float), ("nz", ScalarType::Float)]);
+    }
+    if mesh.colors.is_some() {
+        names.extend([("red", ScalarType::UChar), ("green", ScalarType::UChar), ("blue", ScalarType::UChar)]);
+    }
+    for (name, t) in names {
+        vertex.properties.add(scalar_property(name, t));
+    }
+    ply.header.elements.add(vertex);
+    let mut face = ElementDef::new("face".to_string());
+    face.properties.add(PropertyDef::new(
+        "vertex_indices".to_string(),
+        PropertyType::List(ScalarType::UChar, ScalarType::Int),
+    ));
+    ply.header.elements.add(face);
+
+    let vertices = mesh
+        .vertices
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let mut e = DefaultElement::new();
+            let mut put = |name: &str, p: Property| {
+                e.insert(name.to_string(), p);
+            };
+            put("x", Property::Float(v.x as f32));
+            put("y", Property::Float(v.y as f32));
+            put("z", Property::Float(v.z as f32));
+            if let Some(n) = &mesh.normals {
+                put("nx", Property::Float(n[i].x as f32));
+                put("ny", Property::Float(n[i].y as f32));
+                put("nz", Property::Float(n[i].z as f32));
+            }
+            if let Some(c) = &mesh.colors {
+                put("red", Property::UChar(c[i][0]));
+                put("green", Property::UChar(c[i][1]));
+                put("blue", Property::UChar(c[i][2]));
+            }
+            e
+        })
+        .collect();
+    ply.payload.insert("vertex".to_string(), vertices);
+    let faces = mesh
+        .faces
+        .iter()
+        .map(|f| {
+            let mut e = DefaultElement::new();
+            e.insert(
+                "vertex_indices".to_string(),
+                Property::ListInt(f.iter().map(|&i| i as i32).collect()),
+            );
+            e
+        })
+        .collect();
+    ply.payload.insert("face".to_string(), faces);
+    let mut bytes = Vec::new();
+    ply_rs_bw::writer::Writer::new().write_ply(&mut bytes, &mut ply)?;
+    Ok(bytes)
+}
