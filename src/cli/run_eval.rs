@@ -85,6 +85,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         evaluation.ar_mssd,
         evaluation.ar_mspd
     );
+    if let (Some(vsd), Some(ar)) = (evaluation.ar_vsd, evaluation.ar_bop()) {
+        println!("AR_VSD {vsd:.4}, BOP AR (mean of VSD, MSSD, MSPD) {ar:.4}");
+    }
+    if let Some(p) = &dataset.provenance {
+        println!("dataset depth: {}", p.depth);
+    }
     println!("wrote {}", args.out.display());
     Ok(())
 }

@@ -27,7 +27,10 @@ use crate::estimates::Estimate;
 use crate::metrics::matching::{
     Counts, Recall, average_recall, bop19_mspd_thresholds, bop19_mssd_thresholds, greedy_match,
 };
+use crate::image_io::read_depth_png;
 use crate::metrics::pose_error;
+use crate::metrics::vsd::{VSD_DELTA_MM, bop19_vsd_taus, depth_to_distance, sphere_projections_overlap, vsd};
+use crate::render::render_depth;
 use crate::progress::Progress;
 use crate::protocol::{AddsDirection, ProtocolSettings};
 
@@ -59,7 +62,12 @@ pub struct ErrorSet {
     pub te: f64,
     /// 2D projection error (px).
     pub proj: f64,
+    /// VSD at each BOP'19 tau, when the dataset has depth images.
+    pub vsd: Option<[f64; VSD_TAU_COUNT]>,
 }
+
+/// Number of VSD misalignment tolerances (BOP'19).
+pub const VSD_TAU_COUNT: usize = 10;
 
 /// An evaluated estimate and its errors against each ground truth of its object.
 #[derive(Clone, Debug, PartialEq)]
@@ -144,11 +152,20 @@ pub struct Evaluation {
     pub ar_mssd: f64,
     /// Average recall of MSPD (BOP'19).
     pub ar_mspd: f64,
+    /// VSD recalls, tau-major (`[tau][threshold]`), when the dataset has depth.
+    pub vsd_recalls: Option<Vec<Vec<Recall>>>,
+    /// Average recall of VSD (BOP'19), when the dataset has depth.
+    pub ar_vsd: Option<f64>,
     /// The models evaluated with.
     pub models: BTreeMap<u32, EvalModel>,
 }
 
 impl Evaluation {
+    /// The BOP AR: the mean of AR_VSD, AR_MSSD and AR_MSPD (needs depth).
+    pub fn ar_bop(&self) -> Option<f64> {
+        self.ar_vsd.map(|vsd| (vsd + self.ar_mssd + self.ar_mspd) / 3.0)
+    }
+
     /// Number of targets (valid ground truths).
     pub fn target_count(&self) -> u64 {
         self.targets.values().sum()
@@ -256,6 +273,15 @@ pub fn evaluate(
         .collect();
     progress.end();
 
+    let with_depth = dataset
+        .targets
+        .iter()
+        .all(|t| dataset.images[&t.image].files.depth.is_some());
+    let mut evaluated = evaluated;
+    if with_depth {
+        add_vsd(dataset, estimates, &models, &mut evaluated, progress)?;
+    }
+
     let mut targets = BTreeMap::new();
     let mut missed = BTreeMap::new();
     for g in &groups {
@@ -301,8 +327,23 @@ pub fn evaluate(
             })
         })
         .collect();
+    let vsd_recalls: Option<Vec<Vec<Recall>>> = with_depth.then(|| {
+        (0..VSD_TAU_COUNT)
+            .map(|tau| {
+                bop19_vsd_taus()
+                    .iter()
+                    .map(|&th| scorer.recall(&[th], |e, _, _| [e.vsd.map_or(1.0, |v| v[tau]), 0.0]))
+                    .collect()
+            })
+            .collect()
+    });
+    let ar_vsd = vsd_recalls
+        .as_ref()
+        .map(|r| average_recall(&r.iter().flatten().cloned().collect::<Vec<_>>()));
     Ok(Evaluation {
         settings: settings.clone(),
+        vsd_recalls,
+        ar_vsd,
         estimates_read: estimates.len(),
         ar_mssd: average_recall(&mssd_recalls),
         ar_mspd: average_recall(&mspd_recalls),
@@ -355,7 +396,77 @@ fn pair_errors(
         re: pose_error::rotation_error_deg(&est.pose, gt),
         te,
         proj: pose_error::projection_error_px(p, &image.camera, &est.pose, gt),
+        vsd: None,
     }
+}
+
+/// Computes the VSD of every evaluated pair, one image at a time: the test
+/// depth is decoded once, each ground truth is rendered once, each estimate
+/// once (and only when some ground truth's sphere projection overlaps it).
+fn add_vsd(
+    dataset: &Dataset,
+    estimates: &[Estimate],
+    models: &BTreeMap<u32, EvalModel>,
+    evaluated: &mut [EvaluatedEstimate],
+    progress: &dyn Progress,
+) -> Result<()> {
+    for m in models.values() {
+        if m.mesh.faces.is_empty() {
+            return Err(Error::data(
+                &m.path,
+                "mesh has no faces, so it cannot be rendered for VSD",
+            ));
+        }
+    }
+    let mut by_image: BTreeMap<ImageId, Vec<usize>> = BTreeMap::new();
+    for (i, e) in evaluated.iter().enumerate() {
+        by_image.entry(e.image).or_default().push(i);
+    }
+    let taus = bop19_vsd_taus();
+    progress.begin("VSD (rendering)", by_image.len() as u64);
+    let per_image: Vec<Vec<(usize, usize, [f64; VSD_TAU_COUNT])>> = by_image
+        .par_iter()
+        .map(|(image_id, indices)| {
+            let image = &dataset.images[image_id];
+            let camera = &image.camera;
+            let path = image.files.depth.as_deref().unwrap_or(Path::new(""));
+            let depth = read_depth_png(path, camera.depth_scale, Some((camera.width, camera.height)))?;
+            let dist_test = depth_to_distance(&depth, camera);
+            let mut gt_dist: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+            let mut out = Vec::new();
+            for &i in indices {
+                let ev = &evaluated[i];
+                let model = &models[&ev.obj_id];
+                let est_pose = estimates[ev.input_index].pose;
+                let mut est_dist: Option<Vec<f64>> = None;
+                for &(gt_id, _) in &ev.errors {
+                    let gt_pose = image.instances[gt_id].pose;
+                    let radius = 0.5 * model.diameter;
+                    let mut errors = [1.0; VSD_TAU_COUNT];
+                    if sphere_projections_overlap(radius, &est_pose.translation, &gt_pose.translation) {
+                        let g = gt_dist.entry(gt_id).or_insert_with(|| {
+                            depth_to_distance(&render_depth(camera, &model.mesh, &gt_pose).depth, camera)
+                        });
+                        let e = est_dist.get_or_insert_with(|| {
+                            depth_to_distance(&render_depth(camera, &model.mesh, &est_pose).depth, camera)
+                        });
+                        let v = vsd(&dist_test, g, e, VSD_DELTA_MM, &taus, model.diameter);
+                        errors.copy_from_slice(&v);
+                    }
+                    out.push((i, gt_id, errors));
+                }
+            }
+            progress.advance(1);
+            Ok(out)
+        })
+        .collect::<Result<_>>()?;
+    progress.end();
+    for (i, gt_id, errors) in per_image.into_iter().flatten() {
+        if let Some((_, e)) = evaluated[i].errors.iter_mut().find(|(g, _)| *g == gt_id) {
+            e.vsd = Some(errors);
+        }
+    }
+    Ok(())
 }
 
 /// For each image, whether each ground truth is valid: per target object,

@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use crate::dataset::{Dataset, ModelSet};
 use crate::error::{Error, Result};
 use crate::math::{Point3, Pose};
-use crate::mesh::load_mesh;
+use crate::mesh::{Mesh, load_mesh};
 use crate::metrics::nearest::NearestVertexIndex;
 use crate::metrics::symmetry::{BOP_MAX_SYM_DISC_STEP, symmetry_transformations};
 use crate::protocol::{PointSelection, ProtocolSettings};
@@ -33,6 +33,8 @@ pub struct EvalModel {
     pub symmetries: Vec<Pose>,
     /// Whether ADD(-S) uses ADD-S for this object.
     pub symmetric: bool,
+    /// The mesh itself (for rendering: VSD).
+    pub mesh: Mesh,
 }
 
 /// Loads the models of `obj_ids` (in parallel) as `settings` asks.
@@ -61,6 +63,7 @@ pub fn load_eval_models(
                     points,
                     symmetries: symmetry_transformations(&model.info, BOP_MAX_SYM_DISC_STEP),
                     symmetric: settings.symmetric_object_ids.contains(&obj_id),
+                    mesh,
                 },
             ))
         })

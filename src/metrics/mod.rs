@@ -15,6 +15,7 @@ pub mod matching;
 pub mod nearest;
 pub mod pose_error;
 pub mod symmetry;
+pub mod vsd;
 
 /// The mean of `values` summed as numpy sums a contiguous float64 array
 /// (pairwise summation with an eight-way unrolled base case), so that means

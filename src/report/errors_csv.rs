@@ -1,5 +1,7 @@
 //! `errors.csv`: one row per evaluated estimate and ground-truth pair (the
-//! pairs of the BOP toolkit's error files).
+//! pairs of the BOP toolkit's error files). The `vsd` column holds the ten
+//! VSD errors (one per BOP'19 tau, space-separated) when the dataset has
+//! depth, and is empty otherwise.
 
 use std::fmt::Write;
 
@@ -10,7 +12,7 @@ use crate::error::Result;
 pub struct ErrorsCsv;
 
 /// Columns of `errors.csv`.
-pub const COLUMNS: &str = "scene_id,im_id,obj_id,gt_id,est_score,visib_fract,diameter_mm,add_mm,adds_mm,ad_mm,mssd_mm,mspd_px,re_deg,te_mm,proj_px";
+pub const COLUMNS: &str = "scene_id,im_id,obj_id,gt_id,est_score,visib_fract,diameter_mm,add_mm,adds_mm,ad_mm,mssd_mm,mspd_px,re_deg,te_mm,proj_px,vsd";
 
 impl RunReport for ErrorsCsv {
     fn file_name(&self) -> &'static str {
@@ -30,7 +32,7 @@ impl RunReport for ErrorsCsv {
                 // Writing to a String cannot fail.
                 let _ = writeln!(
                     out,
-                    "{},{},{},{gt_id},{},{},{},{},{},{},{},{},{},{},{}",
+                    "{},{},{},{gt_id},{},{},{},{},{},{},{},{},{},{},{},{}",
                     est.image.scene_id,
                     est.image.im_id,
                     est.obj_id,
@@ -45,6 +47,7 @@ impl RunReport for ErrorsCsv {
                     f(e.re),
                     f(e.te),
                     f(e.proj),
+                    e.vsd.map_or_else(String::new, |v| v.map(|x| x.to_string()).join(" ")),
                 );
             }
         }

@@ -9,6 +9,7 @@ use super::{RunContext, RunReport};
 use crate::error::{Error, Result};
 use crate::evaluation::Criterion;
 use crate::metrics::matching::{Recall, bop19_mspd_thresholds, bop19_mssd_thresholds};
+use crate::metrics::vsd::bop19_vsd_taus;
 use crate::protocol::{AddsDirection, PointSelection};
 
 /// The run summary.
@@ -51,6 +52,10 @@ struct DatasetSummary {
     path: String,
     format: &'static str,
     kind: &'static str,
+    split: &'static str,
+    /// Where the depth comes from, when posebench made the dataset or its depth.
+    depth: Option<String>,
+    provenance: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -80,6 +85,9 @@ struct Bop19 {
     ar_mspd: f64,
     ar_vsd: Option<f64>,
     ar: Option<f64>,
+    vsd_taus: Vec<f64>,
+    vsd_thresholds: Vec<f64>,
+    vsd_recalls: Option<Vec<Vec<f64>>>,
     mssd_thresholds: Vec<f64>,
     mssd_recalls: Vec<f64>,
     mspd_thresholds_px: Vec<f64>,
@@ -136,6 +144,9 @@ impl RunReport for SummaryJson {
                 path: run.dataset.root.display().to_string(),
                 format: run.dataset.format,
                 kind: run.dataset.kind.name(),
+                split: run.dataset.split.name(),
+                depth: run.dataset.provenance.as_ref().map(|p| p.depth.clone()),
+                provenance: run.dataset.provenance.as_ref().map(|p| p.generator.clone()),
             },
             backend: &run.backend,
             estimates: ev.estimates_read,
@@ -152,8 +163,14 @@ impl RunReport for SummaryJson {
             bop19: Bop19 {
                 ar_mssd: ev.ar_mssd,
                 ar_mspd: ev.ar_mspd,
-                ar_vsd: None,
-                ar: None,
+                ar_vsd: ev.ar_vsd,
+                ar: ev.ar_bop(),
+                vsd_taus: bop19_vsd_taus(),
+                vsd_thresholds: bop19_vsd_taus(),
+                vsd_recalls: ev
+                    .vsd_recalls
+                    .as_ref()
+                    .map(|r| r.iter().map(|row| row.iter().map(|x| x.overall).collect()).collect()),
                 mssd_thresholds: bop19_mssd_thresholds(),
                 mssd_recalls: ev.mssd_recalls.iter().map(|r| r.overall).collect(),
                 mspd_thresholds_px: bop19_mspd_thresholds(),
