@@ -129,9 +129,9 @@ fn visible_masks_partition_the_coverage_under_occlusion() {
         let visible = scene.visible_mask(i);
         visible_total += visible.iter().filter(|&&m| m).count();
         let mut occluded = 0;
-        for p in 0..visible.len() {
+        for (p, &seen) in visible.iter().enumerate() {
             let full = alone.depth[p] > 0.0;
-            if visible[p] {
+            if seen {
                 assert!(
                     full,
                     "object {i}: visible outside its full mask at pixel {p}"
@@ -234,7 +234,7 @@ fn near_and_far_planes_clip() {
 #[test]
 fn shading_uses_vertex_colours() {
     let camera = Camera::linemod();
-    let mut plane = grid(4, 3000.0);
+    let mut plane = grid(60, 3000.0);
     plane.colors = Some(vec![[200, 40, 10]; plane.vertices.len()]);
     let pose = Pose {
         rotation: Pose::identity().rotation,

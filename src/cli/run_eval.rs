@@ -43,7 +43,7 @@ fn parse_protocol(s: &str) -> Result<Protocol, String> {
     Protocol::parse(s).ok_or_else(|| format!("unknown protocol '{s}' (bop or densefusion)"))
 }
 
-fn parse_kind(s: &str) -> Result<DatasetKind, String> {
+pub(super) fn parse_kind(s: &str) -> Result<DatasetKind, String> {
     DatasetKind::parse(s).ok_or_else(|| format!("unknown dataset kind '{s}' (lm or lmo)"))
 }
 

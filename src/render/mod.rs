@@ -69,8 +69,9 @@ pub struct Render {
     pub depth: Vec<f32>,
     /// 1 + the index of the object seen at the pixel; 0 for none.
     pub object: Vec<u16>,
-    /// `|cos|` of the angle between the surface normal and the pixel's ray
-    /// (1 facing the camera, 0 at grazing angles); 0 where nothing was drawn.
+    /// `|cos|` of the angle between the surface normal and the viewing ray
+    /// (to the triangle's centroid): 1 facing the camera, 0 at grazing
+    /// angles; 0 where nothing was drawn.
     pub incidence: Vec<f32>,
     /// The shaded RGB image, when asked for.
     pub rgb: Option<Vec<[u8; 3]>>,

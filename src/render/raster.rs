@@ -46,8 +46,8 @@ struct ScreenTriangle {
     area2: i64,
     /// `1/z = inv_z[0] u + inv_z[1] v + inv_z[2]` at pixel `(u, v)`.
     inv_z: [f64; 3],
-    /// Unit normal (camera frame), for the incidence angle.
-    normal: Vector3,
+    /// `|cos|` of the angle between the normal and the ray to the centroid.
+    incidence: f32,
     /// Colour over z at each vertex and 1/z at each vertex (perspective-correct
     /// interpolation).
     colour_over_z: [[f64; 3]; 3],
@@ -59,21 +59,14 @@ struct ScreenTriangle {
     bias: [i64; 3],
 }
 
-/// A pixel of the z-buffer while rendering.
-#[derive(Clone, Copy)]
-struct Fragment {
-    z: f64,
-    object: u16,
-    incidence: f32,
-    colour: [f32; 3],
+/// One band of the frame buffers while rendering.
+struct Band<'a> {
+    z: &'a mut [f32],
+    object: &'a mut [u16],
+    incidence: &'a mut [f32],
+    /// Empty unless shading.
+    colour: &'a mut [[f32; 3]],
 }
-
-const EMPTY: Fragment = Fragment {
-    z: f64::INFINITY,
-    object: 0,
-    incidence: 0.0,
-    colour: [0.0; 3],
-};
 
 /// `edge(a, b, p)`: twice the signed area of `(a, b, p)`; positive when `p`
 /// is on the inner side of the edge `a -> b` of a positive triangle.
@@ -118,11 +111,34 @@ fn clip_planes(camera: &Camera, near: f64) -> [ClipPlane; 5] {
     ]
 }
 
+/// Most vertices of a triangle clipped by the five planes.
+const MAX_POLYGON: usize = 3 + 5;
+
+/// A convex polygon of at most [`MAX_POLYGON`] vertices, without allocation.
+#[derive(Clone, Copy)]
+struct Polygon {
+    vertices: [ClipVertex; MAX_POLYGON],
+    len: usize,
+}
+
+impl Polygon {
+    fn as_slice(&self) -> &[ClipVertex] {
+        &self.vertices[..self.len]
+    }
+
+    fn push(&mut self, v: ClipVertex) {
+        if self.len < MAX_POLYGON {
+            self.vertices[self.len] = v;
+            self.len += 1;
+        }
+    }
+}
+
 /// Sutherland-Hodgman clipping of a convex polygon against one plane. The
 /// intersection of an edge is computed from its endpoints in a canonical
 /// order, so two triangles that share the edge get the same new vertex.
-fn clip_polygon(polygon: &[ClipVertex], plane: &ClipPlane, out: &mut Vec<ClipVertex>) {
-    out.clear();
+fn clip_polygon(polygon: &[ClipVertex], plane: &ClipPlane, out: &mut Polygon) {
+    out.len = 0;
     for (i, current) in polygon.iter().enumerate() {
         let next = &polygon[(i + 1) % polygon.len()];
         let dc = plane.distance(&current.position);
@@ -178,30 +194,35 @@ fn setup_face(
     // 1/z along the ray K^-1 (u, v, 1) is (n · K^-1 (u, v, 1)) / (n · a).
     let m = k_inverse.transpose() * normal / plane_offset;
 
-    let mut polygon = corners.to_vec();
-    let mut scratch = Vec::with_capacity(8);
+    let mut polygon = Polygon {
+        vertices: [corners[0]; MAX_POLYGON],
+        len: 3,
+    };
+    polygon.vertices[..3].copy_from_slice(&corners);
+    let mut scratch = polygon;
     for plane in planes {
-        if polygon.iter().all(|v| plane.distance(&v.position) >= 0.0) {
+        if polygon.as_slice().iter().all(|v| plane.distance(&v.position) >= 0.0) {
             continue;
         }
-        clip_polygon(&polygon, plane, &mut scratch);
+        clip_polygon(polygon.as_slice(), plane, &mut scratch);
         std::mem::swap(&mut polygon, &mut scratch);
-        if polygon.len() < 3 {
+        if polygon.len < 3 {
             return;
         }
     }
-    let projected: Vec<([i64; 2], f64, [f64; 3])> = polygon
-        .iter()
-        .map(|v| {
-            let [u, w] = camera.project(&v.position);
-            let fixed = [
-                (u * SUBPIXEL as f64).round() as i64,
-                (w * SUBPIXEL as f64).round() as i64,
-            ];
-            let inv_z = 1.0 / v.position.z;
-            (fixed, inv_z, v.colour.map(|c| c * inv_z))
-        })
-        .collect();
+    let centroid = (a.coords + b.coords + c.coords) / 3.0;
+    let incidence = (normal.dot(&centroid) / centroid.norm()).abs() as f32;
+    let mut projected = [([0i64; 2], 0.0, [0.0; 3]); MAX_POLYGON];
+    for (slot, v) in projected.iter_mut().zip(polygon.as_slice()) {
+        let [u, w] = camera.project(&v.position);
+        let fixed = [
+            (u * SUBPIXEL as f64).round() as i64,
+            (w * SUBPIXEL as f64).round() as i64,
+        ];
+        let inv_z = 1.0 / v.position.z;
+        *slot = (fixed, inv_z, v.colour.map(|c| c * inv_z));
+    }
+    let projected = &projected[..polygon.len];
     let (width, height) = (i64::from(camera.width), i64::from(camera.height));
     for i in 1..projected.len() - 1 {
         let mut tri = [projected[0], projected[i], projected[i + 1]];
@@ -236,7 +257,7 @@ fn setup_face(
             v,
             area2,
             inv_z: [m.x, m.y, m.z],
-            normal,
+            incidence,
             colour_over_z: [tri[0].2, tri[1].2, tri[2].2],
             vertex_inv_z: [tri[0].1, tri[1].1, tri[2].1],
             x_range,
@@ -287,68 +308,46 @@ fn setup(camera: &Camera, objects: &[RenderObject<'_>], near: f64) -> Vec<Screen
 }
 
 /// Fills one band of rows starting at `row0`.
-fn fill_band(
-    band: &mut [Fragment],
-    row0: i64,
-    width: i64,
-    triangles: &[ScreenTriangle],
-    k_inverse: &Matrix3,
-    options: &RenderOptions,
-) {
-    let row1 = row0 + (band.len() as i64) / width - 1;
-    for t in triangles {
+fn fill_band(band: Band<'_>, row0: i64, width: i64, triangles: &[ScreenTriangle], bin: &[u32], options: &RenderOptions) {
+    let row1 = row0 + (band.z.len() as i64) / width - 1;
+    for t in bin.iter().map(|&i| &triangles[i as usize]) {
         let (y0, y1) = (t.y_range.0.max(row0), t.y_range.1.min(row1));
         if y0 > y1 {
             continue;
         }
         let [v0, v1, v2] = t.v;
         let inv_area = 1.0 / t.area2 as f64;
+        // Change of each edge function per pixel step in x.
+        let step = [
+            -(v2[1] - v1[1]) * SUBPIXEL,
+            -(v0[1] - v2[1]) * SUBPIXEL,
+            -(v1[1] - v0[1]) * SUBPIXEL,
+        ];
         for y in y0..=y1 {
             let p = [t.x_range.0 * SUBPIXEL, y * SUBPIXEL];
             let mut e = [edge(v1, v2, p), edge(v2, v0, p), edge(v0, v1, p)];
-            // Change of each edge function per pixel step in x.
-            let step = [
-                -(v2[1] - v1[1]) * SUBPIXEL,
-                -(v0[1] - v2[1]) * SUBPIXEL,
-                -(v1[1] - v0[1]) * SUBPIXEL,
-            ];
-            let row = &mut band[((y - row0) * width) as usize..((y - row0 + 1) * width) as usize];
+            let row_start = ((y - row0) * width) as usize;
+            let v = y as f64;
             for x in t.x_range.0..=t.x_range.1 {
                 if e[0] >= t.bias[0] && e[1] >= t.bias[1] && e[2] >= t.bias[2] {
-                    let (u, v) = (x as f64, y as f64);
-                    let inv_z = t.inv_z[0] * u + t.inv_z[1] * v + t.inv_z[2];
-                    let z = 1.0 / inv_z;
-                    let fragment = &mut row[x as usize];
-                    if z.is_finite()
-                        && z >= options.near * (1.0 - 1e-9)
-                        && z <= options.far
-                        && z < fragment.z
-                    {
-                        let ray = k_inverse * Vector3::new(u, v, 1.0);
-                        let incidence = (t.normal.dot(&ray) / ray.norm()).abs() as f32;
-                        let mut colour = [0.0f32; 3];
+                    let u = x as f64;
+                    let z = 1.0 / (t.inv_z[0] * u + t.inv_z[1] * v + t.inv_z[2]);
+                    let i = row_start + x as usize;
+                    let zf = z as f32;
+                    if z.is_finite() && z >= options.near * (1.0 - 1e-9) && z <= options.far && zf < band.z[i] {
+                        band.z[i] = zf;
+                        band.object[i] = t.object;
+                        band.incidence[i] = t.incidence;
                         if options.shade {
-                            let w = [
-                                e[0] as f64 * inv_area,
-                                e[1] as f64 * inv_area,
-                                e[2] as f64 * inv_area,
-                            ];
-                            let inv_z_vertices = w[0] * t.vertex_inv_z[0]
-                                + w[1] * t.vertex_inv_z[1]
-                                + w[2] * t.vertex_inv_z[2];
-                            for (c, out) in colour.iter_mut().enumerate() {
+                            let w = [e[0] as f64 * inv_area, e[1] as f64 * inv_area, e[2] as f64 * inv_area];
+                            let inv_z_vertices = w[0] * t.vertex_inv_z[0] + w[1] * t.vertex_inv_z[1] + w[2] * t.vertex_inv_z[2];
+                            for (c, out) in band.colour[i].iter_mut().enumerate() {
                                 let over_z = w[0] * t.colour_over_z[0][c]
                                     + w[1] * t.colour_over_z[1][c]
                                     + w[2] * t.colour_over_z[2][c];
                                 *out = (over_z / inv_z_vertices) as f32;
                             }
                         }
-                        *fragment = Fragment {
-                            z,
-                            object: t.object,
-                            incidence,
-                            colour,
-                        };
                     }
                 }
                 e[0] += step[0];
@@ -360,50 +359,61 @@ fn fill_band(
 }
 
 /// Renders `objects`; see [`super::render`].
-pub(super) fn rasterize(
-    camera: &Camera,
-    objects: &[RenderObject<'_>],
-    options: &RenderOptions,
-) -> Render {
+pub(super) fn rasterize(camera: &Camera, objects: &[RenderObject<'_>], options: &RenderOptions) -> Render {
     let (width, height) = (camera.width as usize, camera.height as usize);
     let triangles = setup(camera, objects, options.near);
-    let k_inverse = camera.k.try_inverse().unwrap_or_else(Matrix3::identity);
-    let mut buffer = vec![EMPTY; width * height];
+    let pixels = width * height;
+    let mut z = vec![f32::INFINITY; pixels];
+    let mut object = vec![0u16; pixels];
+    let mut incidence = vec![0f32; pixels];
+    let mut colour = if options.shade { vec![[0f32; 3]; pixels] } else { Vec::new() };
     if width > 0 {
-        buffer
-            .par_chunks_mut(width * BAND_ROWS)
+        let chunk = width * BAND_ROWS;
+        // The triangles of each band, in drawing order.
+        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); pixels.div_ceil(chunk)];
+        for (i, t) in triangles.iter().enumerate() {
+            for bin in &mut bins[t.y_range.0 as usize / BAND_ROWS..=t.y_range.1 as usize / BAND_ROWS] {
+                bin.push(i as u32);
+            }
+        }
+        let colour_chunks: Vec<&mut [[f32; 3]]> = if options.shade {
+            colour.chunks_mut(chunk).collect()
+        } else {
+            (0..pixels.div_ceil(chunk)).map(|_| &mut [][..]).collect()
+        };
+        z.par_chunks_mut(chunk)
+            .zip(object.par_chunks_mut(chunk))
+            .zip(incidence.par_chunks_mut(chunk))
+            .zip(colour_chunks)
+            .zip(&bins)
             .enumerate()
-            .for_each(|(b, band)| {
-                fill_band(
-                    band,
-                    (b * BAND_ROWS) as i64,
-                    width as i64,
-                    &triangles,
-                    &k_inverse,
-                    options,
-                );
+            .for_each(|(b, ((((z, object), incidence), colour), bin))| {
+                let band = Band { z, object, incidence, colour };
+                fill_band(band, (b * BAND_ROWS) as i64, width as i64, &triangles, bin, options);
             });
     }
-    let drawn = |f: &Fragment| f.object != 0;
+    for (d, &o) in z.iter_mut().zip(&object) {
+        if o == 0 {
+            *d = 0.0;
+        }
+    }
+    let rgb = options.shade.then(|| {
+        colour
+            .iter()
+            .zip(&incidence)
+            .map(|(c, &cos)| {
+                // Lambertian shading with a light at the camera.
+                let shade = 0.35 + 0.65 * cos;
+                c.map(|v| (v * shade).round().clamp(0.0, 255.0) as u8)
+            })
+            .collect()
+    });
     Render {
         width: camera.width,
         height: camera.height,
-        depth: buffer
-            .iter()
-            .map(|f| if drawn(f) { f.z as f32 } else { 0.0 })
-            .collect(),
-        object: buffer.iter().map(|f| f.object).collect(),
-        incidence: buffer.iter().map(|f| f.incidence).collect(),
-        rgb: options.shade.then(|| {
-            buffer
-                .iter()
-                .map(|f| {
-                    // Lambertian shading with a light at the camera.
-                    let shade = 0.35 + 0.65 * f.incidence;
-                    f.colour
-                        .map(|c| (c * shade).round().clamp(0.0, 255.0) as u8)
-                })
-                .collect()
-        }),
+        depth: z,
+        object,
+        incidence,
+        rgb,
     }
 }

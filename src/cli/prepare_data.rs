@@ -1,0 +1,128 @@
+//! `posebench prepare-data`: keypoints, rendered ground truth, training samples.
+
+use std::path::PathBuf;
+
+use posebench::dataset::{DatasetKind, ModelSet, Split, open_dataset, open_dataset_split};
+use posebench::keypoints::DEFAULT_KEYPOINT_COUNT;
+use posebench::prepare::keypoints::KeypointsFile;
+use posebench::prepare::render_gt::render_ground_truth;
+use posebench::prepare::samples::{DEFAULT_POINT_COUNT, SampleSettings, manifest_path, write_samples};
+use posebench::report::write_atomic;
+
+use super::progress::progress_bar;
+
+/// Arguments of `prepare-data`.
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Subcommand)]
+enum Command {
+    /// Farthest-point keypoints (K plus the centre) of every model, as JSON.
+    Keypoints(KeypointArgs),
+    /// A copy of a BOP dataset with depth and masks rendered from its ground truth.
+    RenderGt(RenderGtArgs),
+    /// Training targets: scene points and their unit vectors to the keypoints (.npz).
+    Samples(SampleArgs),
+}
+
+#[derive(clap::Args)]
+struct DatasetArgs {
+    /// Dataset folder (BOP or DenseFusion's `Linemod_preprocessed`).
+    #[arg(long, value_name = "DIR")]
+    dataset: PathBuf,
+    /// Dataset kind (`lm` or `lmo`). Default: from the folder name or its posebench.json.
+    #[arg(long, value_parser = super::run_eval::parse_kind)]
+    dataset_kind: Option<DatasetKind>,
+}
+
+#[derive(clap::Args)]
+struct KeypointArgs {
+    #[command(flatten)]
+    dataset: DatasetArgs,
+    /// Output JSON file.
+    #[arg(long, value_name = "FILE.json")]
+    out: PathBuf,
+    /// Number of farthest-point keypoints (the centre is added).
+    #[arg(long, default_value_t = DEFAULT_KEYPOINT_COUNT)]
+    k: usize,
+    /// Sample the BOP evaluation meshes (`models_eval/`) instead of `models/`.
+    #[arg(long)]
+    models_eval: bool,
+}
+
+#[derive(clap::Args)]
+struct RenderGtArgs {
+    #[command(flatten)]
+    dataset: DatasetArgs,
+    /// Output dataset folder (must not exist).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct SampleArgs {
+    #[command(flatten)]
+    dataset: DatasetArgs,
+    /// Which split to sample.
+    #[arg(long, default_value = "test", value_parser = parse_split)]
+    split: Split,
+    /// Output `.npz` file (a `.json` manifest is written beside it).
+    #[arg(long, value_name = "FILE.npz")]
+    out: PathBuf,
+    /// Keypoints file from `prepare-data keypoints`. Default: farthest point
+    /// sampling of 8 keypoints on `models/`, computed now.
+    #[arg(long, value_name = "FILE.json")]
+    keypoints: Option<PathBuf>,
+    /// Points per instance.
+    #[arg(long, default_value_t = DEFAULT_POINT_COUNT)]
+    points: usize,
+    /// Seed of the point selection.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+fn parse_split(s: &str) -> Result<Split, String> {
+    Split::parse(s).ok_or_else(|| format!("unknown split '{s}' (test or train)"))
+}
+
+/// Runs `prepare-data`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    match args.command {
+        Command::Keypoints(a) => {
+            let dataset = open_dataset(&a.dataset.dataset, a.dataset.dataset_kind)?;
+            let set = if a.models_eval { ModelSet::Eval } else { ModelSet::Full };
+            let file = KeypointsFile::sample(&dataset, set, a.k)?;
+            write_atomic(&a.out, &file.to_json())?;
+            println!("wrote {}: {} objects, {} + 1 keypoints each", a.out.display(), file.objects.len(), file.k);
+        }
+        Command::RenderGt(a) => {
+            let dataset = open_dataset(&a.dataset.dataset, a.dataset.dataset_kind)?;
+            let images = render_ground_truth(&dataset, &a.out, &progress_bar())?;
+            println!("wrote {}: depth and masks of {images} images rendered from the ground truth", a.out.display());
+        }
+        Command::Samples(a) => {
+            let dataset = open_dataset_split(&a.dataset.dataset, a.dataset.dataset_kind, a.split)?;
+            let (keypoints, source) = match &a.keypoints {
+                Some(path) => (KeypointsFile::read(path)?, path.display().to_string()),
+                None => (
+                    KeypointsFile::sample(&dataset, ModelSet::Full, DEFAULT_KEYPOINT_COUNT)?,
+                    format!("computed: farthest point sampling of {DEFAULT_KEYPOINT_COUNT} keypoints on models/"),
+                ),
+            };
+            let settings = SampleSettings { points: a.points, seed: a.seed };
+            let manifest = write_samples(&dataset, &keypoints, &source, &settings, &a.out, &progress_bar())?;
+            println!(
+                "wrote {} and {}: {} instances of {} points ({} left out)",
+                a.out.display(),
+                manifest_path(&a.out).display(),
+                manifest.instances,
+                manifest.points_per_instance,
+                manifest.failures.len()
+            );
+        }
+    }
+    Ok(())
+}

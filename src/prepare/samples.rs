@@ -1,0 +1,408 @@
+//! `prepare-data samples`: training targets for the paper's network.
+//!
+//! For each target instance (the `inst_count` most visible instances of
+//! each target object; every instance at least 10 % visible in a training
+//! split): the pixels of its visible mask that have depth are back-projected
+//! with the intrinsics (`X = (u - cx) Z / fx`, `Y = (v - cy) Z / fy`), N of
+//! them are drawn without replacement (seeded per instance, kept in image
+//! order; when there are fewer, the list is repeated from its start, as
+//! DenseFusion's `np.pad(..., 'wrap')` does), and for each point `p` and
+//! keypoint `x_k` (in the camera frame at the ground-truth pose) the unit
+//! vector `(x_k - p) / |x_k - p|` is written: the vector points from the
+//! point to the keypoint, as the paper's voting rule needs.
+//!
+//! Arrays of the `.npz` (uncompressed, as `np.savez` writes it; C order,
+//! little-endian):
+//! `points` [M,N,3] f32 (m, camera frame), `colors` [M,N,3] f32 (RGB / 255),
+//! `choose` [M,N] i64 (`row * width + column`), `directions` [M,N,K+1,3]
+//! f32, `obj_id` [M] i64, `obj_index` [M] i64 (row of `keypoints`),
+//! `scene_id`, `im_id`, `gt_id` [M] i64, `crop` [M,4] i64 (`x, y, w, h` of
+//! the visible mask's box, px), `R` [M,3,3] f32, `t` [M,3] f32 (m),
+//! `keypoints` [objects,K+1,3] f32 (m, model frame, the centre last),
+//! `keypoint_obj_ids` [objects] i64.
+//!
+//! Each image is decoded once (RGB, depth, then its masks) for all of its
+//! targets; images are processed in parallel and the output does not depend
+//! on the thread count. An instance whose mask is empty or has no depth is
+//! recorded as a failure in the manifest, not written.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use npyz::WriterBuilder;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::keypoints::KeypointsFile;
+use crate::dataset::{Dataset, ImageGt, ImageId};
+use crate::error::{Error, Result};
+use crate::image_io::{read_depth_png, read_mask_png, read_rgb};
+use crate::math::{Point3, Vector3};
+use crate::progress::Progress;
+
+/// Default number of points per instance (the paper's N).
+pub const DEFAULT_POINT_COUNT: usize = 500;
+
+/// Settings of a samples run.
+#[derive(Clone, Debug)]
+pub struct SampleSettings {
+    /// Points per instance.
+    pub points: usize,
+    /// Seed of the point selection.
+    pub seed: u64,
+}
+
+/// One written instance.
+struct InstanceSample {
+    image: ImageId,
+    gt_id: usize,
+    obj_id: u32,
+    points: Vec<[f32; 3]>,
+    colors: Vec<[f32; 3]>,
+    choose: Vec<i64>,
+    directions: Vec<[f32; 3]>,
+    crop: [i64; 4],
+    rotation: [f32; 9],
+    translation: [f32; 3],
+}
+
+/// An instance that could not be sampled, and why.
+#[derive(Clone, Debug, Serialize)]
+pub struct SampleFailure {
+    /// Scene id.
+    pub scene_id: u32,
+    /// Image id.
+    pub im_id: u32,
+    /// Object id.
+    pub obj_id: u32,
+    /// Index of the instance in the image's ground truth.
+    pub gt_id: usize,
+    /// What is wrong.
+    pub reason: String,
+}
+
+/// The JSON manifest written beside the `.npz`.
+#[derive(Clone, Debug, Serialize)]
+pub struct SamplesManifest {
+    /// The `.npz` file.
+    pub file: String,
+    /// The dataset read.
+    pub dataset: String,
+    /// The split read.
+    pub split: String,
+    /// Where the dataset's depth comes from, when posebench made it.
+    pub depth: Option<String>,
+    /// Instances written (M).
+    pub instances: usize,
+    /// Points per instance (N).
+    pub points_per_instance: usize,
+    /// Seed of the point selection.
+    pub seed: u64,
+    /// Farthest-point keypoints per object (K; the centre is keypoint K).
+    pub k: usize,
+    /// The keypoints used: a file, or how they were computed.
+    pub keypoints: String,
+    /// Image size.
+    pub image_width: u32,
+    /// Image size.
+    pub image_height: u32,
+    /// Units and conventions of each array.
+    pub units: BTreeMap<&'static str, &'static str>,
+    /// Instances left out, with the reason.
+    pub failures: Vec<SampleFailure>,
+}
+
+/// The instances of a dataset to sample, per image: `(gt_id, obj_id)`.
+fn instances_by_image(dataset: &Dataset) -> BTreeMap<ImageId, Vec<(usize, u32)>> {
+    let mut out: BTreeMap<ImageId, Vec<(usize, u32)>> = BTreeMap::new();
+    for t in &dataset.targets {
+        let image = &dataset.images[&t.image];
+        let mut candidates: Vec<usize> = (0..image.instances.len())
+            .filter(|&g| image.instances[g].obj_id == t.obj_id)
+            .collect();
+        let visib = |g: usize| image.instances[g].visib_fract.unwrap_or(0.0);
+        candidates.sort_by(|&a, &b| visib(b).total_cmp(&visib(a)));
+        candidates.truncate(t.inst_count as usize);
+        candidates.sort_unstable();
+        out.entry(t.image).or_default().extend(candidates.into_iter().map(|g| (g, t.obj_id)));
+    }
+    for list in out.values_mut() {
+        list.sort_unstable();
+    }
+    out
+}
+
+/// The seed of one instance's draw.
+fn instance_seed(seed: u64, image: ImageId, gt_id: usize) -> u64 {
+    let mut h = seed ^ 0x5851_F42D_4C95_7F2D;
+    for v in [u64::from(image.scene_id), u64::from(image.im_id), gt_id as u64] {
+        h = (h ^ v).wrapping_mul(0x9E37_79B9_7F4A_7C15).rotate_left(29);
+    }
+    h
+}
+
+/// Picks `n` of `valid` (sorted pixel indices): a seeded sample kept in
+/// order, or the whole list repeated from its start when it is shorter.
+fn choose_pixels(valid: &[usize], n: usize, seed: u64) -> Vec<usize> {
+    if valid.len() >= n {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut picked = rand::seq::index::sample(&mut rng, valid.len(), n).into_vec();
+        picked.sort_unstable();
+        picked.into_iter().map(|i| valid[i]).collect()
+    } else {
+        valid.iter().copied().cycle().take(n).collect()
+    }
+}
+
+/// Samples the instances of one image.
+#[allow(clippy::type_complexity)]
+fn sample_image(
+    id: ImageId,
+    image: &ImageGt,
+    wanted: &[(usize, u32)],
+    keypoints: &KeypointsFile,
+    settings: &SampleSettings,
+) -> Result<(Vec<InstanceSample>, Vec<SampleFailure>)> {
+    let camera = &image.camera;
+    let size = Some((camera.width, camera.height));
+    let missing = |what: &str| {
+        Error::Config(format!(
+            "scene {} image {}: the dataset has no {what} for it",
+            id.scene_id, id.im_id
+        ))
+    };
+    let rgb = read_rgb(image.files.rgb.as_deref().ok_or_else(|| missing("RGB image"))?, size)?;
+    let depth = read_depth_png(image.files.depth.as_deref().ok_or_else(|| missing("depth image"))?, camera.depth_scale, size)?;
+    let (fx, fy, cx, cy) = (camera.k[(0, 0)], camera.k[(1, 1)], camera.k[(0, 2)], camera.k[(1, 2)]);
+    let w = camera.width as usize;
+    let mut samples = Vec::new();
+    let mut failures = Vec::new();
+    for &(gt_id, obj_id) in wanted {
+        let fail = |reason: &str| SampleFailure {
+            scene_id: id.scene_id,
+            im_id: id.im_id,
+            obj_id,
+            gt_id,
+            reason: reason.to_string(),
+        };
+        let Some(mask_path) = image.files.visible_masks.get(gt_id).and_then(Option::as_ref) else {
+            return Err(missing(&format!("visible mask of instance {gt_id}")));
+        };
+        let mask = read_mask_png(mask_path, size)?;
+        let in_mask = mask.iter().filter(|&&m| m).count();
+        let valid: Vec<usize> = (0..mask.len()).filter(|&i| mask[i] && depth[i] > 0.0).collect();
+        if in_mask == 0 {
+            failures.push(fail("empty visible mask"));
+            continue;
+        }
+        if valid.is_empty() {
+            failures.push(fail("no depth inside the visible mask"));
+            continue;
+        }
+        let Some(entry) = keypoints.objects.get(&obj_id) else {
+            return Err(Error::Config(format!("the keypoints have no object {obj_id}")));
+        };
+        let pose = image.instances[gt_id].pose;
+        let keypoints_cam: Vec<Point3> = entry.keypoints.iter().map(|&k| pose.transform_point(&Point3::from(k))).collect();
+        let chosen = choose_pixels(&valid, settings.points, instance_seed(settings.seed, id, gt_id));
+        let mut s = InstanceSample {
+            image: id,
+            gt_id,
+            obj_id,
+            points: Vec::with_capacity(chosen.len()),
+            colors: Vec::with_capacity(chosen.len()),
+            choose: Vec::with_capacity(chosen.len()),
+            directions: Vec::with_capacity(chosen.len() * keypoints_cam.len()),
+            crop: crate::render::mask_bbox(&mask, camera.width),
+            rotation: pose.rotation_row_major().map(|v| v as f32),
+            translation: [0, 1, 2].map(|i| (pose.translation[i] / 1000.0) as f32),
+        };
+        for &pixel in &chosen {
+            let z = f64::from(depth[pixel]);
+            let (u, v) = ((pixel % w) as f64, (pixel / w) as f64);
+            let p = Point3::new((u - cx) * z / fx, (v - cy) * z / fy, z);
+            s.points.push([p.x, p.y, p.z].map(|c| (c / 1000.0) as f32));
+            s.colors.push(rgb.pixels[pixel].map(|c| f32::from(c) / 255.0));
+            s.choose.push(pixel as i64);
+            for k in &keypoints_cam {
+                let d: Vector3 = k - p;
+                let n = d.norm();
+                let unit = if n > 0.0 { d / n } else { Vector3::zeros() };
+                s.directions.push([unit.x as f32, unit.y as f32, unit.z as f32]);
+            }
+        }
+        samples.push(s);
+    }
+    Ok((samples, failures))
+}
+
+/// An element type of the arrays: its numpy dtype and little-endian bytes.
+trait Element: npyz::AutoSerialize + Copy {
+    fn put(self, out: &mut Vec<u8>);
+}
+
+impl Element for f32 {
+    fn put(self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.to_le_bytes());
+    }
+}
+
+impl Element for i64 {
+    fn put(self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.to_le_bytes());
+    }
+}
+
+/// Writes one array into the zip archive as `NAME.npy`: the header through
+/// `npyz`, then the values as raw little-endian bytes.
+fn put_array<T: Element, W: Write + std::io::Seek>(
+    zip: &mut zip::ZipWriter<W>,
+    path: &Path,
+    name: &str,
+    shape: &[u64],
+    values: impl IntoIterator<Item = T>,
+) -> Result<()> {
+    let options = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Stored)
+        .large_file(true);
+    zip.start_file(format!("{name}.npy"), options)
+        .map_err(|e| Error::write(path, std::io::Error::other(e)))?;
+    npyz::WriteOptions::new_header_only()
+        .dtype(T::default_dtype())
+        .shape(shape)
+        .writer(&mut *zip)
+        .write_header_only()
+        .map_err(|e| Error::write(path, e))?;
+    let count: u64 = shape.iter().product();
+    let mut bytes = Vec::with_capacity(count as usize * std::mem::size_of::<T>());
+    let mut written = 0u64;
+    for v in values {
+        v.put(&mut bytes);
+        written += 1;
+    }
+    if written != count {
+        return Err(Error::Config(format!(
+            "internal: array {name} has {written} values for shape {shape:?}"
+        )));
+    }
+    zip.write_all(&bytes).map_err(|e| Error::write(path, e))
+}
+
+/// Samples `dataset` and writes `out` (`.npz`) and its manifest
+/// (`out` with the extension `.json`). Returns the manifest.
+pub fn write_samples(
+    dataset: &Dataset,
+    keypoints: &KeypointsFile,
+    keypoints_source: &str,
+    settings: &SampleSettings,
+    out: &Path,
+    progress: &dyn Progress,
+) -> Result<SamplesManifest> {
+    if settings.points == 0 {
+        return Err(Error::Config("--points must be at least 1".to_string()));
+    }
+    let wanted = instances_by_image(dataset);
+    progress.begin("sampling instances", wanted.len() as u64);
+    let per_image: Vec<(Vec<InstanceSample>, Vec<SampleFailure>)> = wanted
+        .par_iter()
+        .map(|(id, list)| {
+            let r = sample_image(*id, &dataset.images[id], list, keypoints, settings);
+            progress.advance(1);
+            r
+        })
+        .collect::<Result<_>>()?;
+    progress.end();
+    let (samples, failures): (Vec<_>, Vec<_>) = per_image.into_iter().unzip();
+    let samples: Vec<InstanceSample> = samples.into_iter().flatten().collect();
+    let failures: Vec<SampleFailure> = failures.into_iter().flatten().collect();
+
+    let kp_ids: Vec<u32> = keypoints.objects.keys().copied().collect();
+    let kp_count = keypoints.k + 1;
+    let (m, n) = (samples.len() as u64, settings.points as u64);
+    let obj_index = |obj: u32| kp_ids.iter().position(|&o| o == obj).unwrap_or(0) as i64;
+
+    let tmp_dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(tmp_dir).map_err(|e| Error::write(tmp_dir, e))?;
+    let tmp = tempfile::NamedTempFile::new_in(tmp_dir).map_err(|e| Error::write(out, e))?;
+    let mut zip = zip::ZipWriter::new(std::io::BufWriter::new(tmp.reopen().map_err(|e| Error::write(out, e))?));
+    let flat3 = |f: fn(&InstanceSample) -> &Vec<[f32; 3]>| samples.iter().flat_map(move |s| f(s).iter().flatten().copied());
+    put_array(&mut zip, out, "points", &[m, n, 3], flat3(|s| &s.points))?;
+    put_array(&mut zip, out, "colors", &[m, n, 3], flat3(|s| &s.colors))?;
+    put_array(&mut zip, out, "choose", &[m, n], samples.iter().flat_map(|s| s.choose.iter().copied()))?;
+    put_array(&mut zip, out, "directions", &[m, n, kp_count as u64, 3], flat3(|s| &s.directions))?;
+    put_array(&mut zip, out, "obj_id", &[m], samples.iter().map(|s| i64::from(s.obj_id)))?;
+    put_array(&mut zip, out, "obj_index", &[m], samples.iter().map(|s| obj_index(s.obj_id)))?;
+    put_array(&mut zip, out, "scene_id", &[m], samples.iter().map(|s| i64::from(s.image.scene_id)))?;
+    put_array(&mut zip, out, "im_id", &[m], samples.iter().map(|s| i64::from(s.image.im_id)))?;
+    put_array(&mut zip, out, "gt_id", &[m], samples.iter().map(|s| s.gt_id as i64))?;
+    put_array(&mut zip, out, "crop", &[m, 4], samples.iter().flat_map(|s| s.crop))?;
+    put_array(&mut zip, out, "R", &[m, 3, 3], samples.iter().flat_map(|s| s.rotation))?;
+    put_array(&mut zip, out, "t", &[m, 3], samples.iter().flat_map(|s| s.translation))?;
+    put_array(
+        &mut zip,
+        out,
+        "keypoints",
+        &[kp_ids.len() as u64, kp_count as u64, 3],
+        keypoints.objects.values().flat_map(|e| e.keypoints.iter().flatten().map(|&v| (v / 1000.0) as f32)),
+    )?;
+    put_array(&mut zip, out, "keypoint_obj_ids", &[kp_ids.len() as u64], kp_ids.iter().map(|&i| i64::from(i)))?;
+    let writer = zip.finish().map_err(|e| Error::write(out, std::io::Error::other(e)))?;
+    writer.into_inner().map_err(|e| Error::write(out, e.into_error()))?.sync_all().map_err(|e| Error::write(out, e))?;
+
+    let (width, height) = dataset.images.values().next().map_or((0, 0), |i| (i.camera.width, i.camera.height));
+    let manifest = SamplesManifest {
+        file: out.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
+        dataset: dataset.root.display().to_string(),
+        split: dataset.split.name().to_string(),
+        depth: dataset.provenance.as_ref().map(|p| p.depth.clone()),
+        instances: samples.len(),
+        points_per_instance: settings.points,
+        seed: settings.seed,
+        k: keypoints.k,
+        keypoints: keypoints_source.to_string(),
+        image_width: width,
+        image_height: height,
+        units: BTreeMap::from([
+            ("points", "m, camera frame (X = (u - cx) Z / fx, Y = (v - cy) Z / fy)"),
+            ("colors", "RGB / 255 at the sampled pixels"),
+            ("choose", "pixel index row * width + column in the full image"),
+            ("directions", "unit vectors (x_k - p) / |x_k - p| from each point to each keypoint (camera frame); keypoint K is the centre"),
+            ("crop", "[x, y, w, h] px of the visible mask's bounding box"),
+            ("R", "ground-truth rotation, model to camera"),
+            ("t", "ground-truth translation, m"),
+            ("keypoints", "m, model frame, per object in keypoint_obj_ids order; the centre last"),
+            ("obj_index", "row of keypoints for each instance"),
+        ]),
+        failures,
+    };
+    let manifest_path = manifest_path(out);
+    let mut json = serde_json::to_vec_pretty(&manifest).map_err(|e| Error::data(&manifest_path, e.to_string()))?;
+    json.push(b'\n');
+    tmp.persist(out).map_err(|e| Error::write(out, e.error))?;
+    crate::report::write_atomic(&manifest_path, &json)?;
+    Ok(manifest)
+}
+
+/// The manifest path of a samples file: the same name with `.json`.
+pub fn manifest_path(out: &Path) -> PathBuf {
+    out.with_extension("json")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn short_pixel_lists_wrap_and_long_ones_are_sampled_in_order() {
+        assert_eq!(choose_pixels(&[3, 7, 9], 7, 1), vec![3, 7, 9, 3, 7, 9, 3]);
+        let valid: Vec<usize> = (0..100).collect();
+        let picked = choose_pixels(&valid, 10, 5);
+        assert_eq!(picked.len(), 10);
+        assert!(picked.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(picked, choose_pixels(&valid, 10, 5));
+        assert_ne!(picked, choose_pixels(&valid, 10, 6));
+    }
+}
