@@ -26,10 +26,18 @@ fn shared() -> std::path::PathBuf {
 fn fps(c: &mut Criterion) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let points: Vec<Point3> = (0..10_000)
-        .map(|_| Point3::new(rng.random_range(-50.0..50.0), rng.random_range(-40.0..40.0), rng.random_range(-30.0..30.0)))
+        .map(|_| {
+            Point3::new(
+                rng.random_range(-50.0..50.0),
+                rng.random_range(-40.0..40.0),
+                rng.random_range(-30.0..30.0),
+            )
+        })
         .collect();
     let centre = bounding_box_centre(&points);
-    c.bench_function("fps_8_of_10000_vertices", |b| b.iter(|| farthest_point_sampling(&points, &centre, 8)));
+    c.bench_function("fps_8_of_10000_vertices", |b| {
+        b.iter(|| farthest_point_sampling(&points, &centre, 8))
+    });
 }
 
 fn render(c: &mut Criterion) {
@@ -37,12 +45,16 @@ fn render(c: &mut Criterion) {
     let image = dataset.images.values().next().unwrap();
     let gt = image.instances.iter().find(|g| g.obj_id == 8).unwrap();
     let mesh = load_mesh(&dataset.objects[&8].model(ModelSet::Full).0.path).unwrap();
-    c.bench_function("render_depth_640x480_lmo_driller", |b| b.iter(|| render_depth(&image.camera, &mesh, &gt.pose)));
+    c.bench_function("render_depth_640x480_lmo_driller", |b| {
+        b.iter(|| render_depth(&image.camera, &mesh, &gt.pose))
+    });
     let r = render_depth(&image.camera, &mesh, &gt.pose);
     let mask: Vec<bool> = r.depth.iter().map(|&z| z > 0.0).collect();
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("m.png");
-    c.bench_function("encode_mask_png_640x480", |b| b.iter(|| write_mask_png(&path, 640, 480, &mask).unwrap()));
+    c.bench_function("encode_mask_png_640x480", |b| {
+        b.iter(|| write_mask_png(&path, 640, 480, &mask).unwrap())
+    });
 }
 
 fn samples(c: &mut Criterion) {
@@ -51,10 +63,15 @@ fn samples(c: &mut Criterion) {
     generate(&root, &SynthConfig::default(), &Silent).unwrap();
     let dataset = open_dataset(&root, None).unwrap();
     let keypoints = KeypointsFile::sample(&dataset, ModelSet::Full, 8).unwrap();
-    let settings = SampleSettings { points: 500, seed: 0 };
+    let settings = SampleSettings {
+        points: 500,
+        seed: 0,
+    };
     let out = tmp.path().join("s.npz");
     let mut group = c.benchmark_group("samples_synthetic_test_split");
-    group.sample_size(10).measurement_time(Duration::from_secs(20));
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(20));
     group.bench_function("prepare_data_samples", |b| {
         b.iter(|| write_samples(&dataset, &keypoints, "bench", &settings, &out, &Silent).unwrap())
     });

@@ -70,7 +70,12 @@ pub fn read_depth_png(path: &Path, depth_scale: f64, size: Option<(u32, u32)>) -
 pub fn read_mask_png(path: &Path, size: Option<(u32, u32)>) -> Result<Vec<bool>> {
     let image = decode(path)?;
     check_size(path, &image, size)?;
-    Ok(image.to_luma8().into_raw().into_iter().map(|v| v > 0).collect())
+    Ok(image
+        .to_luma8()
+        .into_raw()
+        .into_iter()
+        .map(|v| v > 0)
+        .collect())
 }
 
 /// Reads an RGB image (PNG or any format the `image` crate decodes).

@@ -109,11 +109,16 @@ mod tests {
         ];
         let centre = bounding_box_centre(&square);
         assert_eq!(centre, Point3::origin());
-        // After 0, the opposite corner 2 is farthest; then 1 and 3 tie.
+        // The centre stays selected, so every corner stays at squared
+        // distance 2 from the set: all tie at every step, lowest index first.
         assert_eq!(
             farthest_point_sampling(&square, &centre, 4),
-            vec![0, 2, 1, 3]
+            vec![0, 1, 2, 3]
         );
+        // From a far seed: the farthest corner 2, then its opposite 0, then
+        // 1 and 3 tie and 1 wins.
+        let far = Point3::new(10.0, 10.0, 0.0);
+        assert_eq!(farthest_point_sampling(&square, &far, 3), vec![2, 0, 1]);
     }
 
     #[test]

@@ -71,7 +71,7 @@ fn run_eval_writes_errors_summary_and_table_that_name_the_protocol() {
     let mut lines = errors.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "scene_id,im_id,obj_id,gt_id,est_score,visib_fract,diameter_mm,add_mm,adds_mm,ad_mm,mssd_mm,mspd_px,re_deg,te_mm,proj_px"
+        "scene_id,im_id,obj_id,gt_id,est_score,visib_fract,diameter_mm,add_mm,adds_mm,ad_mm,mssd_mm,mspd_px,re_deg,te_mm,proj_px,vsd"
     );
     assert_eq!(lines.count(), 1205);
     let table = std::fs::read_to_string(out.join("table.md")).unwrap();

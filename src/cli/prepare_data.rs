@@ -6,7 +6,9 @@ use posebench::dataset::{DatasetKind, ModelSet, Split, open_dataset, open_datase
 use posebench::keypoints::DEFAULT_KEYPOINT_COUNT;
 use posebench::prepare::keypoints::KeypointsFile;
 use posebench::prepare::render_gt::render_ground_truth;
-use posebench::prepare::samples::{DEFAULT_POINT_COUNT, SampleSettings, manifest_path, write_samples};
+use posebench::prepare::samples::{
+    DEFAULT_POINT_COUNT, SampleSettings, manifest_path, write_samples,
+};
 use posebench::report::write_atomic;
 
 use super::progress::progress_bar;
@@ -93,15 +95,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         Command::Keypoints(a) => {
             let dataset = open_dataset(&a.dataset.dataset, a.dataset.dataset_kind)?;
-            let set = if a.models_eval { ModelSet::Eval } else { ModelSet::Full };
+            let set = if a.models_eval {
+                ModelSet::Eval
+            } else {
+                ModelSet::Full
+            };
             let file = KeypointsFile::sample(&dataset, set, a.k)?;
             write_atomic(&a.out, &file.to_json())?;
-            println!("wrote {}: {} objects, {} + 1 keypoints each", a.out.display(), file.objects.len(), file.k);
+            println!(
+                "wrote {}: {} objects, {} + 1 keypoints each",
+                a.out.display(),
+                file.objects.len(),
+                file.k
+            );
         }
         Command::RenderGt(a) => {
             let dataset = open_dataset(&a.dataset.dataset, a.dataset.dataset_kind)?;
             let images = render_ground_truth(&dataset, &a.out, &progress_bar())?;
-            println!("wrote {}: depth and masks of {images} images rendered from the ground truth", a.out.display());
+            println!(
+                "wrote {}: depth and masks of {images} images rendered from the ground truth",
+                a.out.display()
+            );
         }
         Command::Samples(a) => {
             let dataset = open_dataset_split(&a.dataset.dataset, a.dataset.dataset_kind, a.split)?;
@@ -109,11 +123,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 Some(path) => (KeypointsFile::read(path)?, path.display().to_string()),
                 None => (
                     KeypointsFile::sample(&dataset, ModelSet::Full, DEFAULT_KEYPOINT_COUNT)?,
-                    format!("computed: farthest point sampling of {DEFAULT_KEYPOINT_COUNT} keypoints on models/"),
+                    format!(
+                        "computed: farthest point sampling of {DEFAULT_KEYPOINT_COUNT} keypoints on models/"
+                    ),
                 ),
             };
-            let settings = SampleSettings { points: a.points, seed: a.seed };
-            let manifest = write_samples(&dataset, &keypoints, &source, &settings, &a.out, &progress_bar())?;
+            let settings = SampleSettings {
+                points: a.points,
+                seed: a.seed,
+            };
+            let manifest = write_samples(
+                &dataset,
+                &keypoints,
+                &source,
+                &settings,
+                &a.out,
+                &progress_bar(),
+            )?;
             println!(
                 "wrote {} and {}: {} instances of {} points ({} left out)",
                 a.out.display(),

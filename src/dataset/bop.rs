@@ -109,7 +109,9 @@ impl DatasetReader for BopReader {
                         id,
                         full,
                         eval: eval.remove(&id),
-                        label: provenance.as_ref().and_then(|p| p.object_names.get(&id).cloned()),
+                        label: provenance
+                            .as_ref()
+                            .and_then(|p| p.object_names.get(&id).cloned()),
                     },
                 )
             })
@@ -227,7 +229,10 @@ fn read_train_targets(
     let mut scene_ids = Vec::new();
     for entry in entries {
         let entry = entry.map_err(|e| Error::read(&dir, e))?;
-        if let Some(id) = entry.file_name().to_str().and_then(|n| n.parse::<u32>().ok())
+        if let Some(id) = entry
+            .file_name()
+            .to_str()
+            .and_then(|n| n.parse::<u32>().ok())
             && entry.path().join("scene_gt.json").is_file()
         {
             scene_ids.push(id);
@@ -235,10 +240,19 @@ fn read_train_targets(
     }
     scene_ids.sort_unstable();
     if scene_ids.is_empty() {
-        return Err(Error::data(&dir, "has no scene folder with a scene_gt.json"));
+        return Err(Error::data(
+            &dir,
+            "has no scene folder with a scene_gt.json",
+        ));
     }
     for &scene_id in &scene_ids {
-        read_scene(&dir.join(format!("{scene_id:06}")), scene_id, width, height, images)?;
+        read_scene(
+            &dir.join(format!("{scene_id:06}")),
+            scene_id,
+            width,
+            height,
+            images,
+        )?;
     }
     let mut counts: BTreeMap<(ImageId, u32), u32> = BTreeMap::new();
     for (&image, gt) in images.iter() {
@@ -332,7 +346,12 @@ fn read_scene(
                 .or_else(|| existing(dir.join("rgb").join(format!("{name}.jpg")))),
             depth: existing(dir.join("depth").join(format!("{name}.png"))),
             visible_masks: (0..instances.len())
-                .map(|gt_id| existing(dir.join("mask_visib").join(format!("{name}_{gt_id:06}.png"))))
+                .map(|gt_id| {
+                    existing(
+                        dir.join("mask_visib")
+                            .join(format!("{name}_{gt_id:06}.png")),
+                    )
+                })
                 .collect(),
         };
         images.insert(

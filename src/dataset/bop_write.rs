@@ -77,8 +77,16 @@ pub fn write_models(dir: &Path, models: &[ModelToWrite<'_>]) -> Result<()> {
         let path = dir.join(format!("obj_{:06}.ply", m.id));
         let bytes = encode_ply(m.mesh).map_err(|e| Error::write(&path, e))?;
         std::fs::write(&path, bytes).map_err(|e| Error::write(&path, e))?;
-        let lo = m.mesh.vertices.iter().fold(Point3::from([f64::MAX; 3]), |a, v| a.inf(v));
-        let hi = m.mesh.vertices.iter().fold(Point3::from([f64::MIN; 3]), |a, v| a.sup(v));
+        let lo = m
+            .mesh
+            .vertices
+            .iter()
+            .fold(Point3::from([f64::MAX; 3]), |a, v| a.inf(v));
+        let hi = m
+            .mesh
+            .vertices
+            .iter()
+            .fold(Point3::from([f64::MIN; 3]), |a, v| a.sup(v));
         info.insert(
             m.id,
             ModelInfoOut {
@@ -157,7 +165,15 @@ impl SceneCameraEntry {
         let k = &camera.k;
         SceneCameraEntry {
             cam_k: [
-                k[(0, 0)], k[(0, 1)], k[(0, 2)], k[(1, 0)], k[(1, 1)], k[(1, 2)], k[(2, 0)], k[(2, 1)], k[(2, 2)],
+                k[(0, 0)],
+                k[(0, 1)],
+                k[(0, 2)],
+                k[(1, 0)],
+                k[(1, 1)],
+                k[(1, 2)],
+                k[(2, 0)],
+                k[(2, 1)],
+                k[(2, 2)],
             ],
             depth_scale: camera.depth_scale,
         }

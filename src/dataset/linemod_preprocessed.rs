@@ -131,7 +131,10 @@ fn read_object_folder(
     let lm = Camera::linemod();
     for frame in frames {
         let records = gt.get(&frame).ok_or_else(|| {
-            Error::data(&gt_path, format!("has no frame {frame} listed in {}.txt", split.name()))
+            Error::data(
+                &gt_path,
+                format!("has no frame {frame} listed in {}.txt", split.name()),
+            )
         })?;
         let cam = info
             .get(&frame)

@@ -242,7 +242,9 @@ impl Split {
 
     /// Parses `test` or `train`.
     pub fn parse(name: &str) -> Option<Self> {
-        [Split::Test, Split::Train].into_iter().find(|s| s.name() == name)
+        [Split::Test, Split::Train]
+            .into_iter()
+            .find(|s| s.name() == name)
     }
 }
 

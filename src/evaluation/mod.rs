@@ -24,15 +24,17 @@ use rayon::prelude::*;
 use crate::dataset::{Dataset, ImageGt, ImageId};
 use crate::error::{Error, Result};
 use crate::estimates::Estimate;
+use crate::image_io::read_depth_png;
 use crate::metrics::matching::{
     Counts, Recall, average_recall, bop19_mspd_thresholds, bop19_mssd_thresholds, greedy_match,
 };
-use crate::image_io::read_depth_png;
 use crate::metrics::pose_error;
-use crate::metrics::vsd::{VSD_DELTA_MM, bop19_vsd_taus, depth_to_distance, sphere_projections_overlap, vsd};
-use crate::render::render_depth;
+use crate::metrics::vsd::{
+    VSD_DELTA_MM, bop19_vsd_taus, depth_to_distance, sphere_projections_overlap, vsd,
+};
 use crate::progress::Progress;
 use crate::protocol::{AddsDirection, ProtocolSettings};
+use crate::render::render_depth;
 
 /// Thresholds of the 5 cm 5 deg criterion: rotation error (deg) and
 /// translation error (mm). (The BOP toolkit's `rete` default of `[5, 5]`
@@ -163,7 +165,8 @@ pub struct Evaluation {
 impl Evaluation {
     /// The BOP AR: the mean of AR_VSD, AR_MSSD and AR_MSPD (needs depth).
     pub fn ar_bop(&self) -> Option<f64> {
-        self.ar_vsd.map(|vsd| (vsd + self.ar_mssd + self.ar_mspd) / 3.0)
+        self.ar_vsd
+            .map(|vsd| (vsd + self.ar_mssd + self.ar_mspd) / 3.0)
     }
 
     /// Number of targets (valid ground truths).
@@ -430,7 +433,11 @@ fn add_vsd(
             let image = &dataset.images[image_id];
             let camera = &image.camera;
             let path = image.files.depth.as_deref().unwrap_or(Path::new(""));
-            let depth = read_depth_png(path, camera.depth_scale, Some((camera.width, camera.height)))?;
+            let depth = read_depth_png(
+                path,
+                camera.depth_scale,
+                Some((camera.width, camera.height)),
+            )?;
             let dist_test = depth_to_distance(&depth, camera);
             let mut gt_dist: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
             let mut out = Vec::new();
@@ -443,12 +450,22 @@ fn add_vsd(
                     let gt_pose = image.instances[gt_id].pose;
                     let radius = 0.5 * model.diameter;
                     let mut errors = [1.0; VSD_TAU_COUNT];
-                    if sphere_projections_overlap(radius, &est_pose.translation, &gt_pose.translation) {
+                    if sphere_projections_overlap(
+                        radius,
+                        &est_pose.translation,
+                        &gt_pose.translation,
+                    ) {
                         let g = gt_dist.entry(gt_id).or_insert_with(|| {
-                            depth_to_distance(&render_depth(camera, &model.mesh, &gt_pose).depth, camera)
+                            depth_to_distance(
+                                &render_depth(camera, &model.mesh, &gt_pose).depth,
+                                camera,
+                            )
                         });
                         let e = est_dist.get_or_insert_with(|| {
-                            depth_to_distance(&render_depth(camera, &model.mesh, &est_pose).depth, camera)
+                            depth_to_distance(
+                                &render_depth(camera, &model.mesh, &est_pose).depth,
+                                camera,
+                            )
                         });
                         let v = vsd(&dist_test, g, e, VSD_DELTA_MM, &taus, model.diameter);
                         errors.copy_from_slice(&v);

@@ -156,19 +156,34 @@ fn index_list(p: &Property) -> Option<Vec<u32>> {
 /// Encodes a mesh as a binary little-endian PLY (float coordinates and
 /// normals, uchar colours, int face indices), the layout of BOP models.
 pub fn encode_ply(mesh: &Mesh) -> std::io::Result<Vec<u8>> {
-    use ply_rs_bw::ply::{Addable, ElementDef, Encoding, Ply, PropertyDef, PropertyType, ScalarType};
+    use ply_rs_bw::ply::{
+        Addable, ElementDef, Encoding, Ply, PropertyDef, PropertyType, ScalarType,
+    };
 
     let mut ply = Ply::<DefaultElement>::new();
     ply.header.encoding = Encoding::BinaryLittleEndian;
     ply.header.comments.push("written by posebench".to_string());
     let mut vertex = ElementDef::new("vertex".to_string());
-    let scalar_property = |name: &str, t: ScalarType| PropertyDef::new(name.to_string(), PropertyType::Scalar(t));
-    let mut names: Vec<(&str, ScalarType)> = vec![("x", ScalarType::Float), ("y", ScalarType::Float), ("z", ScalarType::Float)];
+    let scalar_property =
+        |name: &str, t: ScalarType| PropertyDef::new(name.to_string(), PropertyType::Scalar(t));
+    let mut names: Vec<(&str, ScalarType)> = vec![
+        ("x", ScalarType::Float),
+        ("y", ScalarType::Float),
+        ("z", ScalarType::Float),
+    ];
     if mesh.normals.is_some() {
-        names.extend([("nx", ScalarType::Float), ("ny", ScalarType::Float), ("nz", ScalarType::Float)]);
+        names.extend([
+            ("nx", ScalarType::Float),
+            ("ny", ScalarType::Float),
+            ("nz", ScalarType::Float),
+        ]);
     }
     if mesh.colors.is_some() {
-        names.extend([("red", ScalarType::UChar), ("green", ScalarType::UChar), ("blue", ScalarType::UChar)]);
+        names.extend([
+            ("red", ScalarType::UChar),
+            ("green", ScalarType::UChar),
+            ("blue", ScalarType::UChar),
+        ]);
     }
     for (name, t) in names {
         vertex.properties.add(scalar_property(name, t));

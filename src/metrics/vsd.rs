@@ -30,7 +30,12 @@ pub fn bop19_vsd_taus() -> Vec<f64> {
 
 /// Converts a depth image (mm, 0 = missing) into a distance image (mm).
 pub fn depth_to_distance(depth: &[f32], camera: &Camera) -> Vec<f64> {
-    let (fx, fy, cx, cy) = (camera.k[(0, 0)], camera.k[(1, 1)], camera.k[(0, 2)], camera.k[(1, 2)]);
+    let (fx, fy, cx, cy) = (
+        camera.k[(0, 0)],
+        camera.k[(1, 1)],
+        camera.k[(0, 2)],
+        camera.k[(1, 2)],
+    );
     let w = camera.width as usize;
     depth
         .iter()
@@ -61,7 +66,14 @@ fn visible(d_model: f64, d_test: f64, delta: f32) -> bool {
 
 /// VSD errors, one per tau, from the distance images of the test scene, the
 /// model at the ground-truth pose and the model at the estimate.
-pub fn vsd(dist_test: &[f64], dist_gt: &[f64], dist_est: &[f64], delta: f64, taus: &[f64], diameter: f64) -> Vec<f64> {
+pub fn vsd(
+    dist_test: &[f64],
+    dist_gt: &[f64],
+    dist_est: &[f64],
+    delta: f64,
+    taus: &[f64],
+    diameter: f64,
+) -> Vec<f64> {
     let delta = delta as f32;
     let mut union = 0u64;
     let mut inter = 0u64;
@@ -97,10 +109,16 @@ mod tests {
     fn identical_poses_give_zero_and_disjoint_ones_give_one() {
         let test = vec![1000.0, 1000.0, 0.0, 0.0];
         let gt = vec![1000.0, 1000.0, 0.0, 0.0];
-        assert_eq!(vsd(&test, &gt, &gt, 15.0, &[0.05, 0.5], 100.0), vec![0.0, 0.0]);
+        assert_eq!(
+            vsd(&test, &gt, &gt, 15.0, &[0.05, 0.5], 100.0),
+            vec![0.0, 0.0]
+        );
         let est = vec![0.0, 0.0, 1000.0, 1000.0];
         assert_eq!(vsd(&test, &gt, &est, 15.0, &[0.05], 100.0), vec![1.0]);
-        assert_eq!(vsd(&test, &[0.0; 4], &[0.0; 4], 15.0, &[0.05], 100.0), vec![1.0]);
+        assert_eq!(
+            vsd(&test, &[0.0; 4], &[0.0; 4], 15.0, &[0.05], 100.0),
+            vec![1.0]
+        );
     }
 
     #[test]

@@ -44,7 +44,9 @@ impl KeypointsFile {
     /// Samples the keypoints of every object of `dataset` on the models of `set`.
     pub fn sample(dataset: &Dataset, set: ModelSet, k: usize) -> Result<Self> {
         if k == 0 {
-            return Err(Error::Config("the number of keypoints must be at least 1".to_string()));
+            return Err(Error::Config(
+                "the number of keypoints must be at least 1".to_string(),
+            ));
         }
         let objects = dataset
             .objects
@@ -55,7 +57,10 @@ impl KeypointsFile {
                 let kp = ObjectKeypoints::sample(&mesh.vertices, k).ok_or_else(|| {
                     Error::data(
                         &model.path,
-                        format!("mesh has {} vertices, fewer than the {k} keypoints asked for", mesh.vertices.len()),
+                        format!(
+                            "mesh has {} vertices, fewer than the {k} keypoints asked for",
+                            mesh.vertices.len()
+                        ),
                     )
                 })?;
                 Ok((
@@ -87,11 +92,18 @@ impl KeypointsFile {
             if entry.keypoints.len() != file.k + 1 {
                 return Err(Error::data(
                     path,
-                    format!("object {id}: {} keypoints, expected k + 1 = {}", entry.keypoints.len(), file.k + 1),
+                    format!(
+                        "object {id}: {} keypoints, expected k + 1 = {}",
+                        entry.keypoints.len(),
+                        file.k + 1
+                    ),
                 ));
             }
             if !entry.keypoints.iter().flatten().all(|v| v.is_finite()) {
-                return Err(Error::data(path, format!("object {id}: a keypoint is NaN or infinite")));
+                return Err(Error::data(
+                    path,
+                    format!("object {id}: a keypoint is NaN or infinite"),
+                ));
             }
         }
         Ok(file)

@@ -23,8 +23,7 @@ use crate::progress::Progress;
 use crate::render::{RenderObject, RenderOptions, depth_to_u16, render, render_depth};
 
 /// What the depth of a render-gt folder is, as `posebench.json` says it.
-pub const RENDERED_DEPTH: &str =
-    "rendered from the ground-truth poses of the modelled objects (no sensor noise, no unmodelled surfaces)";
+pub const RENDERED_DEPTH: &str = "rendered from the ground-truth poses of the modelled objects (no sensor noise, no unmodelled surfaces)";
 
 /// Links `from` at `to` (a symbolic link to the absolute path), or copies it
 /// where links are not available.
@@ -50,7 +49,9 @@ fn copy_tree(from: &Path, to: &Path) -> Result<()> {
         }
         Ok(())
     } else {
-        std::fs::copy(from, to).map(|_| ()).map_err(|e| Error::write(to, e))
+        std::fs::copy(from, to)
+            .map(|_| ())
+            .map_err(|e| Error::write(to, e))
     }
 }
 
@@ -68,32 +69,55 @@ fn link_entries(from: &Path, to: &Path, skip: &[&str]) -> Result<()> {
 }
 
 /// Renders the images of one scene image into `dir`.
-fn render_image(dir: &Path, im_id: u32, image: &ImageGt, meshes: &BTreeMap<u32, Mesh>) -> Result<()> {
+fn render_image(
+    dir: &Path,
+    im_id: u32,
+    image: &ImageGt,
+    meshes: &BTreeMap<u32, Mesh>,
+) -> Result<()> {
     let camera = &image.camera;
     let modelled: Vec<(usize, RenderObject)> = image
         .instances
         .iter()
         .enumerate()
-        .filter_map(|(gt_id, g)| meshes.get(&g.obj_id).map(|mesh| (gt_id, RenderObject { mesh, pose: g.pose })))
+        .filter_map(|(gt_id, g)| {
+            meshes
+                .get(&g.obj_id)
+                .map(|mesh| (gt_id, RenderObject { mesh, pose: g.pose }))
+        })
         .collect();
     let objects: Vec<RenderObject> = modelled.iter().map(|(_, o)| *o).collect();
     let frame = render(camera, &objects, &RenderOptions::default());
     let (w, h) = (camera.width, camera.height);
     let name = format!("{im_id:06}");
-    write_png_u16(&dir.join("depth").join(format!("{name}.png")), w, h, depth_to_u16(&frame.depth, camera.depth_scale))?;
+    write_png_u16(
+        &dir.join("depth").join(format!("{name}.png")),
+        w,
+        h,
+        depth_to_u16(&frame.depth, camera.depth_scale),
+    )?;
     for (index, (gt_id, object)) in modelled.iter().enumerate() {
         let alone = render_depth(camera, object.mesh, &object.pose);
         let full: Vec<bool> = alone.depth.iter().map(|&z| z > 0.0).collect();
         let mask_name = format!("{name}_{gt_id:06}.png");
         write_mask_png(&dir.join("mask").join(&mask_name), w, h, &full)?;
-        write_mask_png(&dir.join("mask_visib").join(&mask_name), w, h, &frame.visible_mask(index))?;
+        write_mask_png(
+            &dir.join("mask_visib").join(&mask_name),
+            w,
+            h,
+            &frame.visible_mask(index),
+        )?;
     }
     Ok(())
 }
 
 /// Writes the rendered copy of `dataset` (a BOP dataset) into `out`, which
 /// must not exist. Returns the number of images rendered.
-pub fn render_ground_truth(dataset: &Dataset, out: &Path, progress: &dyn Progress) -> Result<usize> {
+pub fn render_ground_truth(
+    dataset: &Dataset,
+    out: &Path,
+    progress: &dyn Progress,
+) -> Result<usize> {
     if dataset.format != "bop" {
         return Err(Error::Config(format!(
             "render-gt writes BOP folders; {} is a {} dataset",
@@ -102,9 +126,15 @@ pub fn render_ground_truth(dataset: &Dataset, out: &Path, progress: &dyn Progres
         )));
     }
     if out.exists() {
-        return Err(Error::Config(format!("{} already exists: choose a new folder or remove it", out.display())));
+        return Err(Error::Config(format!(
+            "{} already exists: choose a new folder or remove it",
+            out.display()
+        )));
     }
-    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let parent = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).map_err(|e| Error::write(parent, e))?;
     let staging = tempfile::Builder::new()
         .prefix(".render-gt-")
@@ -118,7 +148,10 @@ pub fn render_ground_truth(dataset: &Dataset, out: &Path, progress: &dyn Progres
         .map(|(&id, o)| {
             let mesh = load_mesh(&o.full.path)?;
             if mesh.faces.is_empty() {
-                return Err(Error::data(&o.full.path, "mesh has no faces, so it cannot be rendered"));
+                return Err(Error::data(
+                    &o.full.path,
+                    "mesh has no faces, so it cannot be rendered",
+                ));
             }
             Ok((id, mesh))
         })
@@ -145,7 +178,11 @@ pub fn render_ground_truth(dataset: &Dataset, out: &Path, progress: &dyn Progres
         })?;
     }
     progress.end();
-    let input_provenance = dataset.provenance.as_ref().map(|p| format!(" (input: {})", p.generator)).unwrap_or_default();
+    let input_provenance = dataset
+        .provenance
+        .as_ref()
+        .map(|p| format!(" (input: {})", p.generator))
+        .unwrap_or_default();
     let provenance = Provenance {
         generator: format!(
             "posebench {} prepare-data render-gt --dataset {}{input_provenance}",
@@ -154,7 +191,11 @@ pub fn render_ground_truth(dataset: &Dataset, out: &Path, progress: &dyn Progres
         ),
         kind: Some(dataset.kind.name().to_string()),
         depth: RENDERED_DEPTH.to_string(),
-        object_names: dataset.objects.iter().filter_map(|(&id, o)| o.label.clone().map(|l| (id, l))).collect(),
+        object_names: dataset
+            .objects
+            .iter()
+            .filter_map(|(&id, o)| o.label.clone().map(|l| (id, l)))
+            .collect(),
         scenes: BTreeMap::new(),
     };
     crate::dataset::bop_write::write_json(&root.join(PROVENANCE_FILE), &provenance)?;

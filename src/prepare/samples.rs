@@ -127,7 +127,9 @@ fn instances_by_image(dataset: &Dataset) -> BTreeMap<ImageId, Vec<(usize, u32)>>
         candidates.sort_by(|&a, &b| visib(b).total_cmp(&visib(a)));
         candidates.truncate(t.inst_count as usize);
         candidates.sort_unstable();
-        out.entry(t.image).or_default().extend(candidates.into_iter().map(|g| (g, t.obj_id)));
+        out.entry(t.image)
+            .or_default()
+            .extend(candidates.into_iter().map(|g| (g, t.obj_id)));
     }
     for list in out.values_mut() {
         list.sort_unstable();
@@ -138,7 +140,11 @@ fn instances_by_image(dataset: &Dataset) -> BTreeMap<ImageId, Vec<(usize, u32)>>
 /// The seed of one instance's draw.
 fn instance_seed(seed: u64, image: ImageId, gt_id: usize) -> u64 {
     let mut h = seed ^ 0x5851_F42D_4C95_7F2D;
-    for v in [u64::from(image.scene_id), u64::from(image.im_id), gt_id as u64] {
+    for v in [
+        u64::from(image.scene_id),
+        u64::from(image.im_id),
+        gt_id as u64,
+    ] {
         h = (h ^ v).wrapping_mul(0x9E37_79B9_7F4A_7C15).rotate_left(29);
     }
     h
@@ -174,9 +180,29 @@ fn sample_image(
             id.scene_id, id.im_id
         ))
     };
-    let rgb = read_rgb(image.files.rgb.as_deref().ok_or_else(|| missing("RGB image"))?, size)?;
-    let depth = read_depth_png(image.files.depth.as_deref().ok_or_else(|| missing("depth image"))?, camera.depth_scale, size)?;
-    let (fx, fy, cx, cy) = (camera.k[(0, 0)], camera.k[(1, 1)], camera.k[(0, 2)], camera.k[(1, 2)]);
+    let rgb = read_rgb(
+        image
+            .files
+            .rgb
+            .as_deref()
+            .ok_or_else(|| missing("RGB image"))?,
+        size,
+    )?;
+    let depth = read_depth_png(
+        image
+            .files
+            .depth
+            .as_deref()
+            .ok_or_else(|| missing("depth image"))?,
+        camera.depth_scale,
+        size,
+    )?;
+    let (fx, fy, cx, cy) = (
+        camera.k[(0, 0)],
+        camera.k[(1, 1)],
+        camera.k[(0, 2)],
+        camera.k[(1, 2)],
+    );
     let w = camera.width as usize;
     let mut samples = Vec::new();
     let mut failures = Vec::new();
@@ -188,12 +214,19 @@ fn sample_image(
             gt_id,
             reason: reason.to_string(),
         };
-        let Some(mask_path) = image.files.visible_masks.get(gt_id).and_then(Option::as_ref) else {
+        let Some(mask_path) = image
+            .files
+            .visible_masks
+            .get(gt_id)
+            .and_then(Option::as_ref)
+        else {
             return Err(missing(&format!("visible mask of instance {gt_id}")));
         };
         let mask = read_mask_png(mask_path, size)?;
         let in_mask = mask.iter().filter(|&&m| m).count();
-        let valid: Vec<usize> = (0..mask.len()).filter(|&i| mask[i] && depth[i] > 0.0).collect();
+        let valid: Vec<usize> = (0..mask.len())
+            .filter(|&i| mask[i] && depth[i] > 0.0)
+            .collect();
         if in_mask == 0 {
             failures.push(fail("empty visible mask"));
             continue;
@@ -203,11 +236,21 @@ fn sample_image(
             continue;
         }
         let Some(entry) = keypoints.objects.get(&obj_id) else {
-            return Err(Error::Config(format!("the keypoints have no object {obj_id}")));
+            return Err(Error::Config(format!(
+                "the keypoints have no object {obj_id}"
+            )));
         };
         let pose = image.instances[gt_id].pose;
-        let keypoints_cam: Vec<Point3> = entry.keypoints.iter().map(|&k| pose.transform_point(&Point3::from(k))).collect();
-        let chosen = choose_pixels(&valid, settings.points, instance_seed(settings.seed, id, gt_id));
+        let keypoints_cam: Vec<Point3> = entry
+            .keypoints
+            .iter()
+            .map(|&k| pose.transform_point(&Point3::from(k)))
+            .collect();
+        let chosen = choose_pixels(
+            &valid,
+            settings.points,
+            instance_seed(settings.seed, id, gt_id),
+        );
         let mut s = InstanceSample {
             image: id,
             gt_id,
@@ -225,13 +268,15 @@ fn sample_image(
             let (u, v) = ((pixel % w) as f64, (pixel / w) as f64);
             let p = Point3::new((u - cx) * z / fx, (v - cy) * z / fy, z);
             s.points.push([p.x, p.y, p.z].map(|c| (c / 1000.0) as f32));
-            s.colors.push(rgb.pixels[pixel].map(|c| f32::from(c) / 255.0));
+            s.colors
+                .push(rgb.pixels[pixel].map(|c| f32::from(c) / 255.0));
             s.choose.push(pixel as i64);
             for k in &keypoints_cam {
                 let d: Vector3 = k - p;
                 let n = d.norm();
                 let unit = if n > 0.0 { d / n } else { Vector3::zeros() };
-                s.directions.push([unit.x as f32, unit.y as f32, unit.z as f32]);
+                s.directions
+                    .push([unit.x as f32, unit.y as f32, unit.z as f32]);
             }
         }
         samples.push(s);
@@ -324,37 +369,128 @@ pub fn write_samples(
     let (m, n) = (samples.len() as u64, settings.points as u64);
     let obj_index = |obj: u32| kp_ids.iter().position(|&o| o == obj).unwrap_or(0) as i64;
 
-    let tmp_dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let tmp_dir = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(tmp_dir).map_err(|e| Error::write(tmp_dir, e))?;
-    let tmp = tempfile::NamedTempFile::new_in(tmp_dir).map_err(|e| Error::write(out, e))?;
-    let mut zip = zip::ZipWriter::new(std::io::BufWriter::new(tmp.reopen().map_err(|e| Error::write(out, e))?));
-    let flat3 = |f: fn(&InstanceSample) -> &Vec<[f32; 3]>| samples.iter().flat_map(move |s| f(s).iter().flatten().copied());
+    let tmp = crate::report::readable_temp_file(tmp_dir).map_err(|e| Error::write(out, e))?;
+    let mut zip = zip::ZipWriter::new(std::io::BufWriter::new(
+        tmp.reopen().map_err(|e| Error::write(out, e))?,
+    ));
+    let flat3 = |f: fn(&InstanceSample) -> &Vec<[f32; 3]>| {
+        samples
+            .iter()
+            .flat_map(move |s| f(s).iter().flatten().copied())
+    };
     put_array(&mut zip, out, "points", &[m, n, 3], flat3(|s| &s.points))?;
     put_array(&mut zip, out, "colors", &[m, n, 3], flat3(|s| &s.colors))?;
-    put_array(&mut zip, out, "choose", &[m, n], samples.iter().flat_map(|s| s.choose.iter().copied()))?;
-    put_array(&mut zip, out, "directions", &[m, n, kp_count as u64, 3], flat3(|s| &s.directions))?;
-    put_array(&mut zip, out, "obj_id", &[m], samples.iter().map(|s| i64::from(s.obj_id)))?;
-    put_array(&mut zip, out, "obj_index", &[m], samples.iter().map(|s| obj_index(s.obj_id)))?;
-    put_array(&mut zip, out, "scene_id", &[m], samples.iter().map(|s| i64::from(s.image.scene_id)))?;
-    put_array(&mut zip, out, "im_id", &[m], samples.iter().map(|s| i64::from(s.image.im_id)))?;
-    put_array(&mut zip, out, "gt_id", &[m], samples.iter().map(|s| s.gt_id as i64))?;
-    put_array(&mut zip, out, "crop", &[m, 4], samples.iter().flat_map(|s| s.crop))?;
-    put_array(&mut zip, out, "R", &[m, 3, 3], samples.iter().flat_map(|s| s.rotation))?;
-    put_array(&mut zip, out, "t", &[m, 3], samples.iter().flat_map(|s| s.translation))?;
+    put_array(
+        &mut zip,
+        out,
+        "choose",
+        &[m, n],
+        samples.iter().flat_map(|s| s.choose.iter().copied()),
+    )?;
+    put_array(
+        &mut zip,
+        out,
+        "directions",
+        &[m, n, kp_count as u64, 3],
+        flat3(|s| &s.directions),
+    )?;
+    put_array(
+        &mut zip,
+        out,
+        "obj_id",
+        &[m],
+        samples.iter().map(|s| i64::from(s.obj_id)),
+    )?;
+    put_array(
+        &mut zip,
+        out,
+        "obj_index",
+        &[m],
+        samples.iter().map(|s| obj_index(s.obj_id)),
+    )?;
+    put_array(
+        &mut zip,
+        out,
+        "scene_id",
+        &[m],
+        samples.iter().map(|s| i64::from(s.image.scene_id)),
+    )?;
+    put_array(
+        &mut zip,
+        out,
+        "im_id",
+        &[m],
+        samples.iter().map(|s| i64::from(s.image.im_id)),
+    )?;
+    put_array(
+        &mut zip,
+        out,
+        "gt_id",
+        &[m],
+        samples.iter().map(|s| s.gt_id as i64),
+    )?;
+    put_array(
+        &mut zip,
+        out,
+        "crop",
+        &[m, 4],
+        samples.iter().flat_map(|s| s.crop),
+    )?;
+    put_array(
+        &mut zip,
+        out,
+        "R",
+        &[m, 3, 3],
+        samples.iter().flat_map(|s| s.rotation),
+    )?;
+    put_array(
+        &mut zip,
+        out,
+        "t",
+        &[m, 3],
+        samples.iter().flat_map(|s| s.translation),
+    )?;
     put_array(
         &mut zip,
         out,
         "keypoints",
         &[kp_ids.len() as u64, kp_count as u64, 3],
-        keypoints.objects.values().flat_map(|e| e.keypoints.iter().flatten().map(|&v| (v / 1000.0) as f32)),
+        keypoints
+            .objects
+            .values()
+            .flat_map(|e| e.keypoints.iter().flatten().map(|&v| (v / 1000.0) as f32)),
     )?;
-    put_array(&mut zip, out, "keypoint_obj_ids", &[kp_ids.len() as u64], kp_ids.iter().map(|&i| i64::from(i)))?;
-    let writer = zip.finish().map_err(|e| Error::write(out, std::io::Error::other(e)))?;
-    writer.into_inner().map_err(|e| Error::write(out, e.into_error()))?.sync_all().map_err(|e| Error::write(out, e))?;
+    put_array(
+        &mut zip,
+        out,
+        "keypoint_obj_ids",
+        &[kp_ids.len() as u64],
+        kp_ids.iter().map(|&i| i64::from(i)),
+    )?;
+    let writer = zip
+        .finish()
+        .map_err(|e| Error::write(out, std::io::Error::other(e)))?;
+    writer
+        .into_inner()
+        .map_err(|e| Error::write(out, e.into_error()))?
+        .sync_all()
+        .map_err(|e| Error::write(out, e))?;
 
-    let (width, height) = dataset.images.values().next().map_or((0, 0), |i| (i.camera.width, i.camera.height));
+    let (width, height) = dataset
+        .images
+        .values()
+        .next()
+        .map_or((0, 0), |i| (i.camera.width, i.camera.height));
     let manifest = SamplesManifest {
-        file: out.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
+        file: out
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default(),
         dataset: dataset.root.display().to_string(),
         split: dataset.split.name().to_string(),
         depth: dataset.provenance.as_ref().map(|p| p.depth.clone()),
@@ -366,20 +502,33 @@ pub fn write_samples(
         image_width: width,
         image_height: height,
         units: BTreeMap::from([
-            ("points", "m, camera frame (X = (u - cx) Z / fx, Y = (v - cy) Z / fy)"),
+            (
+                "points",
+                "m, camera frame (X = (u - cx) Z / fx, Y = (v - cy) Z / fy)",
+            ),
             ("colors", "RGB / 255 at the sampled pixels"),
-            ("choose", "pixel index row * width + column in the full image"),
-            ("directions", "unit vectors (x_k - p) / |x_k - p| from each point to each keypoint (camera frame); keypoint K is the centre"),
+            (
+                "choose",
+                "pixel index row * width + column in the full image",
+            ),
+            (
+                "directions",
+                "unit vectors (x_k - p) / |x_k - p| from each point to each keypoint (camera frame); keypoint K is the centre",
+            ),
             ("crop", "[x, y, w, h] px of the visible mask's bounding box"),
             ("R", "ground-truth rotation, model to camera"),
             ("t", "ground-truth translation, m"),
-            ("keypoints", "m, model frame, per object in keypoint_obj_ids order; the centre last"),
+            (
+                "keypoints",
+                "m, model frame, per object in keypoint_obj_ids order; the centre last",
+            ),
             ("obj_index", "row of keypoints for each instance"),
         ]),
         failures,
     };
     let manifest_path = manifest_path(out);
-    let mut json = serde_json::to_vec_pretty(&manifest).map_err(|e| Error::data(&manifest_path, e.to_string()))?;
+    let mut json = serde_json::to_vec_pretty(&manifest)
+        .map_err(|e| Error::data(&manifest_path, e.to_string()))?;
     json.push(b'\n');
     tmp.persist(out).map_err(|e| Error::write(out, e.error))?;
     crate::report::write_atomic(&manifest_path, &json)?;

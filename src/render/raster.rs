@@ -201,7 +201,11 @@ fn setup_face(
     polygon.vertices[..3].copy_from_slice(&corners);
     let mut scratch = polygon;
     for plane in planes {
-        if polygon.as_slice().iter().all(|v| plane.distance(&v.position) >= 0.0) {
+        if polygon
+            .as_slice()
+            .iter()
+            .all(|v| plane.distance(&v.position) >= 0.0)
+        {
             continue;
         }
         clip_polygon(polygon.as_slice(), plane, &mut scratch);
@@ -308,7 +312,14 @@ fn setup(camera: &Camera, objects: &[RenderObject<'_>], near: f64) -> Vec<Screen
 }
 
 /// Fills one band of rows starting at `row0`.
-fn fill_band(band: Band<'_>, row0: i64, width: i64, triangles: &[ScreenTriangle], bin: &[u32], options: &RenderOptions) {
+fn fill_band(
+    band: Band<'_>,
+    row0: i64,
+    width: i64,
+    triangles: &[ScreenTriangle],
+    bin: &[u32],
+    options: &RenderOptions,
+) {
     let row1 = row0 + (band.z.len() as i64) / width - 1;
     for t in bin.iter().map(|&i| &triangles[i as usize]) {
         let (y0, y1) = (t.y_range.0.max(row0), t.y_range.1.min(row1));
@@ -334,13 +345,23 @@ fn fill_band(band: Band<'_>, row0: i64, width: i64, triangles: &[ScreenTriangle]
                     let z = 1.0 / (t.inv_z[0] * u + t.inv_z[1] * v + t.inv_z[2]);
                     let i = row_start + x as usize;
                     let zf = z as f32;
-                    if z.is_finite() && z >= options.near * (1.0 - 1e-9) && z <= options.far && zf < band.z[i] {
+                    if z.is_finite()
+                        && z >= options.near * (1.0 - 1e-9)
+                        && z <= options.far
+                        && zf < band.z[i]
+                    {
                         band.z[i] = zf;
                         band.object[i] = t.object;
                         band.incidence[i] = t.incidence;
                         if options.shade {
-                            let w = [e[0] as f64 * inv_area, e[1] as f64 * inv_area, e[2] as f64 * inv_area];
-                            let inv_z_vertices = w[0] * t.vertex_inv_z[0] + w[1] * t.vertex_inv_z[1] + w[2] * t.vertex_inv_z[2];
+                            let w = [
+                                e[0] as f64 * inv_area,
+                                e[1] as f64 * inv_area,
+                                e[2] as f64 * inv_area,
+                            ];
+                            let inv_z_vertices = w[0] * t.vertex_inv_z[0]
+                                + w[1] * t.vertex_inv_z[1]
+                                + w[2] * t.vertex_inv_z[2];
                             for (c, out) in band.colour[i].iter_mut().enumerate() {
                                 let over_z = w[0] * t.colour_over_z[0][c]
                                     + w[1] * t.colour_over_z[1][c]
@@ -359,20 +380,30 @@ fn fill_band(band: Band<'_>, row0: i64, width: i64, triangles: &[ScreenTriangle]
 }
 
 /// Renders `objects`; see [`super::render`].
-pub(super) fn rasterize(camera: &Camera, objects: &[RenderObject<'_>], options: &RenderOptions) -> Render {
+pub(super) fn rasterize(
+    camera: &Camera,
+    objects: &[RenderObject<'_>],
+    options: &RenderOptions,
+) -> Render {
     let (width, height) = (camera.width as usize, camera.height as usize);
     let triangles = setup(camera, objects, options.near);
     let pixels = width * height;
     let mut z = vec![f32::INFINITY; pixels];
     let mut object = vec![0u16; pixels];
     let mut incidence = vec![0f32; pixels];
-    let mut colour = if options.shade { vec![[0f32; 3]; pixels] } else { Vec::new() };
+    let mut colour = if options.shade {
+        vec![[0f32; 3]; pixels]
+    } else {
+        Vec::new()
+    };
     if width > 0 {
         let chunk = width * BAND_ROWS;
         // The triangles of each band, in drawing order.
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); pixels.div_ceil(chunk)];
         for (i, t) in triangles.iter().enumerate() {
-            for bin in &mut bins[t.y_range.0 as usize / BAND_ROWS..=t.y_range.1 as usize / BAND_ROWS] {
+            for bin in
+                &mut bins[t.y_range.0 as usize / BAND_ROWS..=t.y_range.1 as usize / BAND_ROWS]
+            {
                 bin.push(i as u32);
             }
         }
@@ -388,8 +419,20 @@ pub(super) fn rasterize(camera: &Camera, objects: &[RenderObject<'_>], options: 
             .zip(&bins)
             .enumerate()
             .for_each(|(b, ((((z, object), incidence), colour), bin))| {
-                let band = Band { z, object, incidence, colour };
-                fill_band(band, (b * BAND_ROWS) as i64, width as i64, &triangles, bin, options);
+                let band = Band {
+                    z,
+                    object,
+                    incidence,
+                    colour,
+                };
+                fill_band(
+                    band,
+                    (b * BAND_ROWS) as i64,
+                    width as i64,
+                    &triangles,
+                    bin,
+                    options,
+                );
             });
     }
     for (d, &o) in z.iter_mut().zip(&object) {

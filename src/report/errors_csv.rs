@@ -47,7 +47,8 @@ impl RunReport for ErrorsCsv {
                     f(e.re),
                     f(e.te),
                     f(e.proj),
-                    e.vsd.map_or_else(String::new, |v| v.map(|x| x.to_string()).join(" ")),
+                    e.vsd
+                        .map_or_else(String::new, |v| v.map(|x| x.to_string()).join(" ")),
                 );
             }
         }

@@ -167,10 +167,11 @@ impl RunReport for SummaryJson {
                 ar: ev.ar_bop(),
                 vsd_taus: bop19_vsd_taus(),
                 vsd_thresholds: bop19_vsd_taus(),
-                vsd_recalls: ev
-                    .vsd_recalls
-                    .as_ref()
-                    .map(|r| r.iter().map(|row| row.iter().map(|x| x.overall).collect()).collect()),
+                vsd_recalls: ev.vsd_recalls.as_ref().map(|r| {
+                    r.iter()
+                        .map(|row| row.iter().map(|x| x.overall).collect())
+                        .collect()
+                }),
                 mssd_thresholds: bop19_mssd_thresholds(),
                 mssd_recalls: ev.mssd_recalls.iter().map(|r| r.overall).collect(),
                 mspd_thresholds_px: bop19_mspd_thresholds(),

@@ -40,7 +40,11 @@ impl RunReport for TableMarkdown {
             symmetric.join(", ")
         );
         if let Some(p) = &run.dataset.provenance {
-            let _ = writeln!(out, "Dataset made or changed by posebench (`{}`); depth: {}.\n", p.generator, p.depth);
+            let _ = writeln!(
+                out,
+                "Dataset made or changed by posebench (`{}`); depth: {}.\n",
+                p.generator, p.depth
+            );
         }
         out.push_str("| Object | ADD(-S) | Targets | Missed |\n|:--|--:|--:|--:|\n");
         for (&id, &value) in &recall.per_object {

@@ -27,8 +27,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::dataset::bop_write::{
-    CameraFile, ModelToWrite, SceneCameraEntry, SceneGtEntry, SceneGtInfoEntry, TargetEntry, write_json,
-    write_models,
+    CameraFile, ModelToWrite, SceneCameraEntry, SceneGtEntry, SceneGtInfoEntry, TargetEntry,
+    write_json, write_models,
 };
 use crate::dataset::{PROVENANCE_FILE, Provenance, TARGETS_FILE};
 use crate::error::{Error, Result};
@@ -108,8 +108,15 @@ fn random_rotation(rng: &mut ChaCha8Rng) -> Matrix3 {
     let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
     let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
     let tau = std::f64::consts::TAU;
-    let q = nalgebra::Quaternion::new(b * (tau * u3).cos(), a * (tau * u2).sin(), a * (tau * u2).cos(), b * (tau * u3).sin());
-    nalgebra::UnitQuaternion::from_quaternion(q).to_rotation_matrix().into_inner()
+    let q = nalgebra::Quaternion::new(
+        b * (tau * u3).cos(),
+        a * (tau * u2).sin(),
+        a * (tau * u2).cos(),
+        b * (tau * u3).sin(),
+    );
+    nalgebra::UnitQuaternion::from_quaternion(q)
+        .to_rotation_matrix()
+        .into_inner()
 }
 
 /// A standard normal draw (Box-Muller).
@@ -122,14 +129,23 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 /// A table behind an object cluster centred at `centre`, tilted towards the
 /// camera, `gap` mm behind the centre.
 fn table_pose(rng: &mut ChaCha8Rng, centre: Vector3, gap: f64) -> Pose {
-    let tilt = nalgebra::Rotation3::from_euler_angles(rng.random_range(-0.5..0.5), rng.random_range(-0.3..0.3), 0.0);
+    let tilt = nalgebra::Rotation3::from_euler_angles(
+        rng.random_range(-0.5..0.5),
+        rng.random_range(-0.3..0.3),
+        0.0,
+    );
     Pose {
         rotation: tilt.into_inner(),
         translation: centre + Vector3::new(0.0, 0.0, gap),
     }
 }
 
-fn plan_scene(style: SceneStyle, images: usize, objects: &[SynthObject], rng: &mut ChaCha8Rng) -> Vec<ImagePlan> {
+fn plan_scene(
+    style: SceneStyle,
+    images: usize,
+    objects: &[SynthObject],
+    rng: &mut ChaCha8Rng,
+) -> Vec<ImagePlan> {
     (0..images)
         .map(|i| {
             let im_id = i as u32;
@@ -137,30 +153,71 @@ fn plan_scene(style: SceneStyle, images: usize, objects: &[SynthObject], rng: &m
             match style {
                 SceneStyle::Single => {
                     let object = i % objects.len();
-                    let centre = Vector3::new(rng.random_range(-60.0..60.0), rng.random_range(-45.0..45.0), rng.random_range(650.0..950.0));
-                    let pose = Pose { rotation: random_rotation(rng), translation: centre };
-                    let other = (object + 1 + rng.random_range(0..objects.len() - 1)) % objects.len();
+                    let centre = Vector3::new(
+                        rng.random_range(-60.0..60.0),
+                        rng.random_range(-45.0..45.0),
+                        rng.random_range(650.0..950.0),
+                    );
+                    let pose = Pose {
+                        rotation: random_rotation(rng),
+                        translation: centre,
+                    };
+                    let other =
+                        (object + 1 + rng.random_range(0..objects.len() - 1)) % objects.len();
                     let side = if rng.random::<bool>() { 1.0 } else { -1.0 };
                     let distractor = Pose {
                         rotation: random_rotation(rng),
-                        translation: centre + Vector3::new(side * rng.random_range(150.0..190.0), rng.random_range(-60.0..60.0), rng.random_range(-40.0..40.0)),
+                        translation: centre
+                            + Vector3::new(
+                                side * rng.random_range(150.0..190.0),
+                                rng.random_range(-60.0..60.0),
+                                rng.random_range(-40.0..40.0),
+                            ),
                     };
                     let table = table_pose(rng, centre, 120.0);
-                    ImagePlan { im_id, instances: vec![(object, pose)], distractors: vec![(other, distractor)], table, noise_seed }
+                    ImagePlan {
+                        im_id,
+                        instances: vec![(object, pose)],
+                        distractors: vec![(other, distractor)],
+                        table,
+                        noise_seed,
+                    }
                 }
                 SceneStyle::Cluttered => {
-                    let centre = Vector3::new(rng.random_range(-30.0..30.0), rng.random_range(-20.0..20.0), rng.random_range(800.0..950.0));
+                    let centre = Vector3::new(
+                        rng.random_range(-30.0..30.0),
+                        rng.random_range(-20.0..20.0),
+                        rng.random_range(800.0..950.0),
+                    );
                     let start: f64 = rng.random_range(0.0..std::f64::consts::TAU);
                     let instances = (0..objects.len())
                         .map(|k| {
-                            let angle = start + std::f64::consts::TAU * k as f64 / objects.len() as f64 + rng.random_range(-0.3..0.3);
+                            let angle = start
+                                + std::f64::consts::TAU * k as f64 / objects.len() as f64
+                                + rng.random_range(-0.3..0.3);
                             let radius = rng.random_range(45.0..85.0);
-                            let offset = Vector3::new(radius * angle.cos(), 0.8 * radius * angle.sin(), rng.random_range(-90.0..90.0));
-                            (k, Pose { rotation: random_rotation(rng), translation: centre + offset })
+                            let offset = Vector3::new(
+                                radius * angle.cos(),
+                                0.8 * radius * angle.sin(),
+                                rng.random_range(-90.0..90.0),
+                            );
+                            (
+                                k,
+                                Pose {
+                                    rotation: random_rotation(rng),
+                                    translation: centre + offset,
+                                },
+                            )
                         })
                         .collect();
                     let table = table_pose(rng, centre, 200.0);
-                    ImagePlan { im_id, instances, distractors: Vec::new(), table, noise_seed }
+                    ImagePlan {
+                        im_id,
+                        instances,
+                        distractors: Vec::new(),
+                        table,
+                        noise_seed,
+                    }
                 }
             }
         })
@@ -174,15 +231,30 @@ struct ImageOutput {
 }
 
 /// Renders and writes one image; returns its annotations.
-fn write_image(dir: &Path, camera: &Camera, objects: &[SynthObject], table: &crate::mesh::Mesh, plan: &ImagePlan) -> Result<ImageOutput> {
+fn write_image(
+    dir: &Path,
+    camera: &Camera,
+    objects: &[SynthObject],
+    table: &crate::mesh::Mesh,
+    plan: &ImagePlan,
+) -> Result<ImageOutput> {
     let mut scene: Vec<RenderObject> = plan
         .instances
         .iter()
         .chain(&plan.distractors)
-        .map(|&(k, pose)| RenderObject { mesh: &objects[k].mesh, pose })
+        .map(|&(k, pose)| RenderObject {
+            mesh: &objects[k].mesh,
+            pose,
+        })
         .collect();
-    scene.push(RenderObject { mesh: table, pose: plan.table });
-    let options = RenderOptions { shade: true, ..RenderOptions::default() };
+    scene.push(RenderObject {
+        mesh: table,
+        pose: plan.table,
+    });
+    let options = RenderOptions {
+        shade: true,
+        ..RenderOptions::default()
+    };
     let frame = render(camera, &scene, &options);
     let (w, h) = (camera.width, camera.height);
 
@@ -208,7 +280,12 @@ fn write_image(dir: &Path, camera: &Camera, objects: &[SynthObject], table: &cra
     let name = format!("{:06}", plan.im_id);
     let rgb = frame.rgb.as_deref().unwrap_or_default();
     write_rgb_png(&dir.join("rgb").join(format!("{name}.png")), w, h, rgb)?;
-    write_png_u16(&dir.join("depth").join(format!("{name}.png")), w, h, depth_to_u16(&noisy, camera.depth_scale))?;
+    write_png_u16(
+        &dir.join("depth").join(format!("{name}.png")),
+        w,
+        h,
+        depth_to_u16(&noisy, camera.depth_scale),
+    )?;
 
     let mut gt = Vec::new();
     let mut info = Vec::new();
@@ -218,7 +295,11 @@ fn write_image(dir: &Path, camera: &Camera, objects: &[SynthObject], table: &cra
         let visible = frame.visible_mask(gt_id);
         let all = full.iter().filter(|&&m| m).count() as u64;
         let visib = visible.iter().filter(|&&m| m).count() as u64;
-        let valid = full.iter().zip(&noisy).filter(|&(&m, &z)| m && z > 0.0).count() as u64;
+        let valid = full
+            .iter()
+            .zip(&noisy)
+            .filter(|&(&m, &z)| m && z > 0.0)
+            .count() as u64;
         let mask_name = format!("{name}_{gt_id:06}.png");
         write_mask_png(&dir.join("mask").join(&mask_name), w, h, &full)?;
         write_mask_png(&dir.join("mask_visib").join(&mask_name), w, h, &visible)?;
@@ -229,7 +310,11 @@ fn write_image(dir: &Path, camera: &Camera, objects: &[SynthObject], table: &cra
             px_count_all: all,
             px_count_valid: valid,
             px_count_visib: visib,
-            visib_fract: if all > 0 { visib as f64 / all as f64 } else { 0.0 },
+            visib_fract: if all > 0 {
+                visib as f64 / all as f64
+            } else {
+                0.0
+            },
         });
     }
     Ok(ImageOutput { gt, info })
@@ -237,7 +322,16 @@ fn write_image(dir: &Path, camera: &Camera, objects: &[SynthObject], table: &cra
 
 /// Writes one scene folder; returns its targets and image and instance counts.
 #[allow(clippy::too_many_arguments)]
-fn write_scene(root: &Path, split: &str, scene_id: u32, style: SceneStyle, images: usize, objects: &[SynthObject], rng: &mut ChaCha8Rng, progress: &dyn Progress) -> Result<(Vec<TargetEntry>, usize)> {
+fn write_scene(
+    root: &Path,
+    split: &str,
+    scene_id: u32,
+    style: SceneStyle,
+    images: usize,
+    objects: &[SynthObject],
+    rng: &mut ChaCha8Rng,
+    progress: &dyn Progress,
+) -> Result<(Vec<TargetEntry>, usize)> {
     let camera = Camera::linemod();
     let dir = root.join(split).join(format!("{scene_id:06}"));
     for sub in ["rgb", "depth", "mask", "mask_visib"] {
@@ -262,7 +356,12 @@ fn write_scene(root: &Path, split: &str, scene_id: u32, style: SceneStyle, image
     for (plan, out) in plans.iter().zip(outputs) {
         for (g, i) in out.gt.iter().zip(&out.info) {
             if i.visib_fract >= MIN_TARGET_VISIBILITY {
-                targets.push(TargetEntry { scene_id, im_id: plan.im_id, obj_id: g.obj_id, inst_count: 1 });
+                targets.push(TargetEntry {
+                    scene_id,
+                    im_id: plan.im_id,
+                    obj_id: g.obj_id,
+                    inst_count: 1,
+                });
             }
         }
         instances += out.gt.len();
@@ -281,12 +380,18 @@ fn write_scene(root: &Path, split: &str, scene_id: u32, style: SceneStyle, image
 /// so an interrupted run leaves no half-written dataset.
 pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Result<SynthSummary> {
     if out.exists() {
-        return Err(Error::Config(format!("{} already exists: choose a new folder or remove it", out.display())));
+        return Err(Error::Config(format!(
+            "{} already exists: choose a new folder or remove it",
+            out.display()
+        )));
     }
     if config.test_images == 0 {
         return Err(Error::Config("--images must be at least 1".to_string()));
     }
-    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let parent = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).map_err(|e| Error::write(parent, e))?;
     let staging = tempfile::Builder::new()
         .prefix(".synth-")
@@ -306,7 +411,10 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
         .collect();
     write_models(&root.join("models"), &models)?;
     write_models(&root.join("models_eval"), &models)?;
-    write_json(&root.join("camera.json"), &CameraFile::new(&Camera::linemod()))?;
+    write_json(
+        &root.join("camera.json"),
+        &CameraFile::new(&Camera::linemod()),
+    )?;
 
     let total = 2 * (config.test_images + config.train_images);
     progress.begin("rendering images", total as u64);
@@ -318,7 +426,9 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
             continue;
         }
         for (scene_id, style) in [(1, SceneStyle::Single), (2, SceneStyle::Cluttered)] {
-            let (t, n) = write_scene(&root, split, scene_id, style, images, &objects, &mut rng, progress)?;
+            let (t, n) = write_scene(
+                &root, split, scene_id, style, images, &objects, &mut rng, progress,
+            )?;
             instances += n;
             if split == "test" {
                 targets.extend(t);
@@ -329,18 +439,36 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
     targets.sort();
     write_json(&root.join(TARGETS_FILE), &targets)?;
     let provenance = Provenance {
-        generator: format!("posebench {} synth --seed {} --images {} --train-images {}", env!("CARGO_PKG_VERSION"), config.seed, config.test_images, config.train_images),
+        generator: format!(
+            "posebench {} synth --seed {} --images {} --train-images {}",
+            env!("CARGO_PKG_VERSION"),
+            config.seed,
+            config.test_images,
+            config.train_images
+        ),
         kind: Some("lm".to_string()),
-        depth: "synthetic: rendered from the ground truth with a seeded sensor-noise model".to_string(),
+        depth: "synthetic: rendered from the ground truth with a seeded sensor-noise model"
+            .to_string(),
         object_names: objects.iter().map(|o| (o.id, o.name.to_string())).collect(),
         scenes: BTreeMap::from([
-            ("000001".to_string(), "lm-style: one annotated object per image and an unannotated distractor".to_string()),
-            ("000002".to_string(), "lmo-style: all six objects in every image, occluding each other".to_string()),
+            (
+                "000001".to_string(),
+                "lm-style: one annotated object per image and an unannotated distractor"
+                    .to_string(),
+            ),
+            (
+                "000002".to_string(),
+                "lmo-style: all six objects in every image, occluding each other".to_string(),
+            ),
         ]),
     };
     write_json(&root.join(PROVENANCE_FILE), &provenance)?;
 
     let kept = staging.keep();
     std::fs::rename(&kept, out).map_err(|e| Error::write(out, e))?;
-    Ok(SynthSummary { images: total, instances, targets: targets.len() })
+    Ok(SynthSummary {
+        images: total,
+        instances,
+        targets: targets.len(),
+    })
 }

@@ -39,7 +39,13 @@ impl MeshBuilder {
 
     /// A parametric patch over `[0,1]²` sampled at `(nu+1) x (nv+1)` points
     /// (or `nu x (nv+1)` when it wraps around in `u`).
-    fn patch(&mut self, nu: usize, nv: usize, wrap_u: bool, f: impl Fn(f64, f64) -> (Point3, Colour)) {
+    fn patch(
+        &mut self,
+        nu: usize,
+        nv: usize,
+        wrap_u: bool,
+        f: impl Fn(f64, f64) -> (Point3, Colour),
+    ) {
         let columns = if wrap_u { nu } else { nu + 1 };
         let start = self.mesh.vertices.len() as u32;
         for j in 0..=nv {
@@ -75,7 +81,13 @@ impl MeshBuilder {
     /// An axis-aligned box from `lo` to `hi`, each side a grid of `n x n`
     /// cells, coloured by `colour(side, point)` (sides: 0..6 = -x, +x, -y,
     /// +y, -z, +z).
-    fn cuboid(&mut self, lo: Point3, hi: Point3, n: usize, colour: impl Fn(usize, &Point3) -> Colour) {
+    fn cuboid(
+        &mut self,
+        lo: Point3,
+        hi: Point3,
+        n: usize,
+        colour: impl Fn(usize, &Point3) -> Colour,
+    ) {
         for axis in 0..3 {
             let (a1, a2) = ((axis + 1) % 3, (axis + 2) % 3);
             for (s, value) in [(0, lo[axis]), (1, hi[axis])] {
@@ -92,7 +104,14 @@ impl MeshBuilder {
     }
 
     /// A cylinder of radius `r` around z from `z0` to `z1`, with caps.
-    fn cylinder(&mut self, r: f64, z0: f64, z1: f64, colour: impl Fn(f64, f64) -> Colour, cap: Colour) {
+    fn cylinder(
+        &mut self,
+        r: f64,
+        z0: f64,
+        z1: f64,
+        colour: impl Fn(f64, f64) -> Colour,
+        cap: Colour,
+    ) {
         self.patch(72, 30, true, |u, v| {
             let a = TAU * u;
             let z = z0 + v * (z1 - z0);
@@ -106,7 +125,12 @@ impl MeshBuilder {
     fn ellipsoid(&mut self, centre: Point3, radii: Vector3, colour: impl Fn(&Point3) -> Colour) {
         self.patch(48, 24, true, |u, v| {
             let (a, b) = (TAU * u, PI * (v - 0.5));
-            let p = centre + Vector3::new(radii.x * b.cos() * a.cos(), radii.y * b.cos() * a.sin(), radii.z * b.sin());
+            let p = centre
+                + Vector3::new(
+                    radii.x * b.cos() * a.cos(),
+                    radii.y * b.cos() * a.sin(),
+                    radii.z * b.sin(),
+                );
             (p, colour(&p))
         });
     }
@@ -131,21 +155,50 @@ fn half_turn(axis: usize) -> [f64; 16] {
     let mut r = Matrix3::from_diagonal_element(-1.0);
     r[(axis, axis)] = 1.0;
     [
-        r[(0, 0)], r[(0, 1)], r[(0, 2)], 0.0,
-        r[(1, 0)], r[(1, 1)], r[(1, 2)], 0.0,
-        r[(2, 0)], r[(2, 1)], r[(2, 2)], 0.0,
-        0.0, 0.0, 0.0, 1.0,
+        r[(0, 0)],
+        r[(0, 1)],
+        r[(0, 2)],
+        0.0,
+        r[(1, 0)],
+        r[(1, 1)],
+        r[(1, 2)],
+        0.0,
+        r[(2, 0)],
+        r[(2, 1)],
+        r[(2, 2)],
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
     ]
 }
 
 fn lblock() -> Mesh {
     let mut b = MeshBuilder::default();
     let shade = |side: usize, p: &Point3| {
-        let base = [[200, 60, 40], [230, 120, 40], [90, 160, 60], [60, 110, 200], [170, 80, 170], [220, 200, 60]][side];
+        let base = [
+            [200, 60, 40],
+            [230, 120, 40],
+            [90, 160, 60],
+            [60, 110, 200],
+            [170, 80, 170],
+            [220, 200, 60],
+        ][side];
         blend(base, [250, 250, 240], (p.x + 50.0) / 300.0)
     };
-    b.cuboid(Point3::new(-50.0, -35.0, -20.0), Point3::new(50.0, -5.0, 20.0), 14, shade);
-    b.cuboid(Point3::new(20.0, -5.0, -20.0), Point3::new(50.0, 45.0, 20.0), 10, shade);
+    b.cuboid(
+        Point3::new(-50.0, -35.0, -20.0),
+        Point3::new(50.0, -5.0, 20.0),
+        14,
+        shade,
+    );
+    b.cuboid(
+        Point3::new(20.0, -5.0, -20.0),
+        Point3::new(50.0, 45.0, 20.0),
+        10,
+        shade,
+    );
     b.finish()
 }
 
@@ -157,7 +210,11 @@ fn mug() -> Mesh {
         45.0,
         |a, z| {
             let stripe = (a - PI).abs() < 0.6;
-            let base = if stripe { [210, 40, 50] } else { [40, 150, 160] };
+            let base = if stripe {
+                [210, 40, 50]
+            } else {
+                [40, 150, 160]
+            };
             blend(base, [240, 240, 230], (z + 45.0) / 240.0)
         },
         [220, 220, 210],
@@ -167,7 +224,11 @@ fn mug() -> Mesh {
         let (a, b2) = (PI * (v - 0.5), TAU * u);
         let (major, minor) = (24.0, 7.0);
         let ring = major + minor * b2.cos();
-        let p = Point3::new(36.0 + ring * a.cos() - 6.0, minor * b2.sin(), ring * a.sin());
+        let p = Point3::new(
+            36.0 + ring * a.cos() - 6.0,
+            minor * b2.sin(),
+            ring * a.sin(),
+        );
         (p, [230, 180, 40])
     });
     b.finish()
@@ -180,7 +241,11 @@ fn wedge() -> Mesh {
     for k in 0..3 {
         let (p, q) = (corners[k], corners[(k + 1) % 3]);
         b.patch(24, 16, false, |u, v| {
-            let point = Point3::new(p.0 + u * (q.0 - p.0), p.1 + u * (q.1 - p.1), -30.0 + 60.0 * v);
+            let point = Point3::new(
+                p.0 + u * (q.0 - p.0),
+                p.1 + u * (q.1 - p.1),
+                -30.0 + 60.0 * v,
+            );
             (point, blend(colours[k], [250, 240, 200], v * 0.6))
         });
     }
@@ -196,29 +261,45 @@ fn wedge() -> Mesh {
 
 fn duck() -> Mesh {
     let mut b = MeshBuilder::default();
-    b.ellipsoid(Point3::new(-8.0, 0.0, -8.0), Vector3::new(55.0, 36.0, 30.0), |p| {
-        blend([230, 200, 40], [160, 110, 20], (p.z + 38.0) / 60.0)
-    });
-    b.ellipsoid(Point3::new(35.0, 0.0, 28.0), Vector3::new(22.0, 20.0, 22.0), |p| {
-        if p.x > 50.0 { [240, 120, 20] } else { [240, 220, 80] }
-    });
+    b.ellipsoid(
+        Point3::new(-8.0, 0.0, -8.0),
+        Vector3::new(55.0, 36.0, 30.0),
+        |p| blend([230, 200, 40], [160, 110, 20], (p.z + 38.0) / 60.0),
+    );
+    b.ellipsoid(
+        Point3::new(35.0, 0.0, 28.0),
+        Vector3::new(22.0, 20.0, 22.0),
+        |p| {
+            if p.x > 50.0 {
+                [240, 120, 20]
+            } else {
+                [240, 220, 80]
+            }
+        },
+    );
     b.finish()
 }
 
 fn symmetric_box() -> Mesh {
     let mut b = MeshBuilder::default();
     let (h, w, d) = (45.0, 35.0, 25.0);
-    b.cuboid(Point3::new(-h, -w, -d), Point3::new(h, w, d), 12, |side, p| {
-        // Opposite sides share a colour, and the shading depends only on the
-        // distance from the side's centre: every half turn maps the box,
-        // colours included, onto itself.
-        let base = [[200, 70, 60], [70, 170, 90], [70, 100, 200]][side / 2];
-        let axis = side / 2;
-        let (a1, a2) = ((axis + 1) % 3, (axis + 2) % 3);
-        let extent = [h, w, d];
-        let r = ((p[a1] / extent[a1]).powi(2) + (p[a2] / extent[a2]).powi(2)).sqrt() / 2f64.sqrt();
-        blend(base, [245, 245, 235], 0.5 * r)
-    });
+    b.cuboid(
+        Point3::new(-h, -w, -d),
+        Point3::new(h, w, d),
+        12,
+        |side, p| {
+            // Opposite sides share a colour, and the shading depends only on the
+            // distance from the side's centre: every half turn maps the box,
+            // colours included, onto itself.
+            let base = [[200, 70, 60], [70, 170, 90], [70, 100, 200]][side / 2];
+            let axis = side / 2;
+            let (a1, a2) = ((axis + 1) % 3, (axis + 2) % 3);
+            let extent = [h, w, d];
+            let r =
+                ((p[a1] / extent[a1]).powi(2) + (p[a2] / extent[a2]).powi(2)).sqrt() / 2f64.sqrt();
+            blend(base, [245, 245, 235], 0.5 * r)
+        },
+    );
     b.finish()
 }
 
@@ -276,7 +357,10 @@ pub fn table(size: f64) -> Mesh {
     b.patch(48, 48, false, |u, v| {
         let (x, y) = (size * (u - 0.5), size * (v - 0.5));
         let pattern = ((x / 120.0).sin() * (y / 120.0).cos() + 1.0) / 2.0;
-        (Point3::new(x, y, 0.0), blend([150, 120, 90], [205, 190, 160], pattern))
+        (
+            Point3::new(x, y, 0.0),
+            blend([150, 120, 90], [205, 190, 160], pattern),
+        )
     });
     b.finish()
 }
@@ -291,7 +375,10 @@ mod tests {
             o.mesh.validate(std::path::Path::new(o.name)).unwrap();
             assert!(o.mesh.vertices.len() > 500, "{} is too coarse", o.name);
             assert!(!o.mesh.faces.is_empty());
-            assert_eq!(o.mesh.colors.as_ref().map(Vec::len), Some(o.mesh.vertices.len()));
+            assert_eq!(
+                o.mesh.colors.as_ref().map(Vec::len),
+                Some(o.mesh.vertices.len())
+            );
         }
     }
 
@@ -306,7 +393,10 @@ mod tests {
             .vertices
             .iter()
             .zip(colours)
-            .map(|(p, c)| { let k = key(p, c); (k.0.x, k.0.y, k.0.z, k.1) })
+            .map(|(p, c)| {
+                let k = key(p, c);
+                (k.0.x, k.0.y, k.0.z, k.1)
+            })
             .collect();
         for m in &b.symmetries_discrete {
             let r = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);

@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# The test suite: the Python environment the tests use (numpy reads the
+# .npz samples), then every Rust test in release mode.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup_python.sh
+cargo test --release
