@@ -160,6 +160,12 @@ impl Camera {
         }
     }
 
+    /// `K` as nine row-major values (BOP `cam_K`).
+    pub fn k_row_major(&self) -> [Real; 9] {
+        let k = &self.k;
+        std::array::from_fn(|i| k[(i / 3, i % 3)])
+    }
+
     /// Builds `K` from nine row-major values (BOP `cam_K`).
     pub fn k_from_row_major(values: &[Real; 9]) -> Matrix3 {
         Matrix3::from_row_slice(values)

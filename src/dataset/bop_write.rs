@@ -162,19 +162,8 @@ pub struct SceneCameraEntry {
 impl SceneCameraEntry {
     /// The entry of a camera.
     pub fn new(camera: &Camera) -> Self {
-        let k = &camera.k;
         SceneCameraEntry {
-            cam_k: [
-                k[(0, 0)],
-                k[(0, 1)],
-                k[(0, 2)],
-                k[(1, 0)],
-                k[(1, 1)],
-                k[(1, 2)],
-                k[(2, 0)],
-                k[(2, 1)],
-                k[(2, 2)],
-            ],
+            cam_k: camera.k_row_major(),
             depth_scale: camera.depth_scale,
         }
     }

@@ -125,21 +125,7 @@ pub fn render_ground_truth(
             dataset.format
         )));
     }
-    if out.exists() {
-        return Err(Error::Config(format!(
-            "{} already exists: choose a new folder or remove it",
-            out.display()
-        )));
-    }
-    let parent = out
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(parent).map_err(|e| Error::write(parent, e))?;
-    let staging = tempfile::Builder::new()
-        .prefix(".render-gt-")
-        .tempdir_in(parent)
-        .map_err(|e| Error::write(parent, e))?;
+    let staging = crate::report::stage_folder(out)?;
     let root = staging.path();
 
     let meshes: BTreeMap<u32, Mesh> = dataset
@@ -199,7 +185,6 @@ pub fn render_ground_truth(
         scenes: BTreeMap::new(),
     };
     crate::dataset::bop_write::write_json(&root.join(PROVENANCE_FILE), &provenance)?;
-    let kept = staging.keep();
-    std::fs::rename(&kept, out).map_err(|e| Error::write(out, e))?;
+    crate::report::publish_folder(staging, out)?;
     Ok(dataset.images.len())
 }

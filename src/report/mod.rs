@@ -70,6 +70,34 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
+/// Starts writing a new output folder `out`, which must not exist: returns a
+/// hidden staging folder beside it, to be moved into place by
+/// [`publish_folder`] once complete, so an interrupted run leaves no
+/// half-written `out` (the staging folder is removed if dropped).
+pub fn stage_folder(out: &Path) -> Result<tempfile::TempDir> {
+    if out.exists() {
+        return Err(Error::Config(format!(
+            "{} already exists: choose a new folder or remove it",
+            out.display()
+        )));
+    }
+    let parent = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(|e| Error::write(parent, e))?;
+    tempfile::Builder::new()
+        .prefix(".posebench-")
+        .tempdir_in(parent)
+        .map_err(|e| Error::write(parent, e))
+}
+
+/// Moves a complete staging folder from [`stage_folder`] to `out`.
+pub fn publish_folder(staging: tempfile::TempDir, out: &Path) -> Result<()> {
+    let kept = staging.keep();
+    std::fs::rename(&kept, out).map_err(|e| Error::write(out, e))
+}
+
 /// A temporary file in `dir` that, once renamed, is readable like any
 /// other output (`rw-r--r--` on Unix, not the temporary file's private mode).
 pub fn readable_temp_file(dir: &Path) -> std::io::Result<tempfile::NamedTempFile> {

@@ -379,24 +379,10 @@ fn write_scene(
 /// written into a temporary folder beside it, renamed to `out` at the end,
 /// so an interrupted run leaves no half-written dataset.
 pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Result<SynthSummary> {
-    if out.exists() {
-        return Err(Error::Config(format!(
-            "{} already exists: choose a new folder or remove it",
-            out.display()
-        )));
-    }
     if config.test_images == 0 {
         return Err(Error::Config("--images must be at least 1".to_string()));
     }
-    let parent = out
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(parent).map_err(|e| Error::write(parent, e))?;
-    let staging = tempfile::Builder::new()
-        .prefix(".synth-")
-        .tempdir_in(parent)
-        .map_err(|e| Error::write(parent, e))?;
+    let staging = crate::report::stage_folder(out)?;
     let root: PathBuf = staging.path().to_path_buf();
 
     let objects = synthetic_objects();
@@ -464,8 +450,7 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
     };
     write_json(&root.join(PROVENANCE_FILE), &provenance)?;
 
-    let kept = staging.keep();
-    std::fs::rename(&kept, out).map_err(|e| Error::write(out, e))?;
+    crate::report::publish_folder(staging, out)?;
     Ok(SynthSummary {
         images: total,
         instances,
