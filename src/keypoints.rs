@@ -87,11 +87,6 @@ impl ObjectKeypoints {
             vertex_indices,
         })
     }
-
-    /// The keypoints as points (K + 1, the centre last).
-    pub fn points(&self) -> Vec<Point3> {
-        self.keypoints.iter().map(|&p| Point3::from(p)).collect()
-    }
 }
 
 #[cfg(test)]

@@ -160,6 +160,17 @@ impl Camera {
         }
     }
 
+    /// The focal lengths and principal point `(fx, fy, cx, cy)` (skew is
+    /// ignored, as back-projection in DenseFusion and the BOP toolkit does).
+    pub fn intrinsics(&self) -> (Real, Real, Real, Real) {
+        (
+            self.k[(0, 0)],
+            self.k[(1, 1)],
+            self.k[(0, 2)],
+            self.k[(1, 2)],
+        )
+    }
+
     /// `K` as nine row-major values (BOP `cam_K`).
     pub fn k_row_major(&self) -> [Real; 9] {
         let k = &self.k;

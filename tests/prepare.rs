@@ -30,6 +30,26 @@ fn posebench() -> Command {
     Command::cargo_bin("posebench").unwrap()
 }
 
+/// Runs `posebench ARGS --dataset DATASET --out OUT`.
+fn on_dataset(args: &[&str], dataset: &Path, out: &Path) -> assert_cmd::assert::Assert {
+    posebench()
+        .args(args)
+        .arg("--dataset")
+        .arg(dataset)
+        .arg("--out")
+        .arg(out)
+        .assert()
+}
+
+/// Runs `posebench run-eval` with a results file.
+fn run_eval(dataset: &Path, csv: &Path, out: &Path) -> assert_cmd::assert::Assert {
+    on_dataset(
+        &["run-eval", "--backend", &format!("poses:{}", csv.display())],
+        dataset,
+        out,
+    )
+}
+
 /// The synthetic dataset, generated once for this test binary.
 fn synth() -> &'static Path {
     static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
@@ -90,13 +110,7 @@ fn fps_equals_the_oracle_on_the_real_lmo_models_and_the_cli_writes_them() {
     let dataset = open_dataset(&shared.join("lmo"), None).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("kp.json");
-    posebench()
-        .args(["prepare-data", "keypoints", "--dataset"])
-        .arg(shared.join("lmo"))
-        .arg("--out")
-        .arg(&out)
-        .assert()
-        .success();
+    on_dataset(&["prepare-data", "keypoints"], &shared.join("lmo"), &out).success();
     let file: Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
     assert_eq!(file["k"], 8);
     assert_eq!(file["model_set"], "models");
@@ -390,13 +404,7 @@ fn render_gt_gives_lmo_depth_and_masks_marked_as_rendered() {
     };
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("lmo");
-    posebench()
-        .args(["prepare-data", "render-gt", "--dataset"])
-        .arg(shared.join("lmo"))
-        .arg("--out")
-        .arg(&out)
-        .assert()
-        .success();
+    on_dataset(&["prepare-data", "render-gt"], &shared.join("lmo"), &out).success();
     let dataset = open_dataset(&out, None).unwrap();
     assert_eq!(dataset.targets.len(), 1445);
     assert!(dataset.images.values().all(|i| i.files.depth.is_some()));
@@ -411,18 +419,7 @@ fn render_gt_gives_lmo_depth_and_masks_marked_as_rendered() {
     // The input is untouched: no depth appeared there.
     assert!(!shared.join("lmo/test/000002/depth").exists());
     let run = tmp.path().join("run");
-    posebench()
-        .args(["run-eval", "--dataset"])
-        .arg(&out)
-        .arg("--backend")
-        .arg(format!(
-            "poses:{}",
-            common::ground_truth_csv(&shared).display()
-        ))
-        .arg("--out")
-        .arg(&run)
-        .assert()
-        .success();
+    run_eval(&out, &common::ground_truth_csv(&shared), &run).success();
     let summary: Value =
         serde_json::from_slice(&std::fs::read(run.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["bop19"]["ar_vsd"], 1.0);
@@ -469,21 +466,19 @@ fn samples_have_the_documented_shapes_and_unit_vectors_that_point_at_the_keypoin
     let root = synth();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("train.npz");
-    posebench()
-        .args([
+    on_dataset(
+        &[
             "prepare-data",
             "samples",
             "--split",
             "train",
             "--points",
             "64",
-            "--dataset",
-        ])
-        .arg(root)
-        .arg("--out")
-        .arg(&out)
-        .assert()
-        .success();
+        ],
+        root,
+        &out,
+    )
+    .success();
     let manifest: Value =
         serde_json::from_slice(&std::fs::read(tmp.path().join("train.json")).unwrap()).unwrap();
     let m = manifest["instances"].as_u64().unwrap();
@@ -568,13 +563,7 @@ fn empty_masks_and_missing_depth_are_recorded_failures_and_faceless_models_are_r
     )
     .unwrap();
     let out = tmp.path().join("s.npz");
-    posebench()
-        .args(["prepare-data", "samples", "--dataset"])
-        .arg(&root)
-        .arg("--out")
-        .arg(&out)
-        .assert()
-        .success();
+    on_dataset(&["prepare-data", "samples"], &root, &out).success();
     let manifest: Value =
         serde_json::from_slice(&std::fs::read(tmp.path().join("s.json")).unwrap()).unwrap();
     let reasons: Vec<&str> = manifest["failures"]
@@ -600,14 +589,7 @@ fn empty_masks_and_missing_depth_are_recorded_failures_and_faceless_models_are_r
     let dataset = open_dataset(&root, None).unwrap();
     let mut file = std::fs::File::create(&csv).unwrap();
     posebench::estimates::write_bop_results(&mut file, &ground_truth_estimates(&dataset)).unwrap();
-    posebench()
-        .args(["run-eval", "--dataset"])
-        .arg(&root)
-        .arg("--backend")
-        .arg(format!("poses:{}", csv.display()))
-        .arg("--out")
-        .arg(tmp.path().join("run"))
-        .assert()
+    run_eval(&root, &csv, &tmp.path().join("run"))
         .code(2)
         .stderr(predicates::str::contains(
             "obj_000001.ply: mesh has no faces",

@@ -14,8 +14,8 @@ use serde::de::DeserializeOwned;
 
 use super::{
     CameraRecord, Dataset, DatasetKind, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId,
-    ModelInfoRecord, ObjectInfo, ObjectModel, PROVENANCE_FILE, PoseRecord, Provenance, Split,
-    Target, camera_matrix, existing, gt_pose, parse_id,
+    ModelInfoRecord, ObjectInfo, ObjectModel, PoseRecord, Split, Target, camera_matrix, existing,
+    gt_pose, parse_id, read_provenance,
 };
 use crate::error::{Error, Result, read_file};
 use crate::math::Camera;
@@ -87,12 +87,7 @@ impl DatasetReader for BopReader {
     }
 
     fn read(&self, root: &Path, kind: DatasetKind, split: Split) -> Result<Dataset> {
-        let provenance_path = root.join(PROVENANCE_FILE);
-        let provenance: Option<Provenance> = if provenance_path.is_file() {
-            Some(read_json(&provenance_path)?)
-        } else {
-            None
-        };
+        let provenance = read_provenance(root)?;
         let full = read_models(&root.join("models"))?;
         let eval_dir = root.join("models_eval");
         let mut eval = if eval_dir.join("models_info.json").is_file() {

@@ -191,12 +191,13 @@ pub struct CameraFile {
 impl CameraFile {
     /// The file of a camera.
     pub fn new(camera: &Camera) -> Self {
+        let (fx, fy, cx, cy) = camera.intrinsics();
         CameraFile {
-            cx: camera.k[(0, 2)],
-            cy: camera.k[(1, 2)],
+            cx,
+            cy,
             depth_scale: camera.depth_scale,
-            fx: camera.k[(0, 0)],
-            fy: camera.k[(1, 1)],
+            fx,
+            fy,
             height: camera.height,
             width: camera.width,
         }

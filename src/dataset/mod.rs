@@ -283,6 +283,16 @@ pub struct Provenance {
     pub scenes: BTreeMap<String, String>,
 }
 
+/// Reads a dataset folder's `posebench.json`, if it has one.
+pub(crate) fn read_provenance(root: &Path) -> Result<Option<Provenance>> {
+    let path = root.join(PROVENANCE_FILE);
+    if path.is_file() {
+        Ok(Some(bop::read_json(&path)?))
+    } else {
+        Ok(None)
+    }
+}
+
 /// A dataset in memory: everything but the meshes and images.
 #[derive(Clone, Debug)]
 pub struct Dataset {
@@ -339,17 +349,11 @@ pub fn open_dataset_split(root: &Path, kind: Option<DatasetKind>, split: Split) 
              Linemod_preprocessed (data/ and models/models_info.yml)",
         )
     })?;
-    let provenance_kind = || {
-        let path = root.join(PROVENANCE_FILE);
-        path.is_file()
-            .then(|| bop::read_json::<Provenance>(&path).ok())
-            .flatten()
-            .and_then(|p| p.kind.as_deref().and_then(DatasetKind::parse))
+    let kind = match kind.or_else(|| DatasetKind::infer_from_folder(root)) {
+        Some(kind) => Some(kind),
+        None => read_provenance(root)?.and_then(|p| p.kind.as_deref().and_then(DatasetKind::parse)),
     };
-    let kind = match kind
-        .or_else(|| DatasetKind::infer_from_folder(root))
-        .or_else(provenance_kind)
-    {
+    let kind = match kind {
         Some(kind) => kind,
         None => {
             return Err(Error::Config(format!(

@@ -432,7 +432,12 @@ fn add_vsd(
         .map(|(image_id, indices)| {
             let image = &dataset.images[image_id];
             let camera = &image.camera;
-            let path = image.files.depth.as_deref().unwrap_or(Path::new(""));
+            let path = image.files.depth.as_deref().ok_or_else(|| {
+                Error::Config(format!(
+                    "scene {} image {} has no depth image for VSD",
+                    image_id.scene_id, image_id.im_id
+                ))
+            })?;
             let depth = read_depth_png(
                 path,
                 camera.depth_scale,

@@ -30,12 +30,7 @@ pub fn bop19_vsd_taus() -> Vec<f64> {
 
 /// Converts a depth image (mm, 0 = missing) into a distance image (mm).
 pub fn depth_to_distance(depth: &[f32], camera: &Camera) -> Vec<f64> {
-    let (fx, fy, cx, cy) = (
-        camera.k[(0, 0)],
-        camera.k[(1, 1)],
-        camera.k[(0, 2)],
-        camera.k[(1, 2)],
-    );
+    let (fx, fy, cx, cy) = camera.intrinsics();
     let w = camera.width as usize;
     depth
         .iter()

@@ -126,7 +126,6 @@ fn instances_by_image(dataset: &Dataset) -> BTreeMap<ImageId, Vec<(usize, u32)>>
         let visib = |g: usize| image.instances[g].visib_fract.unwrap_or(0.0);
         candidates.sort_by(|&a, &b| visib(b).total_cmp(&visib(a)));
         candidates.truncate(t.inst_count as usize);
-        candidates.sort_unstable();
         out.entry(t.image)
             .or_default()
             .extend(candidates.into_iter().map(|g| (g, t.obj_id)));
@@ -164,7 +163,6 @@ fn choose_pixels(valid: &[usize], n: usize, seed: u64) -> Vec<usize> {
 }
 
 /// Samples the instances of one image.
-#[allow(clippy::type_complexity)]
 fn sample_image(
     id: ImageId,
     image: &ImageGt,
@@ -197,12 +195,7 @@ fn sample_image(
         camera.depth_scale,
         size,
     )?;
-    let (fx, fy, cx, cy) = (
-        camera.k[(0, 0)],
-        camera.k[(1, 1)],
-        camera.k[(0, 2)],
-        camera.k[(1, 2)],
-    );
+    let (fx, fy, cx, cy) = camera.intrinsics();
     let w = camera.width as usize;
     let mut samples = Vec::new();
     let mut failures = Vec::new();

@@ -78,12 +78,6 @@ pub struct Render {
 }
 
 impl Render {
-    /// Number of pixels where object `index` (0-based) is seen.
-    pub fn visible_pixel_count(&self, index: usize) -> usize {
-        let id = index as u16 + 1;
-        self.object.iter().filter(|&&o| o == id).count()
-    }
-
     /// The mask of pixels where object `index` (0-based) is seen.
     pub fn visible_mask(&self, index: usize) -> Vec<bool> {
         let id = index as u16 + 1;

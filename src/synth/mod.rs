@@ -24,7 +24,6 @@ use std::path::{Path, PathBuf};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::Serialize;
 
 use crate::dataset::bop_write::{
     CameraFile, ModelToWrite, SceneCameraEntry, SceneGtEntry, SceneGtInfoEntry, TargetEntry,
@@ -93,7 +92,7 @@ struct ImagePlan {
 }
 
 /// What was generated.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug)]
 pub struct SynthSummary {
     /// Images written, all splits.
     pub images: usize,
@@ -266,11 +265,12 @@ fn write_image(
         .iter()
         .zip(&frame.incidence)
         .map(|(&z, &cos)| {
-            let n = normal(&mut rng);
-            let drop = rng.random::<f64>() < DROPOUT;
-            if z <= 0.0 || cos < grazing || drop {
+            // Draws only where a surface is seen: the stream stays seeded
+            // and ordered, without two draws per background pixel.
+            if z <= 0.0 || cos < grazing || rng.random::<f64>() < DROPOUT {
                 return 0.0;
             }
+            let n = normal(&mut rng);
             let zm = f64::from(z) / 1000.0;
             let sigma = 1.2 + 1.9 * (zm - 0.4).powi(2);
             (f64::from(z) + sigma * n).round().max(0.0) as f32
