@@ -20,6 +20,7 @@ pub mod keypoints;
 pub mod math;
 pub mod mesh;
 pub mod metrics;
+pub mod pipeline;
 pub mod prepare;
 pub mod progress;
 pub mod protocol;

@@ -314,6 +314,38 @@ pub struct Dataset {
     pub provenance: Option<Provenance>,
 }
 
+impl Dataset {
+    /// The ground-truth instances that the targets ask for, per image:
+    /// `(gt_id, obj_id)`, sorted by `gt_id`. For each target, the
+    /// `inst_count` most visible instances of its object (ties keep the
+    /// ground-truth order), as the BOP toolkit's valid ground truths.
+    pub fn target_instances(&self) -> BTreeMap<ImageId, Vec<(usize, u32)>> {
+        let mut out: BTreeMap<ImageId, Vec<(usize, u32)>> = BTreeMap::new();
+        for t in &self.targets {
+            let image = &self.images[&t.image];
+            let mut candidates: Vec<usize> = (0..image.instances.len())
+                .filter(|&g| image.instances[g].obj_id == t.obj_id)
+                .collect();
+            let visib = |g: usize| image.instances[g].visib_fract.unwrap_or(0.0);
+            candidates.sort_by(|&a, &b| visib(b).total_cmp(&visib(a)));
+            candidates.truncate(t.inst_count as usize);
+            out.entry(t.image)
+                .or_default()
+                .extend(candidates.into_iter().map(|g| (g, t.obj_id)));
+        }
+        for list in out.values_mut() {
+            list.sort_unstable();
+        }
+        out
+    }
+
+    /// Keeps only the images and targets of the given scenes.
+    pub fn retain_scenes(&mut self, scenes: &BTreeSet<u32>) {
+        self.images.retain(|id, _| scenes.contains(&id.scene_id));
+        self.targets.retain(|t| scenes.contains(&t.image.scene_id));
+    }
+}
+
 /// A dataset layout.
 pub trait DatasetReader: Sync {
     /// Short name of the layout.

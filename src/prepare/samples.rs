@@ -31,8 +31,6 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use npyz::WriterBuilder;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -41,6 +39,7 @@ use crate::dataset::{Dataset, ImageGt, ImageId};
 use crate::error::{Error, Result};
 use crate::image_io::{read_depth_png, read_mask_png, read_rgb};
 use crate::math::{Point3, Vector3};
+use crate::pipeline::observation::{instance_seed, sample_points};
 use crate::progress::Progress;
 
 /// Default number of points per instance (the paper's N).
@@ -115,53 +114,6 @@ pub struct SamplesManifest {
     pub failures: Vec<SampleFailure>,
 }
 
-/// The instances of a dataset to sample, per image: `(gt_id, obj_id)`.
-fn instances_by_image(dataset: &Dataset) -> BTreeMap<ImageId, Vec<(usize, u32)>> {
-    let mut out: BTreeMap<ImageId, Vec<(usize, u32)>> = BTreeMap::new();
-    for t in &dataset.targets {
-        let image = &dataset.images[&t.image];
-        let mut candidates: Vec<usize> = (0..image.instances.len())
-            .filter(|&g| image.instances[g].obj_id == t.obj_id)
-            .collect();
-        let visib = |g: usize| image.instances[g].visib_fract.unwrap_or(0.0);
-        candidates.sort_by(|&a, &b| visib(b).total_cmp(&visib(a)));
-        candidates.truncate(t.inst_count as usize);
-        out.entry(t.image)
-            .or_default()
-            .extend(candidates.into_iter().map(|g| (g, t.obj_id)));
-    }
-    for list in out.values_mut() {
-        list.sort_unstable();
-    }
-    out
-}
-
-/// The seed of one instance's draw.
-fn instance_seed(seed: u64, image: ImageId, gt_id: usize) -> u64 {
-    let mut h = seed ^ 0x5851_F42D_4C95_7F2D;
-    for v in [
-        u64::from(image.scene_id),
-        u64::from(image.im_id),
-        gt_id as u64,
-    ] {
-        h = (h ^ v).wrapping_mul(0x9E37_79B9_7F4A_7C15).rotate_left(29);
-    }
-    h
-}
-
-/// Picks `n` of `valid` (sorted pixel indices): a seeded sample kept in
-/// order, or the whole list repeated from its start when it is shorter.
-fn choose_pixels(valid: &[usize], n: usize, seed: u64) -> Vec<usize> {
-    if valid.len() >= n {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut picked = rand::seq::index::sample(&mut rng, valid.len(), n).into_vec();
-        picked.sort_unstable();
-        picked.into_iter().map(|i| valid[i]).collect()
-    } else {
-        valid.iter().copied().cycle().take(n).collect()
-    }
-}
-
 /// Samples the instances of one image.
 fn sample_image(
     id: ImageId,
@@ -195,8 +147,6 @@ fn sample_image(
         camera.depth_scale,
         size,
     )?;
-    let (fx, fy, cx, cy) = camera.intrinsics();
-    let w = camera.width as usize;
     let mut samples = Vec::new();
     let mut failures = Vec::new();
     for &(gt_id, obj_id) in wanted {
@@ -216,18 +166,20 @@ fn sample_image(
             return Err(missing(&format!("visible mask of instance {gt_id}")));
         };
         let mask = read_mask_png(mask_path, size)?;
-        let in_mask = mask.iter().filter(|&&m| m).count();
-        let valid: Vec<usize> = (0..mask.len())
-            .filter(|&i| mask[i] && depth[i] > 0.0)
-            .collect();
-        if in_mask == 0 {
-            failures.push(fail("empty visible mask"));
-            continue;
-        }
-        if valid.is_empty() {
-            failures.push(fail("no depth inside the visible mask"));
-            continue;
-        }
+        let sampled = match sample_points(
+            camera,
+            &depth,
+            &rgb,
+            &mask,
+            settings.points,
+            instance_seed(settings.seed, id, gt_id),
+        ) {
+            Ok(sampled) => sampled,
+            Err(none) => {
+                failures.push(fail(none.reason()));
+                continue;
+            }
+        };
         let Some(entry) = keypoints.objects.get(&obj_id) else {
             return Err(Error::Config(format!(
                 "the keypoints have no object {obj_id}"
@@ -239,42 +191,35 @@ fn sample_image(
             .iter()
             .map(|&k| pose.transform_point(&Point3::from(k)))
             .collect();
-        let chosen = choose_pixels(
-            &valid,
-            settings.points,
-            instance_seed(settings.seed, id, gt_id),
-        );
         let mut s = InstanceSample {
             image: id,
             gt_id,
             obj_id,
-            points: Vec::with_capacity(chosen.len()),
-            colors: Vec::with_capacity(chosen.len()),
-            choose: Vec::with_capacity(chosen.len()),
-            directions: Vec::with_capacity(chosen.len() * keypoints_cam.len()),
-            crop: crate::render::mask_bbox(&mask, camera.width),
+            points: Vec::with_capacity(sampled.points.len()),
+            colors: sampled.colors,
+            choose: sampled.pixels.iter().map(|&p| p as i64).collect(),
+            directions: Vec::with_capacity(sampled.points.len() * keypoints_cam.len()),
+            crop: sampled.mask_box,
             rotation: pose.rotation_row_major().map(|v| v as f32),
             translation: [0, 1, 2].map(|i| (pose.translation[i] / 1000.0) as f32),
         };
-        for &pixel in &chosen {
-            let z = f64::from(depth[pixel]);
-            let (u, v) = ((pixel % w) as f64, (pixel / w) as f64);
-            let p = Point3::new((u - cx) * z / fx, (v - cy) * z / fy, z);
+        for p in &sampled.points {
             s.points.push([p.x, p.y, p.z].map(|c| (c / 1000.0) as f32));
-            s.colors
-                .push(rgb.pixels[pixel].map(|c| f32::from(c) / 255.0));
-            s.choose.push(pixel as i64);
             for k in &keypoints_cam {
-                let d: Vector3 = k - p;
-                let n = d.norm();
-                let unit = if n > 0.0 { d / n } else { Vector3::zeros() };
-                s.directions
-                    .push([unit.x as f32, unit.y as f32, unit.z as f32]);
+                s.directions.push(unit_towards(p, k));
             }
         }
         samples.push(s);
     }
     Ok((samples, failures))
+}
+
+/// The unit vector from `p` towards `k` (zero when they coincide), as f32.
+fn unit_towards(p: &Point3, k: &Point3) -> [f32; 3] {
+    let d: Vector3 = k - p;
+    let n = d.norm();
+    let unit = if n > 0.0 { d / n } else { Vector3::zeros() };
+    [unit.x as f32, unit.y as f32, unit.z as f32]
 }
 
 /// An element type of the arrays: its numpy dtype and little-endian bytes.
@@ -342,7 +287,7 @@ pub fn write_samples(
     if settings.points == 0 {
         return Err(Error::Config("--points must be at least 1".to_string()));
     }
-    let wanted = instances_by_image(dataset);
+    let wanted = dataset.target_instances();
     progress.begin("sampling instances", wanted.len() as u64);
     let per_image: Vec<(Vec<InstanceSample>, Vec<SampleFailure>)> = wanted
         .par_iter()
@@ -531,20 +476,4 @@ pub fn write_samples(
 /// The manifest path of a samples file: the same name with `.json`.
 pub fn manifest_path(out: &Path) -> PathBuf {
     out.with_extension("json")
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn short_pixel_lists_wrap_and_long_ones_are_sampled_in_order() {
-        assert_eq!(choose_pixels(&[3, 7, 9], 7, 1), vec![3, 7, 9, 3, 7, 9, 3]);
-        let valid: Vec<usize> = (0..100).collect();
-        let picked = choose_pixels(&valid, 10, 5);
-        assert_eq!(picked.len(), 10);
-        assert!(picked.windows(2).all(|w| w[0] < w[1]));
-        assert_eq!(picked, choose_pixels(&valid, 10, 5));
-        assert_ne!(picked, choose_pixels(&valid, 10, 6));
-    }
 }

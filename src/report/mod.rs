@@ -6,10 +6,12 @@
 //! interrupted run leaves no partial file.
 
 mod errors_csv;
+mod pipeline_files;
 mod summary_json;
 mod table_md;
 
 pub use errors_csv::ErrorsCsv;
+pub use pipeline_files::{FailuresCsv, KeypointsCsv, PipelineContext, PosesCsv, TimingsJson};
 pub use summary_json::SummaryJson;
 pub use table_md::TableMarkdown;
 
@@ -28,24 +30,39 @@ pub struct RunContext<'a> {
     pub dataset: &'a Dataset,
     /// The backend, as given (`poses:FILE.csv`).
     pub backend: String,
+    /// The method's pipeline, when it produced the poses.
+    pub pipeline: Option<PipelineContext<'a>>,
 }
 
 /// One file of a run directory.
 pub trait RunReport: Sync {
     /// The file name inside the run directory.
     fn file_name(&self) -> &'static str;
+    /// Whether the run writes this file (default: every run).
+    fn applies(&self, _run: &RunContext) -> bool {
+        true
+    }
     /// The file's content.
     fn render(&self, run: &RunContext) -> Result<Vec<u8>>;
 }
 
-/// The files every run writes.
-pub const RUN_REPORTS: &[&dyn RunReport] = &[&ErrorsCsv, &SummaryJson, &TableMarkdown];
+/// The files of a run directory (each written when it applies).
+pub const RUN_REPORTS: &[&dyn RunReport] = &[
+    &ErrorsCsv,
+    &SummaryJson,
+    &TableMarkdown,
+    &PosesCsv,
+    &KeypointsCsv,
+    &FailuresCsv,
+    &TimingsJson,
+];
 
 /// Renders every report, then writes them into `out_dir` (created if
 /// needed). Returns the paths written.
 pub fn write_run(out_dir: &Path, run: &RunContext) -> Result<Vec<PathBuf>> {
     let rendered = RUN_REPORTS
         .iter()
+        .filter(|r| r.applies(run))
         .map(|r| Ok((out_dir.join(r.file_name()), r.render(run)?)))
         .collect::<Result<Vec<_>>>()?;
     std::fs::create_dir_all(out_dir).map_err(|e| Error::write(out_dir, e))?;

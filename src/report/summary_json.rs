@@ -10,6 +10,7 @@ use crate::error::{Error, Result};
 use crate::evaluation::Criterion;
 use crate::metrics::matching::{Recall, bop19_mspd_thresholds, bop19_mssd_thresholds};
 use crate::metrics::vsd::bop19_vsd_taus;
+use crate::pipeline::MaskSource;
 use crate::protocol::{AddsDirection, PointSelection};
 
 /// The run summary.
@@ -35,6 +36,24 @@ struct Summary<'a> {
     rete: RecallSummary,
     bop19: Bop19,
     models: BTreeMap<u32, ModelSummary>,
+    /// The method's settings and counts, when its pipeline made the poses.
+    pipeline: Option<PipelineSummary>,
+}
+
+#[derive(Serialize)]
+struct PipelineSummary {
+    points: usize,
+    seed: u64,
+    hypotheses: usize,
+    theta: f64,
+    ransac_confidence: f64,
+    vote_refine: bool,
+    refine: String,
+    masks: String,
+    keypoints: String,
+    instances: usize,
+    solved: usize,
+    failed: usize,
 }
 
 #[derive(Serialize)]
@@ -195,6 +214,32 @@ impl RunReport for SummaryJson {
                     )
                 })
                 .collect(),
+            pipeline: run.pipeline.as_ref().map(|p| {
+                let v = &p.settings.voting;
+                PipelineSummary {
+                    points: p.settings.points,
+                    seed: p.settings.seed,
+                    hypotheses: v.hypotheses,
+                    theta: v.theta,
+                    ransac_confidence: v.confidence,
+                    vote_refine: v.refine,
+                    refine: match &p.settings.icp {
+                        None => "none".to_string(),
+                        Some(icp) => format!(
+                            "icp (point-to-point, at most {} iterations, pairs within {} x diameter, stop below {} deg and {} mm)",
+                            icp.max_iterations, icp.max_distance_fraction, icp.tolerance, icp.tolerance
+                        ),
+                    },
+                    masks: match &p.settings.masks {
+                        MaskSource::Dataset => "dataset visible masks".to_string(),
+                        MaskSource::Predicted(dir) => format!("predicted: {}", dir.display()),
+                    },
+                    keypoints: p.keypoints_source.clone(),
+                    instances: p.run.instance_count(),
+                    solved: p.run.solved.len(),
+                    failed: p.run.failures.len(),
+                }
+            }),
         };
         let mut bytes = serde_json::to_vec_pretty(&summary)
             .map_err(|e| Error::Config(format!("cannot serialize the summary: {e}")))?;

@@ -1,0 +1,584 @@
+//! The method of the paper as a pipeline: segmented RGB-D in, pose out.
+//!
+//! For each target instance: its visible mask (the dataset's, or a
+//! predicted one), N points of its depth ([`observation`]), the unit vectors
+//! of a [`DirectionModel`] (in batches), RANSAC voting of each keypoint
+//! ([`voting`]), the weighted least-squares pose from the model keypoints to
+//! the voted ones ([`pose_fit`]), and optionally ICP against the observed
+//! points ([`icp`]).
+//!
+//! Images are processed in chunks (bounded memory): the images of a chunk
+//! are decoded and sampled in parallel, then its instances go through the
+//! model in batches, in parallel. Every random draw is seeded per instance,
+//! and batches are formed in a fixed order, so the poses do not depend on
+//! the thread count. An instance that cannot be solved (no points, too few
+//! voted keypoints, collinear keypoints) is a recorded failure with its
+//! stage and reason; it gives no estimate, so it counts as a miss.
+
+pub mod icp;
+pub mod observation;
+pub mod pose_fit;
+pub mod voting;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::backend::DirectionModel;
+use crate::dataset::{Dataset, ImageGt, ImageId};
+use crate::error::{Error, Result};
+use crate::estimates::Estimate;
+use crate::image_io::{read_depth_png, read_mask_png, read_rgb};
+use crate::math::{Point3, Pose};
+use crate::mesh::load_mesh;
+use crate::metrics::nearest::NearestVertexIndex;
+use crate::prepare::keypoints::KeypointsFile;
+use crate::progress::Progress;
+use icp::{IcpSettings, refine_icp};
+use observation::{Observation, RgbCrop, instance_seed, sample_points};
+use pose_fit::fit_pose;
+use voting::{VotedKeypoint, VotingSettings, vote_keypoint};
+
+/// Images decoded and solved together; bounds the memory of a run.
+const CHUNK_IMAGES: usize = 64;
+
+/// Mixed into the seed so that voting and point sampling draw independent streams.
+const VOTING_STREAM: u64 = 0x766F_7469_6E67;
+
+/// Where the instance masks come from.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum MaskSource {
+    /// The dataset's visible masks (`mask_visib`, or `mask` of `Linemod_preprocessed`).
+    Dataset,
+    /// Predicted segmentations: `DIR/{scene_id:06}/{im_id:06}_{obj_id:06}.png`,
+    /// non-zero pixels belong to the object; a missing file is a missed
+    /// detection.
+    Predicted(PathBuf),
+}
+
+impl MaskSource {
+    /// The predicted mask file of an object in an image.
+    pub fn predicted_path(dir: &Path, image: ImageId, obj_id: u32) -> PathBuf {
+        dir.join(format!("{:06}", image.scene_id))
+            .join(format!("{:06}_{obj_id:06}.png", image.im_id))
+    }
+}
+
+/// Settings of the pipeline.
+#[derive(Clone, Debug)]
+pub struct PipelineSettings {
+    /// Points sampled per instance (the paper's N).
+    pub points: usize,
+    /// Seed of the point sampling and the voting.
+    pub seed: u64,
+    /// The voting.
+    pub voting: VotingSettings,
+    /// ICP refinement, if any.
+    pub icp: Option<IcpSettings>,
+    /// Where the masks come from.
+    pub masks: MaskSource,
+}
+
+/// A stage of the pipeline, for timings and failures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Stage {
+    /// Decoding the RGB, depth and mask images (per image).
+    Load,
+    /// Sampling and back-projecting the points, cropping the RGB.
+    Sample,
+    /// The direction model (batch time shared among its instances).
+    Network,
+    /// Keypoint voting.
+    Voting,
+    /// The weighted least-squares pose.
+    Pose,
+    /// ICP.
+    Refine,
+}
+
+impl Stage {
+    /// Every stage, in order.
+    pub const ALL: [Stage; 6] = [
+        Stage::Load,
+        Stage::Sample,
+        Stage::Network,
+        Stage::Voting,
+        Stage::Pose,
+        Stage::Refine,
+    ];
+
+    /// The stage's name in outputs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Load => "load",
+            Stage::Sample => "sample",
+            Stage::Network => "network",
+            Stage::Voting => "voting",
+            Stage::Pose => "pose",
+            Stage::Refine => "refine",
+        }
+    }
+}
+
+/// One solved instance: its pose and how it was found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolvedInstance {
+    /// The image.
+    pub image: ImageId,
+    /// Object id.
+    pub obj_id: u32,
+    /// The ground-truth instance whose mask was used.
+    pub gt_id: usize,
+    /// The estimated pose.
+    pub pose: Pose,
+    /// Confidence: the votes of all keypoints over `points * (K + 1)`.
+    pub score: f64,
+    /// Each keypoint's vote (`None` where voting failed).
+    pub keypoints: Vec<Option<VotedKeypoint>>,
+    /// ICP iterations, when refined.
+    pub icp_iterations: Option<usize>,
+}
+
+/// An instance the pipeline could not solve.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InstanceFailure {
+    /// The image.
+    pub image: ImageId,
+    /// Object id.
+    pub obj_id: u32,
+    /// The ground-truth instance it is for.
+    pub gt_id: usize,
+    /// Where it failed.
+    pub stage: Stage,
+    /// Why.
+    pub reason: String,
+}
+
+/// The result of a pipeline run.
+#[derive(Clone, Debug, Default)]
+pub struct PipelineRun {
+    /// The solved instances, by image and `gt_id`.
+    pub solved: Vec<SolvedInstance>,
+    /// The failed instances, by image and `gt_id`.
+    pub failures: Vec<InstanceFailure>,
+    /// Seconds per image spent on each image (load and all its instances).
+    pub image_seconds: BTreeMap<ImageId, f64>,
+    /// Seconds per stage: per image for `Load`, per instance for the others.
+    pub stage_seconds: BTreeMap<Stage, Vec<f64>>,
+    /// Wall time of the whole run (s).
+    pub wall_seconds: f64,
+}
+
+impl PipelineRun {
+    /// The solved poses as estimates; `time` is the image's seconds, or -1
+    /// when `omit_times`.
+    pub fn estimates(&self, omit_times: bool) -> Vec<Estimate> {
+        self.solved
+            .iter()
+            .map(|s| Estimate {
+                image: s.image,
+                obj_id: s.obj_id,
+                score: s.score,
+                pose: s.pose,
+                time: if omit_times {
+                    -1.0
+                } else {
+                    self.image_seconds.get(&s.image).copied().unwrap_or(-1.0)
+                },
+                line: 0,
+            })
+            .collect()
+    }
+
+    /// Instances attempted.
+    pub fn instance_count(&self) -> usize {
+        self.solved.len() + self.failures.len()
+    }
+}
+
+/// An object's model as ICP needs it.
+struct RefinementModel {
+    vertices: Vec<Point3>,
+    index: NearestVertexIndex,
+    diameter: f64,
+}
+
+/// Everything one instance needs after the model has run.
+struct Solver<'a> {
+    keypoints: &'a KeypointsFile,
+    models: BTreeMap<u32, RefinementModel>,
+    settings: &'a PipelineSettings,
+}
+
+/// An image's observations, before the model.
+struct ObservedImage {
+    image: ImageId,
+    load_seconds: f64,
+    observations: Vec<(Observation, f64)>,
+    failures: Vec<InstanceFailure>,
+}
+
+/// The outcome of one instance after the model.
+enum Outcome {
+    Solved(SolvedInstance, [f64; 3]),
+    Failed(InstanceFailure, [f64; 3]),
+}
+
+/// Runs the pipeline over the target instances of `dataset`.
+pub fn run_pipeline(
+    dataset: &Dataset,
+    model: &dyn DirectionModel,
+    keypoints: &KeypointsFile,
+    settings: &PipelineSettings,
+    progress: &dyn Progress,
+) -> Result<PipelineRun> {
+    let start = Instant::now();
+    if settings.points == 0 {
+        return Err(Error::Config("--points must be at least 1".to_string()));
+    }
+    if model.keypoint_count() != keypoints.k + 1 {
+        return Err(Error::Config(format!(
+            "the model predicts {} vectors per point but the keypoints are K + 1 = {}",
+            model.keypoint_count(),
+            keypoints.k + 1
+        )));
+    }
+    let wanted = dataset.target_instances();
+    for (_, obj_id) in wanted.values().flatten() {
+        if !keypoints.objects.contains_key(obj_id) {
+            return Err(Error::Config(format!(
+                "the keypoints have no object {obj_id}, which the dataset's targets need"
+            )));
+        }
+    }
+    let solver = Solver {
+        keypoints,
+        models: if settings.icp.is_some() {
+            load_refinement_models(dataset, &wanted)?
+        } else {
+            BTreeMap::new()
+        },
+        settings,
+    };
+    let object_rows: BTreeMap<u32, usize> = keypoints
+        .objects
+        .keys()
+        .enumerate()
+        .map(|(row, &id)| (id, row))
+        .collect();
+    let images: Vec<(&ImageId, &Vec<(usize, u32)>)> = wanted.iter().collect();
+    let mut run = PipelineRun::default();
+    progress.begin("estimating poses", images.len() as u64);
+    for chunk in images.chunks(CHUNK_IMAGES) {
+        let observed: Vec<ObservedImage> = chunk
+            .par_iter()
+            .map(|&(id, list)| {
+                observe_image(
+                    *id,
+                    &dataset.images[id],
+                    list,
+                    &object_rows,
+                    model.crop_size(),
+                    settings,
+                )
+            })
+            .collect::<Result<_>>()?;
+        let flat: Vec<&(Observation, f64)> = observed
+            .iter()
+            .flat_map(|o| o.observations.iter())
+            .collect();
+        let outcomes: Vec<Vec<(Outcome, f64)>> = flat
+            .par_chunks(model.batch_size().max(1))
+            .map(|batch| {
+                let observations: Vec<&Observation> = batch.iter().map(|o| &o.0).collect();
+                let t = Instant::now();
+                let vectors = model.predict(&observations)?;
+                let network = t.elapsed().as_secs_f64() / batch.len() as f64;
+                if vectors.len() != batch.len() {
+                    return Err(Error::Config(format!(
+                        "the model answered {} instances for a batch of {}",
+                        vectors.len(),
+                        batch.len()
+                    )));
+                }
+                observations
+                    .iter()
+                    .zip(vectors)
+                    .map(|(o, v)| Ok((solver.solve(o, &v)?, network)))
+                    .collect()
+            })
+            .collect::<Result<_>>()?;
+        let mut outcomes = outcomes.into_iter().flatten();
+        for image in observed {
+            let mut seconds = image.load_seconds;
+            push_time(&mut run, Stage::Load, image.load_seconds);
+            let mut failures = image.failures;
+            let mut solved = Vec::new();
+            for (_, sample_seconds) in &image.observations {
+                let (outcome, network) = outcomes
+                    .next()
+                    .ok_or_else(|| Error::Config("internal: an outcome is missing".into()))?;
+                let stages = match outcome {
+                    Outcome::Solved(s, stages) => {
+                        solved.push(s);
+                        stages
+                    }
+                    Outcome::Failed(f, stages) => {
+                        failures.push(f);
+                        stages
+                    }
+                };
+                push_time(&mut run, Stage::Sample, *sample_seconds);
+                push_time(&mut run, Stage::Network, network);
+                for (stage, s) in [Stage::Voting, Stage::Pose, Stage::Refine]
+                    .into_iter()
+                    .zip(&stages)
+                {
+                    if settings.icp.is_some() || stage != Stage::Refine {
+                        push_time(&mut run, stage, *s);
+                    }
+                }
+                seconds += sample_seconds + network + stages.iter().sum::<f64>();
+            }
+            failures.sort_by_key(|f| f.gt_id);
+            run.failures.extend(failures);
+            run.solved.extend(solved);
+            run.image_seconds.insert(image.image, seconds);
+            progress.advance(1);
+        }
+    }
+    progress.end();
+    run.wall_seconds = start.elapsed().as_secs_f64();
+    Ok(run)
+}
+
+fn push_time(run: &mut PipelineRun, stage: Stage, seconds: f64) {
+    run.stage_seconds.entry(stage).or_default().push(seconds);
+}
+
+/// Loads the models of the objects that have targets, for ICP.
+fn load_refinement_models(
+    dataset: &Dataset,
+    wanted: &BTreeMap<ImageId, Vec<(usize, u32)>>,
+) -> Result<BTreeMap<u32, RefinementModel>> {
+    let ids: std::collections::BTreeSet<u32> = wanted.values().flatten().map(|&(_, o)| o).collect();
+    ids.par_iter()
+        .map(|&id| {
+            let object = dataset
+                .objects
+                .get(&id)
+                .ok_or_else(|| Error::Config(format!("object {id} has no model in the dataset")))?;
+            let mesh = load_mesh(&object.full.path)?;
+            Ok((
+                id,
+                RefinementModel {
+                    index: NearestVertexIndex::new(&mesh.vertices),
+                    vertices: mesh.vertices,
+                    diameter: object.full.info.diameter,
+                },
+            ))
+        })
+        .collect()
+}
+
+/// Decodes one image and samples its instances.
+fn observe_image(
+    id: ImageId,
+    image: &ImageGt,
+    wanted: &[(usize, u32)],
+    object_rows: &BTreeMap<u32, usize>,
+    crop_size: Option<(usize, usize)>,
+    settings: &PipelineSettings,
+) -> Result<ObservedImage> {
+    let t = Instant::now();
+    let camera = &image.camera;
+    let size = Some((camera.width, camera.height));
+    let missing = |what: &str| {
+        Error::Config(format!(
+            "scene {} image {}: the dataset has no {what} for it",
+            id.scene_id, id.im_id
+        ))
+    };
+    let depth_path = image
+        .files
+        .depth
+        .as_deref()
+        .ok_or_else(|| missing("depth image"))?;
+    let depth = read_depth_png(depth_path, camera.depth_scale, size)?;
+    let rgb_path = image
+        .files
+        .rgb
+        .as_deref()
+        .ok_or_else(|| missing("RGB image"))?;
+    let rgb = read_rgb(rgb_path, size)?;
+    let mut failures = Vec::new();
+    let mut masks = Vec::with_capacity(wanted.len());
+    for &(gt_id, obj_id) in wanted {
+        let fail = |reason: String| InstanceFailure {
+            image: id,
+            obj_id,
+            gt_id,
+            stage: Stage::Load,
+            reason,
+        };
+        match &settings.masks {
+            MaskSource::Dataset => {
+                let path = image
+                    .files
+                    .visible_masks
+                    .get(gt_id)
+                    .and_then(Option::as_ref)
+                    .ok_or_else(|| missing(&format!("visible mask of instance {gt_id}")))?;
+                masks.push((gt_id, obj_id, read_mask_png(path, size)?));
+            }
+            MaskSource::Predicted(dir) => {
+                let path = MaskSource::predicted_path(dir, id, obj_id);
+                if path.is_file() {
+                    masks.push((gt_id, obj_id, read_mask_png(&path, size)?));
+                } else {
+                    failures.push(fail(format!("no predicted mask {}", path.display())));
+                }
+            }
+        }
+    }
+    let load_seconds = t.elapsed().as_secs_f64();
+    let mut observations = Vec::with_capacity(masks.len());
+    for (gt_id, obj_id, mask) in masks {
+        let t = Instant::now();
+        match sample_points(
+            camera,
+            &depth,
+            &rgb,
+            &mask,
+            settings.points,
+            instance_seed(settings.seed, id, gt_id),
+        ) {
+            Ok(sampled) => {
+                let crop = crop_size.map(|(h, w)| RgbCrop::of(&rgb, &sampled, h, w));
+                observations.push((
+                    Observation {
+                        image: id,
+                        obj_id,
+                        obj_index: object_rows[&obj_id],
+                        gt_id,
+                        sampled,
+                        crop,
+                    },
+                    t.elapsed().as_secs_f64(),
+                ));
+            }
+            Err(none) => failures.push(InstanceFailure {
+                image: id,
+                obj_id,
+                gt_id,
+                stage: Stage::Sample,
+                reason: none.reason().to_string(),
+            }),
+        }
+    }
+    Ok(ObservedImage {
+        image: id,
+        load_seconds,
+        observations,
+        failures,
+    })
+}
+
+impl Solver<'_> {
+    /// Votes, fits and refines one instance. The timings are voting, pose
+    /// and refinement seconds.
+    fn solve(&self, o: &Observation, vectors: &[[f32; 3]]) -> Result<Outcome> {
+        let entry = &self.keypoints.objects[&o.obj_id];
+        let k1 = entry.keypoints.len();
+        let n = o.sampled.points.len();
+        if vectors.len() != n * k1 {
+            return Err(Error::Config(format!(
+                "the model gave {} vectors for {n} points x {k1} keypoints",
+                vectors.len()
+            )));
+        }
+        let mut stages = [0.0; 3];
+        let fail = |stage: Stage, reason: String| InstanceFailure {
+            image: o.image,
+            obj_id: o.obj_id,
+            gt_id: o.gt_id,
+            stage,
+            reason,
+        };
+        let t = Instant::now();
+        let seed = instance_seed(self.settings.seed ^ VOTING_STREAM, o.image, o.gt_id);
+        let mut voted = Vec::with_capacity(k1);
+        let mut reasons = Vec::new();
+        for k in 0..k1 {
+            let lines = vectors.iter().skip(k).step_by(k1).copied();
+            let keypoint_seed =
+                seed.wrapping_add((k as u64 + 1).wrapping_mul(0xA076_1D64_78BD_642F));
+            match vote_keypoint(
+                &o.sampled.points,
+                lines,
+                &self.settings.voting,
+                keypoint_seed,
+            ) {
+                Ok(v) => voted.push(Some(v)),
+                Err(e) => {
+                    voted.push(None);
+                    reasons.push(format!("keypoint {k}: {}", e.reason()));
+                }
+            }
+        }
+        stages[0] = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let model_points: Vec<Point3> = entry.keypoints.iter().map(|&k| Point3::from(k)).collect();
+        let scene_points: Vec<Point3> = voted
+            .iter()
+            .map(|v| v.map_or_else(Point3::origin, |v| v.position))
+            .collect();
+        let weights: Vec<f64> = voted
+            .iter()
+            .map(|v| v.map_or(0.0, |v| f64::from(v.votes)))
+            .collect();
+        let fitted = fit_pose(&model_points, &scene_points, &weights);
+        stages[1] = t.elapsed().as_secs_f64();
+        let mut pose = match fitted {
+            Ok(pose) => pose,
+            Err(e) => {
+                reasons.insert(0, e.reason().to_string());
+                return Ok(Outcome::Failed(
+                    fail(Stage::Pose, reasons.join("; ")),
+                    stages,
+                ));
+            }
+        };
+        let mut icp_iterations = None;
+        if let Some(icp) = &self.settings.icp {
+            let t = Instant::now();
+            let model = &self.models[&o.obj_id];
+            let refined = refine_icp(
+                pose,
+                &o.sampled.points,
+                &model.vertices,
+                &model.index,
+                model.diameter,
+                icp,
+            );
+            pose = refined.pose;
+            icp_iterations = Some(refined.iterations);
+            stages[2] = t.elapsed().as_secs_f64();
+        }
+        let total_votes: f64 = weights.iter().sum();
+        Ok(Outcome::Solved(
+            SolvedInstance {
+                image: o.image,
+                obj_id: o.obj_id,
+                gt_id: o.gt_id,
+                pose,
+                score: total_votes / (n * k1) as f64,
+                keypoints: voted,
+                icp_iterations,
+            },
+            stages,
+        ))
+    }
+}
