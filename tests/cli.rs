@@ -314,7 +314,7 @@ fn usage_errors_exit_with_code_two() {
         .assert()
         .code(2);
     for (backend, protocol, message) in [
-        ("onnx:m.onnx", "bop", "unknown backend 'onnx:m.onnx'"),
+        ("pvnet:m.onnx", "bop", "unknown backend 'pvnet:m.onnx'"),
         ("poses:a.csv", "pvnet", "unknown protocol 'pvnet'"),
     ] {
         posebench()

@@ -4,6 +4,7 @@
 //! malformed file, an unknown id, an unusable setting). Errors are printed as
 //! one line on stderr, `error: ` followed by the chain of causes.
 
+mod demo;
 mod prepare_data;
 mod progress;
 mod run_eval;
@@ -32,6 +33,9 @@ struct Cli {
 enum Command {
     /// Score a model backend's poses on a dataset and write a run directory.
     RunEval(run_eval::Args),
+    /// The method end to end on the synthetic dataset (made if missing):
+    /// both per-object tables.
+    Demo(demo::Args),
     /// Prepare data for the method: keypoints, rendered ground truth, training samples.
     PrepareData(prepare_data::Args),
     /// Write the synthetic RGB-D dataset (BOP layout) that the demo and the
@@ -61,6 +65,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
     match cli.command {
         Command::RunEval(args) => run_eval::run(args),
+        Command::Demo(args) => demo::run(args),
         Command::PrepareData(args) => prepare_data::run(args),
         Command::Synth(args) => synth::run(args),
     }

@@ -1,0 +1,97 @@
+//! `posebench demo`: the method end to end on the synthetic dataset.
+//!
+//! Generates the synthetic dataset if it is missing, runs run-eval on its
+//! `lm`-style scene (1) and its `lmo`-style scene (2), and prints both
+//! per-object tables.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use posebench::dataset::DatasetKind;
+use posebench::protocol::Protocol;
+use posebench::synth::{SynthConfig, generate};
+
+use super::progress::progress_bar;
+use super::run_eval::{self, MethodArgs};
+
+/// The backend the demo runs until a trained network ships with the project.
+const DEMO_BACKEND: &str = "oracle:sigma_deg=2,outliers=0.2,seed=0";
+
+/// Arguments of `demo`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Folder of the demo: the dataset (`synthetic/`, made if missing) and
+    /// the two run directories (`lm/`, `lmo/`).
+    #[arg(long, value_name = "DIR", default_value = "results/demo")]
+    out: PathBuf,
+    /// The backend to run (see run-eval).
+    #[arg(long, value_name = "KIND:ARG", default_value = DEMO_BACKEND)]
+    backend: String,
+    #[command(flatten)]
+    method: MethodArgs,
+}
+
+/// Runs `demo`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let dataset = args.out.join("synthetic");
+    ensure_dataset(&dataset)?;
+    if args.backend == DEMO_BACKEND {
+        println!(
+            "backend: {DEMO_BACKEND}. No trained network ships with posebench yet, so the demo runs the \
+             oracle backend: the ground-truth unit vectors with 2 deg of angular noise and 20% random \
+             outliers, through the method's voting and pose fitting. Use --backend onnx:MODEL.onnx for a network."
+        );
+    } else {
+        println!("backend: {}", args.backend);
+    }
+    for (scene, kind, name) in [
+        (1, DatasetKind::Lm, "lm-style scene 000001"),
+        (2, DatasetKind::Lmo, "lmo-style scene 000002"),
+    ] {
+        let out = args.out.join(kind.name());
+        let run_args = run_eval::Args {
+            dataset: dataset.clone(),
+            backend: args.backend.clone(),
+            out: out.clone(),
+            protocol: Protocol::Bop,
+            dataset_kind: Some(kind),
+            seed: 0,
+            scenes: vec![scene],
+            method: args.method.clone(),
+        };
+        println!("\n## {name}\n");
+        let outcome = run_eval::execute(&run_args)?;
+        run_eval::print_summary(&outcome);
+        let table = out.join("table.md");
+        let text = std::fs::read_to_string(&table)
+            .with_context(|| format!("cannot read {}", table.display()))?;
+        println!("\n{}", table_rows(&text));
+        println!("run directory: {}", out.display());
+    }
+    Ok(())
+}
+
+/// Makes the synthetic dataset at `dir` unless it is there.
+fn ensure_dataset(dir: &Path) -> anyhow::Result<()> {
+    if dir.join("posebench.json").is_file() {
+        println!("dataset: {} (already there)", dir.display());
+        return Ok(());
+    }
+    let summary = generate(dir, &SynthConfig::default(), &progress_bar())?;
+    println!(
+        "dataset: wrote {} ({} images, {} targets)",
+        dir.display(),
+        summary.images,
+        summary.targets
+    );
+    Ok(())
+}
+
+/// The table of a `table.md`, without its heading and notes.
+fn table_rows(markdown: &str) -> String {
+    markdown
+        .lines()
+        .filter(|l| l.starts_with('|'))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
