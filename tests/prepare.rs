@@ -432,6 +432,15 @@ fn render_gt_gives_lmo_depth_and_masks_marked_as_rendered() {
     );
     let table = std::fs::read_to_string(run.join("table.md")).unwrap();
     assert!(table.contains("depth: rendered"));
+
+    // The method with exact vectors recovers every pose of LM-O.
+    let method = tmp.path().join("oracle");
+    on_dataset(&["run-eval", "--backend", "oracle"], &out, &method).success();
+    let summary: Value =
+        serde_json::from_slice(&std::fs::read(method.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["pipeline"]["failed"], 0, "{}", summary["pipeline"]);
+    assert_eq!(summary["ad"]["mean_object"], 1.0);
+    assert_eq!(summary["ad"]["overall"], 1.0);
 }
 
 /// Reads one array of an `.npz`: shape and values as f64.

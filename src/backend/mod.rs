@@ -77,7 +77,8 @@ pub trait DirectionModel: Send + Sync {
     /// Keypoints per object, the centre included (K + 1).
     fn keypoint_count(&self) -> usize;
     /// The RGB crop the model reads, `(height, width)`, or `None` if it
-    /// reads no image.
+    /// reads no colour at all (then the RGB images are not decoded, and
+    /// the observations have no colours).
     fn crop_size(&self) -> Option<(usize, usize)>;
     /// Instances per call that give the best throughput.
     fn batch_size(&self) -> usize;

@@ -31,7 +31,7 @@ use crate::dataset::{Dataset, ImageGt, ImageId};
 use crate::error::{Error, Result};
 use crate::estimates::Estimate;
 use crate::image_io::{read_depth_png, read_mask_png, read_rgb};
-use crate::math::{Point3, Pose};
+use crate::math::{Point3, Pose, Vector3};
 use crate::mesh::load_mesh;
 use crate::metrics::nearest::NearestVertexIndex;
 use crate::prepare::keypoints::KeypointsFile;
@@ -407,12 +407,17 @@ fn observe_image(
         .as_deref()
         .ok_or_else(|| missing("depth image"))?;
     let depth = read_depth_png(depth_path, camera.depth_scale, size)?;
-    let rgb_path = image
-        .files
-        .rgb
-        .as_deref()
-        .ok_or_else(|| missing("RGB image"))?;
-    let rgb = read_rgb(rgb_path, size)?;
+    let rgb = match crop_size {
+        Some(_) => {
+            let path = image
+                .files
+                .rgb
+                .as_deref()
+                .ok_or_else(|| missing("RGB image"))?;
+            Some(read_rgb(path, size)?)
+        }
+        None => None,
+    };
     let mut failures = Vec::new();
     let mut masks = Vec::with_capacity(wanted.len());
     for &(gt_id, obj_id) in wanted {
@@ -450,13 +455,15 @@ fn observe_image(
         match sample_points(
             camera,
             &depth,
-            &rgb,
+            rgb.as_ref(),
             &mask,
             settings.points,
             instance_seed(settings.seed, id, gt_id),
         ) {
             Ok(sampled) => {
-                let crop = crop_size.map(|(h, w)| RgbCrop::of(&rgb, &sampled, h, w));
+                let crop = crop_size
+                    .zip(rgb.as_ref())
+                    .map(|((h, w), rgb)| RgbCrop::of(rgb, &sampled, h, w));
                 observations.push((
                     Observation {
                         image: id,
@@ -512,7 +519,11 @@ impl Solver<'_> {
         let mut voted = Vec::with_capacity(k1);
         let mut reasons = Vec::new();
         for k in 0..k1 {
-            let lines = vectors.iter().skip(k).step_by(k1).copied();
+            let lines = vectors
+                .iter()
+                .skip(k)
+                .step_by(k1)
+                .map(|v| Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2])));
             let keypoint_seed =
                 seed.wrapping_add((k as u64 + 1).wrapping_mul(0xA076_1D64_78BD_642F));
             match vote_keypoint(

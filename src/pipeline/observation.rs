@@ -23,7 +23,7 @@ use crate::math::{Camera, Point3};
 pub struct SampledPoints {
     /// Points in the camera frame (mm).
     pub points: Vec<Point3>,
-    /// Colours at the points (RGB / 255).
+    /// Colours at the points (RGB / 255); empty when the RGB image was not read.
     pub colors: Vec<[f32; 3]>,
     /// Pixel index of each point in the full image (`row * width + column`).
     pub pixels: Vec<usize>,
@@ -128,11 +128,12 @@ pub fn choose_pixels(valid: &[usize], n: usize, seed: u64) -> Vec<usize> {
 }
 
 /// Samples `n` points of the mask (seeded by `seed`) from `depth` (mm, 0 =
-/// none) and `rgb`, all of the camera's size.
+/// none), with their colours in `rgb` when given (else `colors` is empty),
+/// all of the camera's size.
 pub fn sample_points(
     camera: &Camera,
     depth: &[f32],
-    rgb: &RgbImage,
+    rgb: Option<&RgbImage>,
     mask: &[bool],
     n: usize,
     seed: u64,
@@ -157,10 +158,12 @@ pub fn sample_points(
             Point3::new((u - cx) * z / fx, (v - cy) * z / fy, z)
         })
         .collect();
-    let colors = pixels
-        .iter()
-        .map(|&pixel| rgb.pixels[pixel].map(|c| f32::from(c) / 255.0))
-        .collect();
+    let colors = rgb.map_or_else(Vec::new, |rgb| {
+        pixels
+            .iter()
+            .map(|&pixel| rgb.pixels[pixel].map(|c| f32::from(c) / 255.0))
+            .collect()
+    });
     Ok(SampledPoints {
         points,
         colors,

@@ -110,11 +110,10 @@ struct Lines {
 impl Lines {
     /// The usable lines: finite points with finite, non-zero vectors
     /// (normalised here).
-    fn new(points: &[Point3], vectors: impl Iterator<Item = [f32; 3]>) -> Lines {
+    fn new(points: &[Point3], vectors: impl Iterator<Item = Vector3>) -> Lines {
         let mut kept_points = Vec::with_capacity(points.len());
         let mut kept_vectors = Vec::with_capacity(points.len());
         for (p, v) in points.iter().zip(vectors) {
-            let v = Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]));
             let n = v.norm();
             if n.is_finite() && n > 1e-6 && p.coords.iter().all(|c| c.is_finite()) {
                 kept_points.push(*p);
@@ -197,7 +196,7 @@ pub fn closest_point_to_lines(
 /// towards it, with a generator seeded by `seed`.
 pub fn vote_keypoint(
     points: &[Point3],
-    vectors: impl Iterator<Item = [f32; 3]>,
+    vectors: impl Iterator<Item = Vector3>,
     settings: &VotingSettings,
     seed: u64,
 ) -> Result<VotedKeypoint, VotingFailure> {

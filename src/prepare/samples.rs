@@ -169,7 +169,7 @@ fn sample_image(
         let sampled = match sample_points(
             camera,
             &depth,
-            &rgb,
+            Some(&rgb),
             &mask,
             settings.points,
             instance_seed(settings.seed, id, gt_id),
