@@ -192,7 +192,7 @@ fn predicted_masks_are_read_and_missing_ones_are_misses() {
         let im: u32 = im_id.parse().unwrap();
         let first = &instances[0];
         let obj = first["obj_id"].as_u64().unwrap();
-        if im % 2 == 0 {
+        if im.is_multiple_of(2) {
             std::fs::copy(
                 synth().join(format!("test/000001/mask_visib/{im:06}_000000.png")),
                 masks.join(format!("000001/{im:06}_{obj:06}.png")),

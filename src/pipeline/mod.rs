@@ -41,8 +41,10 @@ use observation::{Observation, RgbCrop, instance_seed, sample_points};
 use pose_fit::fit_pose;
 use voting::{VotedKeypoint, VotingSettings, vote_keypoint};
 
-/// Images decoded and solved together; bounds the memory of a run.
-const CHUNK_IMAGES: usize = 64;
+/// Fewest images decoded and solved together. A chunk also holds at least
+/// two batches per worker thread, so that every thread has work; chunks
+/// bound the memory of a run.
+const MIN_CHUNK_IMAGES: usize = 64;
 
 /// Mixed into the seed so that voting and point sampling draw independent streams.
 const VOTING_STREAM: u64 = 0x766F_7469_6E67;
@@ -271,7 +273,8 @@ pub fn run_pipeline(
     let images: Vec<(&ImageId, &Vec<(usize, u32)>)> = wanted.iter().collect();
     let mut run = PipelineRun::default();
     progress.begin("estimating poses", images.len() as u64);
-    for chunk in images.chunks(CHUNK_IMAGES) {
+    let chunk_images = MIN_CHUNK_IMAGES.max(2 * rayon::current_num_threads() * model.batch_size());
+    for chunk in images.chunks(chunk_images) {
         let observed: Vec<ObservedImage> = chunk
             .par_iter()
             .map(|&(id, list)| {

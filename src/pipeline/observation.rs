@@ -138,17 +138,22 @@ pub fn sample_points(
     n: usize,
     seed: u64,
 ) -> Result<SampledPoints, NoPoints> {
-    if !mask.iter().any(|&m| m) {
+    let w = camera.width as usize;
+    let mask_box = crate::render::mask_bbox(mask, camera.width);
+    let [x0, y0, bw, bh] = mask_box;
+    if bw <= 0 {
         return Err(NoPoints::EmptyMask);
     }
-    let valid: Vec<usize> = (0..mask.len())
+    // Only the box can hold mask pixels; rows in order keep the image order.
+    let (x0, y0, bw, bh) = (x0 as usize, y0 as usize, bw as usize, bh as usize);
+    let valid: Vec<usize> = (y0..y0 + bh)
+        .flat_map(|y| (y * w + x0)..(y * w + x0 + bw))
         .filter(|&i| mask[i] && depth[i] > 0.0)
         .collect();
     if valid.is_empty() {
         return Err(NoPoints::NoDepth);
     }
     let (fx, fy, cx, cy) = camera.intrinsics();
-    let w = camera.width as usize;
     let pixels = choose_pixels(&valid, n, seed);
     let points = pixels
         .iter()
@@ -168,7 +173,7 @@ pub fn sample_points(
         points,
         colors,
         pixels,
-        mask_box: crate::render::mask_bbox(mask, camera.width),
+        mask_box,
     })
 }
 
