@@ -1,10 +1,12 @@
 //! Point-to-point ICP refinement of a pose against the observed points.
 //!
 //! The observed points see only the visible surface, so correspondences go
-//! from each observed point to its nearest model vertex (every observed
-//! point has a counterpart on the model; most model vertices have none in
-//! the observation). Nearest vertices come from a `parry3d` BVH built once
-//! per model in the model frame; an observed point `q` is mapped into the
+//! from each observed point to its nearest point of the model (every
+//! observed point has a counterpart on the model; most of the model has none
+//! in the observation). The nearest point is on the mesh surface (a `parry3d`
+//! `TriMesh` projection, so the vertex spacing does not bias the fit), or the
+//! nearest vertex for a model without faces; either structure is built once
+//! per model in the model frame, and an observed point `q` is mapped into the
 //! model frame of the current pose (`Rᵀ (q - t)`) and searched there.
 //! Pairs farther apart than `max_distance` are left out. Each iteration fits
 //! the pose to the pairs ([`fit_pose`]); iterations stop when the update
@@ -12,8 +14,13 @@
 //! translation in mm), after `max_iterations`, or when fewer than three
 //! pairs remain (the last good pose is kept).
 
+use parry3d_f64::math::Vector as PVec;
+use parry3d_f64::query::PointQuery;
+use parry3d_f64::shape::TriMesh;
+
 use super::pose_fit::fit_pose;
 use crate::math::{Point3, Pose};
+use crate::mesh::Mesh;
 use crate::metrics::nearest::NearestVertexIndex;
 use crate::metrics::pose_error::{rotation_error_deg, translation_error_mm};
 
@@ -34,7 +41,55 @@ impl Default for IcpSettings {
         IcpSettings {
             max_iterations: 30,
             max_distance_fraction: 0.1,
-            tolerance: 1e-3,
+            tolerance: 1e-2,
+        }
+    }
+}
+
+/// What the observed points are fitted to: a model's surface, or its
+/// vertices when it has no faces.
+pub enum IcpTarget {
+    /// The triangle surface.
+    Surface(TriMesh),
+    /// The vertices and their search structure.
+    Vertices(Vec<Point3>, NearestVertexIndex),
+}
+
+impl IcpTarget {
+    /// The target of a mesh: its surface when it has faces.
+    pub fn of(mesh: &Mesh) -> Self {
+        if !mesh.faces.is_empty() {
+            let vertices = mesh
+                .vertices
+                .iter()
+                .map(|v| PVec::new(v.x, v.y, v.z))
+                .collect();
+            if let Ok(surface) = TriMesh::new(vertices, mesh.faces.clone()) {
+                return IcpTarget::Surface(surface);
+            }
+        }
+        IcpTarget::Vertices(
+            mesh.vertices.clone(),
+            NearestVertexIndex::new(&mesh.vertices),
+        )
+    }
+
+    /// The nearest model point to `q` (model frame) and its distance;
+    /// `hint` carries the last vertex found between calls.
+    fn nearest(&self, q: &Point3, hint: &mut usize) -> (f64, Point3) {
+        match self {
+            IcpTarget::Surface(surface) => {
+                let projected = surface
+                    .project_local_point(PVec::new(q.x, q.y, q.z), false)
+                    .point;
+                let p = Point3::new(projected.x, projected.y, projected.z);
+                ((p - q).norm(), p)
+            }
+            IcpTarget::Vertices(vertices, index) => {
+                let (distance, nearest) = index.nearest(q, &[*hint]);
+                *hint = nearest;
+                (distance, vertices[nearest])
+            }
         }
     }
 }
@@ -48,13 +103,12 @@ pub struct IcpResult {
     pub iterations: usize,
 }
 
-/// Refines `pose` so that the model (`vertices`, indexed by `index`) fits
-/// `observed` (camera frame, mm). `diameter` is the object's (mm).
+/// Refines `pose` so that the model (`target`) fits `observed` (camera
+/// frame, mm). `diameter` is the object's (mm).
 pub fn refine_icp(
     pose: Pose,
     observed: &[Point3],
-    vertices: &[Point3],
-    index: &NearestVertexIndex,
+    target: &IcpTarget,
     diameter: f64,
     settings: &IcpSettings,
 ) -> IcpResult {
@@ -67,10 +121,10 @@ pub fn refine_icp(
         model_side.clear();
         scene_side.clear();
         for q in observed {
-            let (distance, nearest) = index.nearest(&current.inverse_transform_point(q), &[hint]);
-            hint = nearest;
+            let (distance, nearest) =
+                target.nearest(&current.inverse_transform_point(q), &mut hint);
             if distance <= max_distance {
-                model_side.push(vertices[nearest]);
+                model_side.push(nearest);
                 scene_side.push(*q);
             }
         }

@@ -33,10 +33,9 @@ use crate::estimates::Estimate;
 use crate::image_io::{read_depth_png, read_mask_png, read_rgb};
 use crate::math::{Point3, Pose, Vector3};
 use crate::mesh::load_mesh;
-use crate::metrics::nearest::NearestVertexIndex;
 use crate::prepare::keypoints::KeypointsFile;
 use crate::progress::Progress;
-use icp::{IcpSettings, refine_icp};
+use icp::{IcpSettings, IcpTarget, refine_icp};
 use observation::{Observation, RgbCrop, instance_seed, sample_points};
 use pose_fit::fit_pose;
 use voting::{VotedKeypoint, VotingSettings, vote_keypoint};
@@ -202,8 +201,7 @@ impl PipelineRun {
 
 /// An object's model as ICP needs it.
 struct RefinementModel {
-    vertices: Vec<Point3>,
-    index: NearestVertexIndex,
+    target: IcpTarget,
     diameter: f64,
 }
 
@@ -377,8 +375,7 @@ fn load_refinement_models(
             Ok((
                 id,
                 RefinementModel {
-                    index: NearestVertexIndex::new(&mesh.vertices),
-                    vertices: mesh.vertices,
+                    target: IcpTarget::of(&mesh),
                     diameter: object.full.info.diameter,
                 },
             ))
@@ -569,14 +566,7 @@ impl Solver<'_> {
         if let Some(icp) = &self.settings.icp {
             let t = Instant::now();
             let model = &self.models[&o.obj_id];
-            let refined = refine_icp(
-                pose,
-                &o.sampled.points,
-                &model.vertices,
-                &model.index,
-                model.diameter,
-                icp,
-            );
+            let refined = refine_icp(pose, &o.sampled.points, &model.target, model.diameter, icp);
             pose = refined.pose;
             icp_iterations = Some(refined.iterations);
             stages[2] = t.elapsed().as_secs_f64();

@@ -49,6 +49,7 @@ struct PipelineSummary {
     ransac_confidence: f64,
     vote_refine: bool,
     refine: String,
+    icp_mean_iterations: Option<f64>,
     masks: String,
     keypoints: String,
     instances: usize,
@@ -229,6 +230,13 @@ impl RunReport for SummaryJson {
                             "icp (point-to-point, at most {} iterations, pairs within {} x diameter, stop below {} deg and {} mm)",
                             icp.max_iterations, icp.max_distance_fraction, icp.tolerance, icp.tolerance
                         ),
+                    },
+                    icp_mean_iterations: {
+                        let iterations: Vec<usize> =
+                            p.run.solved.iter().filter_map(|s| s.icp_iterations).collect();
+                        (!iterations.is_empty()).then(|| {
+                            iterations.iter().sum::<usize>() as f64 / iterations.len() as f64
+                        })
                     },
                     masks: match &p.settings.masks {
                         MaskSource::Dataset => "dataset visible masks".to_string(),
