@@ -23,17 +23,7 @@ fn posebench() -> Command {
 /// The synthetic dataset (default size), generated once for this test binary.
 fn synth() -> &'static Path {
     static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
-    &DIR.get_or_init(|| {
-        let tmp = tempfile::tempdir().unwrap();
-        let root = tmp.path().join("synth");
-        posebench()
-            .args(["synth", "--out"])
-            .arg(&root)
-            .assert()
-            .success();
-        (tmp, root)
-    })
-    .1
+    &DIR.get_or_init(|| common::generate_synth(&[])).1
 }
 
 /// Runs `run-eval --dataset DATASET --out OUT ARGS`.
@@ -453,10 +443,25 @@ fn run_eval_runs_an_onnx_model_and_refuses_one_that_breaks_the_contract() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     let backend = format!("onnx:{}", dir.join("tiny.onnx").display());
-    run_eval(synth(), &out, &["--backend", &backend, "--batch-size", "8"]).success();
-    let s = summary(&out);
-    assert_eq!(s["pipeline"]["instances"], 209);
-    assert_eq!(s["backend"], backend.as_str());
+    let mut poses = Vec::new();
+    for threads in ["1", "2"] {
+        let args = [
+            "--backend",
+            &backend,
+            "--batch-size",
+            "8",
+            "--omit-times",
+            "--threads",
+            threads,
+        ];
+        run_eval(synth(), &out, &args).success();
+        let s = summary(&out);
+        assert_eq!(s["pipeline"]["instances"], 209);
+        assert_eq!(s["backend"], backend.as_str());
+        poses.push(std::fs::read(out.join("poses.csv")).unwrap());
+    }
+    // The network's poses do not depend on the thread count either.
+    assert_eq!(poses[0], poses[1]);
     for (model, message) in [
         (
             "wrong_names.onnx",

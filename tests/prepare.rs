@@ -53,17 +53,8 @@ fn run_eval(dataset: &Path, csv: &Path, out: &Path) -> assert_cmd::assert::Asser
 /// The synthetic dataset, generated once for this test binary.
 fn synth() -> &'static Path {
     static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
-    &DIR.get_or_init(|| {
-        let tmp = tempfile::tempdir().unwrap();
-        let root = tmp.path().join("synth");
-        posebench()
-            .args(["synth", "--images", "12", "--train-images", "4", "--out"])
-            .arg(&root)
-            .assert()
-            .success();
-        (tmp, root)
-    })
-    .1
+    &DIR.get_or_init(|| common::generate_synth(&["--images", "12", "--train-images", "4"]))
+        .1
 }
 
 /// O(N K²) oracle: at each step, recompute every vertex's distance to the

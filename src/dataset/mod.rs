@@ -21,6 +21,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::image_io::{RgbImage, read_depth_png, read_mask_png, read_rgb};
 use crate::math::{Camera, Pose, Vector3};
 
 /// Which LINEMOD variant a dataset is; it decides the symmetric-object list.
@@ -219,6 +220,52 @@ pub struct ImageGt {
     pub instances: Vec<GtInstance>,
     /// The image's files.
     pub files: ImageFiles,
+}
+
+impl ImageGt {
+    /// The image size `(width, height)` that every file of the image has.
+    pub fn size(&self) -> (u32, u32) {
+        (self.camera.width, self.camera.height)
+    }
+
+    /// A file the dataset lacks, as an error naming the image.
+    fn missing(id: ImageId, what: &str) -> Error {
+        Error::Config(format!(
+            "scene {} image {}: the dataset has no {what} for it",
+            id.scene_id, id.im_id
+        ))
+    }
+
+    /// Decodes the RGB image (`id` is this image's id, for errors).
+    pub fn read_rgb(&self, id: ImageId) -> Result<RgbImage> {
+        let path = self
+            .files
+            .rgb
+            .as_deref()
+            .ok_or_else(|| Self::missing(id, "RGB image"))?;
+        read_rgb(path, Some(self.size()))
+    }
+
+    /// Decodes the depth image, in mm (0 = no depth).
+    pub fn read_depth(&self, id: ImageId) -> Result<Vec<f32>> {
+        let path = self
+            .files
+            .depth
+            .as_deref()
+            .ok_or_else(|| Self::missing(id, "depth image"))?;
+        read_depth_png(path, self.camera.depth_scale, Some(self.size()))
+    }
+
+    /// Decodes the visible mask of instance `gt_id`.
+    pub fn read_visible_mask(&self, id: ImageId, gt_id: usize) -> Result<Vec<bool>> {
+        let path = self
+            .files
+            .visible_masks
+            .get(gt_id)
+            .and_then(Option::as_ref)
+            .ok_or_else(|| Self::missing(id, &format!("visible mask of instance {gt_id}")))?;
+        read_mask_png(path, Some(self.size()))
+    }
 }
 
 /// Which part of a dataset to read.

@@ -24,7 +24,6 @@ use rayon::prelude::*;
 use crate::dataset::{Dataset, ImageGt, ImageId};
 use crate::error::{Error, Result};
 use crate::estimates::Estimate;
-use crate::image_io::read_depth_png;
 use crate::metrics::matching::{
     Counts, Recall, average_recall, bop19_mspd_thresholds, bop19_mssd_thresholds, greedy_match,
 };
@@ -432,17 +431,7 @@ fn add_vsd(
         .map(|(image_id, indices)| {
             let image = &dataset.images[image_id];
             let camera = &image.camera;
-            let path = image.files.depth.as_deref().ok_or_else(|| {
-                Error::Config(format!(
-                    "scene {} image {} has no depth image for VSD",
-                    image_id.scene_id, image_id.im_id
-                ))
-            })?;
-            let depth = read_depth_png(
-                path,
-                camera.depth_scale,
-                Some((camera.width, camera.height)),
-            )?;
+            let depth = image.read_depth(*image_id)?;
             let dist_test = depth_to_distance(&depth, camera);
             let mut gt_dist: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
             let mut out = Vec::new();

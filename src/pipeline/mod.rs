@@ -30,7 +30,7 @@ use crate::backend::DirectionModel;
 use crate::dataset::{Dataset, ImageGt, ImageId};
 use crate::error::{Error, Result};
 use crate::estimates::Estimate;
-use crate::image_io::{read_depth_png, read_mask_png, read_rgb};
+use crate::image_io::read_mask_png;
 use crate::math::{Point3, Pose, Vector3};
 use crate::mesh::load_mesh;
 use crate::prepare::keypoints::KeypointsFile;
@@ -394,28 +394,9 @@ fn observe_image(
 ) -> Result<ObservedImage> {
     let t = Instant::now();
     let camera = &image.camera;
-    let size = Some((camera.width, camera.height));
-    let missing = |what: &str| {
-        Error::Config(format!(
-            "scene {} image {}: the dataset has no {what} for it",
-            id.scene_id, id.im_id
-        ))
-    };
-    let depth_path = image
-        .files
-        .depth
-        .as_deref()
-        .ok_or_else(|| missing("depth image"))?;
-    let depth = read_depth_png(depth_path, camera.depth_scale, size)?;
+    let depth = image.read_depth(id)?;
     let rgb = match crop_size {
-        Some(_) => {
-            let path = image
-                .files
-                .rgb
-                .as_deref()
-                .ok_or_else(|| missing("RGB image"))?;
-            Some(read_rgb(path, size)?)
-        }
+        Some(_) => Some(image.read_rgb(id)?),
         None => None,
     };
     let mut failures = Vec::new();
@@ -429,19 +410,11 @@ fn observe_image(
             reason,
         };
         match &settings.masks {
-            MaskSource::Dataset => {
-                let path = image
-                    .files
-                    .visible_masks
-                    .get(gt_id)
-                    .and_then(Option::as_ref)
-                    .ok_or_else(|| missing(&format!("visible mask of instance {gt_id}")))?;
-                masks.push((gt_id, obj_id, read_mask_png(path, size)?));
-            }
+            MaskSource::Dataset => masks.push((gt_id, obj_id, image.read_visible_mask(id, gt_id)?)),
             MaskSource::Predicted(dir) => {
                 let path = MaskSource::predicted_path(dir, id, obj_id);
                 if path.is_file() {
-                    masks.push((gt_id, obj_id, read_mask_png(&path, size)?));
+                    masks.push((gt_id, obj_id, read_mask_png(&path, Some(image.size()))?));
                 } else {
                     failures.push(fail(format!("no predicted mask {}", path.display())));
                 }

@@ -37,7 +37,6 @@ use serde::Serialize;
 use super::keypoints::KeypointsFile;
 use crate::dataset::{Dataset, ImageGt, ImageId};
 use crate::error::{Error, Result};
-use crate::image_io::{read_depth_png, read_mask_png, read_rgb};
 use crate::math::{Point3, Vector3};
 use crate::pipeline::observation::{instance_seed, sample_points};
 use crate::progress::Progress;
@@ -123,30 +122,8 @@ fn sample_image(
     settings: &SampleSettings,
 ) -> Result<(Vec<InstanceSample>, Vec<SampleFailure>)> {
     let camera = &image.camera;
-    let size = Some((camera.width, camera.height));
-    let missing = |what: &str| {
-        Error::Config(format!(
-            "scene {} image {}: the dataset has no {what} for it",
-            id.scene_id, id.im_id
-        ))
-    };
-    let rgb = read_rgb(
-        image
-            .files
-            .rgb
-            .as_deref()
-            .ok_or_else(|| missing("RGB image"))?,
-        size,
-    )?;
-    let depth = read_depth_png(
-        image
-            .files
-            .depth
-            .as_deref()
-            .ok_or_else(|| missing("depth image"))?,
-        camera.depth_scale,
-        size,
-    )?;
+    let rgb = image.read_rgb(id)?;
+    let depth = image.read_depth(id)?;
     let mut samples = Vec::new();
     let mut failures = Vec::new();
     for &(gt_id, obj_id) in wanted {
@@ -157,15 +134,7 @@ fn sample_image(
             gt_id,
             reason: reason.to_string(),
         };
-        let Some(mask_path) = image
-            .files
-            .visible_masks
-            .get(gt_id)
-            .and_then(Option::as_ref)
-        else {
-            return Err(missing(&format!("visible mask of instance {gt_id}")));
-        };
-        let mask = read_mask_png(mask_path, size)?;
+        let mask = image.read_visible_mask(id, gt_id)?;
         let sampled = match sample_points(
             camera,
             &depth,

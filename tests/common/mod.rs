@@ -49,3 +49,19 @@ pub fn copy_tree(from: &Path, to: &Path) {
         }
     }
 }
+
+/// Writes the synthetic dataset with `posebench synth ARGS --out TMP/synth`;
+/// returns the temporary folder (keep it alive) and the dataset's path.
+pub fn generate_synth(args: &[&str]) -> (tempfile::TempDir, PathBuf) {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("synth");
+    assert_cmd::Command::cargo_bin("posebench")
+        .unwrap()
+        .arg("synth")
+        .args(args)
+        .arg("--out")
+        .arg(&root)
+        .assert()
+        .success();
+    (tmp, root)
+}
