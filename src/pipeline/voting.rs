@@ -18,7 +18,7 @@
 //! more are drawn than that (and never more than `hypotheses`). With
 //! `confidence = 1` exactly `hypotheses` are drawn, the paper's fixed-M rule.
 
-use rand::SeedableRng;
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::math::{Matrix3, Point3, Vector3};
@@ -150,11 +150,32 @@ impl Lines {
 
     /// The votes for `h` (relative to `origin`).
     fn count_votes(&self, h: &Vector3, theta_sq: f32) -> u32 {
-        let (hx, hy, hz) = (h.x as f32, h.y as f32, h.z as f32);
+        let h = [h.x as f32, h.y as f32, h.z as f32];
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.count_votes_avx2(h, theta_sq) };
+        }
+        self.count_votes_portable(h, theta_sq)
+    }
+
+    /// [`Lines::count_votes`] compiled for AVX2 (8 lanes). Without FMA, so
+    /// every lane rounds as the portable code does: the same votes on any CPU.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn count_votes_avx2(&self, h: [f32; 3], theta_sq: f32) -> u32 {
+        self.count_votes_portable(h, theta_sq)
+    }
+
+    #[inline(always)]
+    fn count_votes_portable(&self, [hx, hy, hz]: [f32; 3], theta_sq: f32) -> u32 {
+        let n = self.px.len();
+        let (px, py, pz) = (&self.px[..n], &self.py[..n], &self.pz[..n]);
+        let (vx, vy, vz) = (&self.vx[..n], &self.vy[..n], &self.vz[..n]);
         let mut votes = 0u32;
-        for i in 0..self.px.len() {
-            let (dx, dy, dz) = (hx - self.px[i], hy - self.py[i], hz - self.pz[i]);
-            let dot = dx * self.vx[i] + dy * self.vy[i] + dz * self.vz[i];
+        for i in 0..n {
+            let (dx, dy, dz) = (hx - px[i], hy - py[i], hz - pz[i]);
+            let dot = dx * vx[i] + dy * vy[i] + dz * vz[i];
             let norm_sq = dx * dx + dy * dy + dz * dz;
             votes += u32::from(dot > 0.0 && dot * dot >= theta_sq * norm_sq);
         }
@@ -212,9 +233,8 @@ pub fn vote_keypoint(
     let mut drawn = 0usize;
     while drawn < required {
         drawn += 1;
-        let triple = rand::seq::index::sample(&mut rng, n, 3);
         let Some(h) = closest_point_to_lines(
-            triple.iter().map(|i| (lines.points[i], lines.vectors[i])),
+            distinct_triple(&mut rng, n).map(|i| (lines.points[i], lines.vectors[i])),
             MIN_LINES_DETERMINANT,
         ) else {
             continue;
@@ -250,6 +270,24 @@ pub fn vote_keypoint(
     })
 }
 
+/// Three distinct indices below `n` (at least 3), uniformly.
+fn distinct_triple(rng: &mut ChaCha8Rng, n: usize) -> [usize; 3] {
+    let a = rng.random_range(0..n);
+    let mut b = rng.random_range(0..n - 1);
+    if b >= a {
+        b += 1;
+    }
+    let (lo, hi) = (a.min(b), a.max(b));
+    let mut c = rng.random_range(0..n - 2);
+    if c >= lo {
+        c += 1;
+    }
+    if c >= hi {
+        c += 1;
+    }
+    [a, b, c]
+}
+
 /// Hypotheses needed to draw, with probability `confidence`, at least one
 /// triple of inliers when a fraction `inlier_fraction` of lines are inliers.
 pub fn hypotheses_needed(inlier_fraction: f64, confidence: f64) -> usize {
@@ -278,6 +316,21 @@ mod tests {
         assert_eq!(hypotheses_needed(0.0, 0.99), usize::MAX);
         // w = 0.5: 1 - 0.125 per draw; ln(0.01) / ln(0.875) = 34.5.
         assert_eq!(hypotheses_needed(0.5, 0.99), 35);
+    }
+
+    #[test]
+    fn triples_are_distinct_and_cover_every_index() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let mut seen = [0u32; 5];
+        for _ in 0..3000 {
+            let t = distinct_triple(&mut rng, 5);
+            assert!(t[0] != t[1] && t[1] != t[2] && t[0] != t[2], "{t:?}");
+            for i in t {
+                seen[i] += 1;
+            }
+        }
+        // Each index is in 3/5 of the triples.
+        assert!(seen.iter().all(|&c| (1650..1950).contains(&c)), "{seen:?}");
     }
 
     #[test]
