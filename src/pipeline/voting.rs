@@ -318,6 +318,36 @@ mod tests {
         assert_eq!(hypotheses_needed(0.5, 0.99), 35);
     }
 
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_and_portable_counts_agree_exactly() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let mut r = |a: f64, b: f64| rng.random_range(a..b);
+        let points: Vec<Point3> = (0..517)
+            .map(|_| Point3::new(r(-80.0, 80.0), r(-80.0, 80.0), r(600.0, 800.0)))
+            .collect();
+        let target = Point3::new(5.0, -7.0, 690.0);
+        let vectors: Vec<Vector3> = points
+            .iter()
+            .map(|p| (target - p).normalize() + Vector3::new(r(-0.05, 0.05), r(-0.05, 0.05), 0.0))
+            .collect();
+        let lines = Lines::new(&points, vectors.into_iter());
+        let near = target - lines.origin;
+        let mut voted = 0;
+        for _ in 0..200 {
+            let h = [0, 1, 2].map(|i| (near[i] + r(-4.0, 4.0)) as f32);
+            let theta_sq = (0.999f32).powi(2);
+            // SAFETY: AVX2 is present, checked above.
+            let fast = unsafe { lines.count_votes_avx2(h, theta_sq) };
+            assert_eq!(fast, lines.count_votes_portable(h, theta_sq));
+            voted += fast;
+        }
+        assert!(voted > 1000, "{voted}");
+    }
+
     #[test]
     fn triples_are_distinct_and_cover_every_index() {
         let mut rng = ChaCha8Rng::seed_from_u64(2);
