@@ -55,7 +55,8 @@ pub enum MaskSource {
     Dataset,
     /// Predicted segmentations: `DIR/{scene_id:06}/{im_id:06}_{obj_id:06}.png`,
     /// non-zero pixels belong to the object; a missing file is a missed
-    /// detection.
+    /// detection. One mask per object and image, so an object with several
+    /// target instances in an image gets one estimate.
     Predicted(PathBuf),
 }
 
@@ -411,6 +412,9 @@ fn observe_image(
         };
         match &settings.masks {
             MaskSource::Dataset => masks.push((gt_id, obj_id, image.read_visible_mask(id, gt_id)?)),
+            // One predicted mask per object and image: it serves the
+            // object's first target instance only.
+            MaskSource::Predicted(_) if masks.iter().any(|m: &(usize, u32, _)| m.1 == obj_id) => {}
             MaskSource::Predicted(dir) => {
                 let path = MaskSource::predicted_path(dir, id, obj_id);
                 if path.is_file() {
