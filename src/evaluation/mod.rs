@@ -480,30 +480,16 @@ fn add_vsd(
     Ok(())
 }
 
-/// For each image, whether each ground truth is valid: per target object,
-/// the `inst_count` instances with the largest visible fraction (ties and
-/// unknown fractions keep file order).
+/// For each image, whether each ground truth is valid: one of the
+/// instances the targets ask for ([`Dataset::target_instances`]).
 fn valid_ground_truths(dataset: &Dataset) -> BTreeMap<ImageId, Vec<bool>> {
-    let mut wanted: BTreeMap<ImageId, BTreeMap<u32, u32>> = BTreeMap::new();
-    for t in &dataset.targets {
-        wanted
-            .entry(t.image)
-            .or_default()
-            .insert(t.obj_id, t.inst_count);
-    }
-    wanted
+    dataset
+        .target_instances()
         .into_iter()
-        .map(|(image_id, mut to_add)| {
-            let instances = &dataset.images[&image_id].instances;
-            let mut order: Vec<usize> = (0..instances.len()).collect();
-            let visib = |i: usize| instances[i].visib_fract.unwrap_or(0.0);
-            order.sort_by(|&a, &b| visib(b).total_cmp(&visib(a)));
-            let mut valid = vec![false; instances.len()];
-            for gt_id in order {
-                if let Some(left) = to_add.get_mut(&instances[gt_id].obj_id).filter(|n| **n > 0) {
-                    *left -= 1;
-                    valid[gt_id] = true;
-                }
+        .map(|(image_id, instances)| {
+            let mut valid = vec![false; dataset.images[&image_id].instances.len()];
+            for (gt_id, _) in instances {
+                valid[gt_id] = true;
             }
             (image_id, valid)
         })
