@@ -27,6 +27,13 @@ pub use oracle::{Oracle, OracleSettings};
 pub enum BackendSpec {
     /// Saved estimates in a BOP results CSV.
     Poses(PathBuf),
+    /// A direction model, run through the method's pipeline.
+    Model(ModelSpec),
+}
+
+/// A [`DirectionModel`] named on the command line.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ModelSpec {
     /// Ground-truth vectors with noise.
     Oracle(OracleSettings),
     /// A network in an ONNX file.
@@ -47,8 +54,10 @@ impl BackendSpec {
             "poses" if argument.is_empty() => Err(needs_file("FILE.csv")),
             "poses" => Ok(BackendSpec::Poses(PathBuf::from(argument))),
             "onnx" if argument.is_empty() => Err(needs_file("MODEL.onnx")),
-            "onnx" => Ok(BackendSpec::Onnx(PathBuf::from(argument))),
-            "oracle" => Ok(BackendSpec::Oracle(OracleSettings::parse(argument)?)),
+            "onnx" => Ok(BackendSpec::Model(ModelSpec::Onnx(PathBuf::from(argument)))),
+            "oracle" => Ok(BackendSpec::Model(ModelSpec::Oracle(
+                OracleSettings::parse(argument)?,
+            ))),
             _ => Err(Error::Config(format!(
                 "unknown backend '{spec}' (available: {AVAILABLE})"
             ))),
@@ -59,8 +68,8 @@ impl BackendSpec {
     pub fn describe(&self) -> String {
         match self {
             BackendSpec::Poses(path) => format!("poses:{}", path.display()),
-            BackendSpec::Oracle(settings) => settings.describe(),
-            BackendSpec::Onnx(path) => format!("onnx:{}", path.display()),
+            BackendSpec::Model(ModelSpec::Oracle(settings)) => settings.describe(),
+            BackendSpec::Model(ModelSpec::Onnx(path)) => format!("onnx:{}", path.display()),
         }
     }
 }
@@ -98,11 +107,11 @@ mod tests {
         );
         assert_eq!(
             BackendSpec::parse("onnx:m.onnx").unwrap(),
-            BackendSpec::Onnx("m.onnx".into())
+            BackendSpec::Model(ModelSpec::Onnx("m.onnx".into()))
         );
         assert_eq!(
             BackendSpec::parse("oracle").unwrap(),
-            BackendSpec::Oracle(OracleSettings::default())
+            BackendSpec::Model(ModelSpec::Oracle(OracleSettings::default()))
         );
         for (spec, message) in [
             ("poses:", "needs a file"),

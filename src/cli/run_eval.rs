@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use posebench::backend::onnx::{DEFAULT_BATCH, OnnxModel};
-use posebench::backend::{BackendSpec, DirectionModel, Oracle};
+use posebench::backend::{BackendSpec, DirectionModel, ModelSpec, Oracle};
 use posebench::dataset::{Dataset, DatasetKind, ModelSet, open_dataset};
 use posebench::estimates::{Estimate, read_bop_results};
 use posebench::evaluation::{Criterion, Evaluation, evaluate};
@@ -146,19 +146,18 @@ pub(super) fn execute(args: &Args) -> anyhow::Result<Outcome> {
     let progress = progress_bar();
     let (estimates, source, pipeline) = match &backend {
         BackendSpec::Poses(path) => (read_bop_results(path)?, path.clone(), None),
-        BackendSpec::Oracle(_) | BackendSpec::Onnx(_) => {
+        BackendSpec::Model(spec) => {
             let (pipeline_settings, keypoints, keypoints_source) = method_setup(args, &dataset)?;
-            let model: Box<dyn DirectionModel + '_> = match &backend {
-                BackendSpec::Oracle(oracle) => {
+            let model: Box<dyn DirectionModel + '_> = match spec {
+                ModelSpec::Oracle(oracle) => {
                     Box::new(Oracle::new(*oracle, &dataset.images, &keypoints))
                 }
-                BackendSpec::Onnx(path) => Box::new(OnnxModel::load(
+                ModelSpec::Onnx(path) => Box::new(OnnxModel::load(
                     path,
                     keypoints.k + 1,
                     pipeline_settings.points,
                     args.method.batch_size,
                 )?),
-                BackendSpec::Poses(_) => unreachable!("handled above"),
             };
             let run = run_pipeline(
                 &dataset,
