@@ -24,6 +24,7 @@ pub mod pipeline;
 pub mod prepare;
 pub mod progress;
 pub mod protocol;
+pub mod published;
 pub mod render;
 pub mod report;
 pub mod synth;
