@@ -82,6 +82,19 @@ fn megapose_add_s_recall_equals_the_official_scores_file() {
         ad.counts.values().map(|c| c.true_positives).sum::<u64>(),
         official["tp_count"].as_u64().unwrap()
     );
+    // The per-target outcomes add up to the same recall, and the ADD(-S)
+    // curve passes through it at 0.1 x diameter.
+    let hits = &ev.target_hits[&Criterion::Ad];
+    assert_eq!(hits.len(), 1445);
+    assert_eq!(
+        hits.iter().filter(|h| h.hit).count() as u64,
+        official["tp_count"].as_u64().unwrap()
+    );
+    let th = posebench::evaluation::ad_curve_thresholds();
+    assert_eq!(th[20], 0.1);
+    assert_eq!(ev.ad_curve[20].per_object, expected);
+    assert_eq!(ev.ad_curve[0].overall, 0.0);
+    assert!(ev.ad_curve.windows(2).all(|w| w[0].overall <= w[1].overall));
 }
 
 #[test]

@@ -145,6 +145,11 @@ pub struct Evaluation {
     pub missed: BTreeMap<u32, u64>,
     /// Recall of each criterion.
     pub recall: BTreeMap<Criterion, Recall>,
+    /// The outcome of every target under each criterion, by image, object
+    /// and `gt_id`.
+    pub target_hits: BTreeMap<Criterion, Vec<TargetHit>>,
+    /// ADD(-S) recall at each of [`ad_curve_thresholds`].
+    pub ad_curve: Vec<Recall>,
     /// MSSD recall at each BOP'19 threshold.
     pub mssd_recalls: Vec<Recall>,
     /// MSPD recall at each BOP'19 threshold.
@@ -177,6 +182,25 @@ impl Evaluation {
     pub fn missed_count(&self) -> u64 {
         self.missed.values().sum()
     }
+}
+
+/// Whether one target (a valid ground truth) was matched by a correct estimate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TargetHit {
+    /// The image.
+    pub image: ImageId,
+    /// Object id.
+    pub obj_id: u32,
+    /// The ground truth.
+    pub gt_id: usize,
+    /// Matched by an estimate below the threshold.
+    pub hit: bool,
+}
+
+/// Thresholds of the ADD(-S) accuracy curve, as fractions of the diameter:
+/// 0 to 0.2 in steps of 0.005.
+pub fn ad_curve_thresholds() -> Vec<f64> {
+    (0..=40).map(|i| f64::from(i) / 200.0).collect()
 }
 
 /// One target's work: its ground truths and its evaluated estimates.
@@ -298,24 +322,30 @@ pub fn evaluate(
         models: &models,
         dataset,
     };
-    let recall = Criterion::ALL
+    let target_hits: BTreeMap<Criterion, Vec<TargetHit>> = Criterion::ALL
         .iter()
         .map(|&c| {
-            let r = match c {
-                Criterion::Ad => {
-                    scorer.recall(&[ADD_THRESHOLD], |e, m, _| [e.ad / m.diameter, 0.0])
-                }
+            let hits = match c {
+                Criterion::Ad => scorer.hits(&[ADD_THRESHOLD], |e, m, _| [e.ad / m.diameter, 0.0]),
                 Criterion::Add => {
-                    scorer.recall(&[ADD_THRESHOLD], |e, m, _| [e.add / m.diameter, 0.0])
+                    scorer.hits(&[ADD_THRESHOLD], |e, m, _| [e.add / m.diameter, 0.0])
                 }
                 Criterion::Adi => {
-                    scorer.recall(&[ADD_THRESHOLD], |e, m, _| [e.adds / m.diameter, 0.0])
+                    scorer.hits(&[ADD_THRESHOLD], |e, m, _| [e.adds / m.diameter, 0.0])
                 }
-                Criterion::Proj => scorer.recall(&[PROJ_THRESHOLD], |e, _, _| [e.proj, 0.0]),
-                Criterion::Rete => scorer.recall(&RETE_THRESHOLDS, |e, _, _| [e.re, e.te]),
+                Criterion::Proj => scorer.hits(&[PROJ_THRESHOLD], |e, _, _| [e.proj, 0.0]),
+                Criterion::Rete => scorer.hits(&RETE_THRESHOLDS, |e, _, _| [e.re, e.te]),
             };
-            (c, r)
+            (c, hits)
         })
+        .collect();
+    let recall = target_hits
+        .iter()
+        .map(|(&c, hits)| (c, recall_of(hits)))
+        .collect();
+    let ad_curve = ad_curve_thresholds()
+        .iter()
+        .map(|&th| scorer.recall(&[th], |e, m, _| [e.ad / m.diameter, 0.0]))
         .collect();
     let mssd_recalls: Vec<Recall> = bop19_mssd_thresholds()
         .iter()
@@ -343,6 +373,8 @@ pub fn evaluate(
         .as_ref()
         .map(|r| average_recall(&r.iter().flatten().cloned().collect::<Vec<_>>()));
     Ok(Evaluation {
+        target_hits,
+        ad_curve,
         settings: settings.clone(),
         vsd_recalls,
         ar_vsd,
@@ -505,29 +537,58 @@ struct Scorer<'a> {
 }
 
 impl Scorer<'_> {
+    /// Whether each target (valid ground truth) is matched by an estimate
+    /// whose normalised error `error` is below `thresholds`.
+    fn hits(
+        &self,
+        thresholds: &[f64],
+        error: impl Fn(&ErrorSet, &EvalModel, &ImageGt) -> [f64; 2],
+    ) -> Vec<TargetHit> {
+        let mut hits = Vec::new();
+        for g in self.groups {
+            let ests = &self.evaluated[g.evaluated.clone()];
+            let mut matched = vec![false; g.gts.len()];
+            if !ests.is_empty() {
+                let model = &self.models[&g.obj_id];
+                let image = &self.dataset.images[&g.image];
+                let scores: Vec<f64> = ests.iter().map(|e| e.score).collect();
+                let valid: Vec<bool> = g.gts.iter().map(|&(_, v)| v).collect();
+                let matches = greedy_match(&scores, &valid, thresholds, |e, k| {
+                    error(&ests[e].errors[k].1, model, image)
+                });
+                for &k in matches.iter().flatten() {
+                    matched[k] = true;
+                }
+            }
+            hits.extend(g.gts.iter().zip(matched).filter(|((_, v), _)| *v).map(
+                |(&(gt_id, _), hit)| TargetHit {
+                    image: g.image,
+                    obj_id: g.obj_id,
+                    gt_id,
+                    hit,
+                },
+            ));
+        }
+        hits
+    }
+
     /// Recall with `thresholds` of the normalised error `error`.
     fn recall(
         &self,
         thresholds: &[f64],
         error: impl Fn(&ErrorSet, &EvalModel, &ImageGt) -> [f64; 2],
     ) -> Recall {
-        let mut counts: BTreeMap<u32, Counts> = BTreeMap::new();
-        for g in self.groups {
-            let c = counts.entry(g.obj_id).or_default();
-            c.targets += g.gts.iter().filter(|(_, v)| *v).count() as u64;
-            let ests = &self.evaluated[g.evaluated.clone()];
-            if ests.is_empty() {
-                continue;
-            }
-            let model = &self.models[&g.obj_id];
-            let image = &self.dataset.images[&g.image];
-            let scores: Vec<f64> = ests.iter().map(|e| e.score).collect();
-            let valid: Vec<bool> = g.gts.iter().map(|&(_, v)| v).collect();
-            let matches = greedy_match(&scores, &valid, thresholds, |e, k| {
-                error(&ests[e].errors[k].1, model, image)
-            });
-            c.true_positives += matches.iter().flatten().filter(|&&k| valid[k]).count() as u64;
-        }
-        Recall::from_counts(counts)
+        recall_of(&self.hits(thresholds, error))
     }
+}
+
+/// The recall of target outcomes.
+pub fn recall_of(hits: &[TargetHit]) -> Recall {
+    let mut counts: BTreeMap<u32, Counts> = BTreeMap::new();
+    for h in hits {
+        let c = counts.entry(h.obj_id).or_default();
+        c.targets += 1;
+        c.true_positives += u64::from(h.hit);
+    }
+    Recall::from_counts(counts)
 }

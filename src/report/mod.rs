@@ -9,11 +9,13 @@ mod errors_csv;
 mod pipeline_files;
 mod summary_json;
 mod table_md;
+mod targets_csv;
 
 pub use errors_csv::ErrorsCsv;
 pub use pipeline_files::{FailuresCsv, KeypointsCsv, PipelineContext, PosesCsv, TimingsJson};
 pub use summary_json::SummaryJson;
 pub use table_md::TableMarkdown;
+pub use targets_csv::TargetsCsv;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -49,6 +51,7 @@ pub trait RunReport: Sync {
 /// The files of a run directory (each written when it applies).
 pub const RUN_REPORTS: &[&dyn RunReport] = &[
     &ErrorsCsv,
+    &TargetsCsv,
     &SummaryJson,
     &TableMarkdown,
     &PosesCsv,

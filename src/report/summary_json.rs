@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use super::{RunContext, RunReport};
 use crate::error::{Error, Result};
-use crate::evaluation::Criterion;
+use crate::evaluation::{Criterion, ad_curve_thresholds};
 use crate::metrics::matching::{Recall, bop19_mspd_thresholds, bop19_mssd_thresholds};
 use crate::metrics::vsd::bop19_vsd_taus;
 use crate::pipeline::MaskSource;
@@ -35,9 +35,19 @@ struct Summary<'a> {
     proj: RecallSummary,
     rete: RecallSummary,
     bop19: Bop19,
+    /// ADD(-S) recall against the threshold (fraction of the diameter).
+    ad_curve: Curve,
     models: BTreeMap<u32, ModelSummary>,
     /// The method's settings and counts, when its pipeline made the poses.
     pipeline: Option<PipelineSummary>,
+}
+
+#[derive(Serialize)]
+struct Curve {
+    thresholds: Vec<f64>,
+    per_object: BTreeMap<u32, Vec<f64>>,
+    mean_object: Vec<f64>,
+    overall: Vec<f64>,
 }
 
 #[derive(Serialize)]
@@ -196,6 +206,19 @@ impl RunReport for SummaryJson {
                 mssd_recalls: ev.mssd_recalls.iter().map(|r| r.overall).collect(),
                 mspd_thresholds_px: bop19_mspd_thresholds(),
                 mspd_recalls: ev.mspd_recalls.iter().map(|r| r.overall).collect(),
+            },
+            ad_curve: Curve {
+                thresholds: ad_curve_thresholds(),
+                per_object: ev
+                    .targets
+                    .keys()
+                    .map(|id| {
+                        let at = |r: &Recall| r.per_object.get(id).copied().unwrap_or(0.0);
+                        (*id, ev.ad_curve.iter().map(at).collect())
+                    })
+                    .collect(),
+                mean_object: ev.ad_curve.iter().map(|r| r.mean_object).collect(),
+                overall: ev.ad_curve.iter().map(|r| r.overall).collect(),
             },
             models: ev
                 .models
