@@ -27,6 +27,7 @@ pub mod protocol;
 pub mod published;
 pub mod render;
 pub mod report;
+pub mod stats;
 pub mod synth;
 
 pub use error::{Error, Result};
