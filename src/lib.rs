@@ -11,6 +11,7 @@
 #![deny(missing_docs)]
 
 pub mod backend;
+pub mod compare;
 pub mod dataset;
 pub mod error;
 pub mod estimates;

@@ -67,6 +67,8 @@ pub struct PublishedColumn {
     pub benchmark: Benchmark,
     /// The method.
     pub method: String,
+    /// The column's heading (the method, qualified when two sources give it).
+    pub label: String,
     /// Where the numbers come from.
     pub source: String,
     /// Accuracy (%) per object id.
@@ -180,6 +182,7 @@ impl Finding {
 struct Row {
     table: String,
     method: String,
+    label: String,
     source: String,
     obj_id: Option<u32>,
     object: String,
@@ -208,6 +211,7 @@ pub fn parse_published(name: &Path, text: &str) -> Result<Vec<PublishedColumn>> 
                 columns.push(PublishedColumn {
                     benchmark,
                     method: row.method.clone(),
+                    label: row.label.clone(),
                     source: row.source.clone(),
                     values: BTreeMap::new(),
                     stated_mean: None,
@@ -303,18 +307,19 @@ mod tests {
 
     #[test]
     fn malformed_rows_name_the_line() {
-        let head = "table,method,source,obj_id,object,value\n";
+        let head = "table,method,label,source,obj_id,object,value\n";
         let err = |body: &str| {
             parse_published(Path::new("p.csv"), &format!("{head}{body}"))
                 .unwrap_err()
                 .to_string()
         };
-        assert!(err("lm,A,s,1,ape,50\n").contains("line 2: table 'lm'"));
-        assert!(err("linemod,A,s,3,bowl,50\n").contains("object 3 is not in the linemod table"));
-        assert!(err("linemod,A,s,1,ape,150\n").contains("not a percentage"));
-        assert!(err("linemod,A,s,1,ape,x\n").contains("line 2"));
+        assert!(err("lm,A,A,s,1,ape,50\n").contains("line 2: table 'lm'"));
+        assert!(err("linemod,A,A,s,3,bowl,50\n").contains("object 3 is not in the linemod table"));
+        assert!(err("linemod,A,A,s,1,ape,150\n").contains("not a percentage"));
+        assert!(err("linemod,A,A,s,1,ape,x\n").contains("line 2"));
         assert!(
-            err("linemod,A,s,1,ape,5\nlinemod,A,s,1,ape,6\n").contains("line 3: object 1 twice")
+            err("linemod,A,A,s,1,ape,5\nlinemod,A,A,s,1,ape,6\n")
+                .contains("line 3: object 1 twice")
         );
     }
 }

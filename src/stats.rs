@@ -19,7 +19,7 @@ pub struct Interval {
 /// `(1 + level) / 2` quantiles of the resampled accuracies (nearest rank).
 /// `None` without outcomes.
 pub fn bootstrap_interval(
-    outcomes: &[bool],
+    outcomes: &[f64],
     resamples: usize,
     level: f64,
     seed: u64,
@@ -31,8 +31,8 @@ pub fn bootstrap_interval(
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut accuracies: Vec<f64> = (0..resamples)
         .map(|_| {
-            let hits = (0..n).filter(|_| outcomes[rng.random_range(0..n)]).count();
-            hits as f64 / n as f64
+            let sum: f64 = (0..n).map(|_| outcomes[rng.random_range(0..n)]).sum();
+            sum / n as f64
         })
         .collect();
     accuracies.sort_by(f64::total_cmp);
@@ -104,7 +104,7 @@ mod tests {
 
     #[test]
     fn bootstrap_intervals_are_seeded_and_near_the_normal_approximation() {
-        let outcomes: Vec<bool> = (0..1000).map(|i| i % 5 != 0).collect(); // p = 0.8
+        let outcomes: Vec<f64> = (0..1000).map(|i| f64::from(u8::from(i % 5 != 0))).collect(); // p = 0.8
         let a = bootstrap_interval(&outcomes, 2000, 0.95, 7).unwrap();
         assert_eq!(Some(a), bootstrap_interval(&outcomes, 2000, 0.95, 7));
         // 0.8 +- 1.96 sqrt(0.8 * 0.2 / 1000) = [0.7752, 0.8248].
@@ -112,7 +112,7 @@ mod tests {
             (a.low - 0.7752).abs() < 0.006 && (a.high - 0.8248).abs() < 0.006,
             "{a:?}"
         );
-        let all = bootstrap_interval(&[true; 40], 500, 0.95, 1).unwrap();
+        let all = bootstrap_interval(&[1.0; 40], 500, 0.95, 1).unwrap();
         assert_eq!((all.low, all.high), (1.0, 1.0));
         assert_eq!(bootstrap_interval(&[], 500, 0.95, 1), None);
     }

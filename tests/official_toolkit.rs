@@ -95,6 +95,10 @@ fn megapose_add_s_recall_equals_the_official_scores_file() {
     assert_eq!(ev.ad_curve[20].per_object, expected);
     assert_eq!(ev.ad_curve[0].overall, 0.0);
     assert!(ev.ad_curve.windows(2).all(|w| w[0].overall <= w[1].overall));
+    // The per-target AR shares average to the official ARs.
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    assert!((mean(&ev.target_ar[0]) - 0.49411764705882344).abs() < 1e-12);
+    assert!((mean(&ev.target_ar[1]) - 0.6067128027681661).abs() < 1e-12);
 }
 
 #[test]

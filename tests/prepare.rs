@@ -432,6 +432,35 @@ fn render_gt_gives_lmo_depth_and_masks_marked_as_rendered() {
     assert_eq!(summary["pipeline"]["failed"], 0, "{}", summary["pipeline"]);
     assert_eq!(summary["ad"]["mean_object"], 1.0);
     assert_eq!(summary["ad"]["overall"], 1.0);
+
+    // The real-data report: MegaPose and the ground-truth file, scored on
+    // the fly, beside the project's own pipeline run, in the Occlusion table.
+    let report = tmp.path().join("report");
+    posebench()
+        .arg("compare-methods")
+        .arg("--dataset")
+        .arg(shared.join("lmo"))
+        .arg(format!(
+            "--run=MegaPose={}",
+            common::megapose_csv(&shared).display()
+        ))
+        .arg(format!(
+            "--run=GT={}",
+            common::ground_truth_csv(&shared).display()
+        ))
+        .arg(format!("--run=posebench oracle={}", method.display()))
+        .arg("--out")
+        .arg(&report)
+        .assert()
+        .success();
+    let md = std::fs::read_to_string(report.join("occlusion.md")).unwrap();
+    assert!(md.contains("| Object | PoseCNN | Pix2Pose | PVNet | DPOD | Paper | MegaPose | GT | posebench oracle |"), "{md}");
+    assert!(md.contains("| Mean over objects | 24.9 | 32.0 | 40.8 | 47.3 | 52.6 | 44.9 | **100.0** | **100.0** |"), "{md}");
+    assert!(
+        md.contains("| Missed / targets | – | – | – | – | – | 240 / 1445 | 0 / 1445 | 0 / 1445 |")
+    );
+    assert!(md.contains("MegaPose vs GT"));
+    assert!(md.contains("the stated mean 52.6 is not the mean of its rows, 53.02"));
 }
 
 /// Reads one array of an `.npz`: shape and values as f64.

@@ -4,6 +4,7 @@
 //! malformed file, an unknown id, an unusable setting). Errors are printed as
 //! one line on stderr, `error: ` followed by the chain of causes.
 
+mod compare_methods;
 mod demo;
 mod prepare_data;
 mod progress;
@@ -33,6 +34,9 @@ struct Cli {
 enum Command {
     /// Score a model backend's poses on a dataset and write a run directory.
     RunEval(run_eval::Args),
+    /// Per-object LINEMOD and Occlusion tables of runs beside the published
+    /// baselines, with intervals and paired tests.
+    CompareMethods(compare_methods::Args),
     /// The method end to end on the synthetic dataset (made if missing):
     /// both per-object tables.
     Demo(demo::Args),
@@ -66,6 +70,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::RunEval(args) => run_eval::run(args),
         Command::Demo(args) => demo::run(args),
+        Command::CompareMethods(args) => compare_methods::run(args),
         Command::PrepareData(args) => prepare_data::run(args),
         Command::Synth(args) => synth::run(args),
     }

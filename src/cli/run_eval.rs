@@ -99,7 +99,7 @@ pub struct MethodArgs {
     pub omit_times: bool,
 }
 
-fn parse_protocol(s: &str) -> Result<Protocol, String> {
+pub(super) fn parse_protocol(s: &str) -> Result<Protocol, String> {
     Protocol::parse(s).ok_or_else(|| format!("unknown protocol '{s}' (bop or densefusion)"))
 }
 

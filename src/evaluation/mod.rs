@@ -150,6 +150,10 @@ pub struct Evaluation {
     pub target_hits: BTreeMap<Criterion, Vec<TargetHit>>,
     /// ADD(-S) recall at each of [`ad_curve_thresholds`].
     pub ad_curve: Vec<Recall>,
+    /// Each target's share of the BOP'19 MSSD thresholds it is matched at,
+    /// and of the MSPD thresholds, in the order of `target_hits`: their mean
+    /// over a set of targets is that set's AR_MSSD and AR_MSPD.
+    pub target_ar: [Vec<f64>; 2],
     /// MSSD recall at each BOP'19 threshold.
     pub mssd_recalls: Vec<Recall>,
     /// MSPD recall at each BOP'19 threshold.
@@ -347,18 +351,26 @@ pub fn evaluate(
         .iter()
         .map(|&th| scorer.recall(&[th], |e, m, _| [e.ad / m.diameter, 0.0]))
         .collect();
-    let mssd_recalls: Vec<Recall> = bop19_mssd_thresholds()
+    let mssd_hits: Vec<Vec<TargetHit>> = bop19_mssd_thresholds()
         .iter()
-        .map(|&th| scorer.recall(&[th], |e, m, _| [e.mssd / m.diameter, 0.0]))
+        .map(|&th| scorer.hits(&[th], |e, m, _| [e.mssd / m.diameter, 0.0]))
         .collect();
-    let mspd_recalls: Vec<Recall> = bop19_mspd_thresholds()
+    let mspd_hits: Vec<Vec<TargetHit>> = bop19_mspd_thresholds()
         .iter()
         .map(|&th| {
-            scorer.recall(&[th], |e, _, im| {
+            scorer.hits(&[th], |e, _, im| {
                 [640.0 / f64::from(im.camera.width) * e.mspd, 0.0]
             })
         })
         .collect();
+    let mssd_recalls: Vec<Recall> = mssd_hits.iter().map(|h| recall_of(h)).collect();
+    let mspd_recalls: Vec<Recall> = mspd_hits.iter().map(|h| recall_of(h)).collect();
+    let target_ar = [&mssd_hits, &mspd_hits].map(|per_threshold| {
+        let n = per_threshold.len().max(1) as f64;
+        (0..per_threshold.first().map_or(0, Vec::len))
+            .map(|i| per_threshold.iter().filter(|h| h[i].hit).count() as f64 / n)
+            .collect::<Vec<f64>>()
+    });
     let vsd_recalls: Option<Vec<Vec<Recall>>> = with_depth.then(|| {
         (0..VSD_TAU_COUNT)
             .map(|tau| {
@@ -375,6 +387,7 @@ pub fn evaluate(
     Ok(Evaluation {
         target_hits,
         ad_curve,
+        target_ar,
         settings: settings.clone(),
         vsd_recalls,
         ar_vsd,

@@ -86,6 +86,8 @@ struct DatasetSummary {
     /// Where the depth comes from, when posebench made the dataset or its depth.
     depth: Option<String>,
     provenance: Option<String>,
+    /// The scenes whose targets were scored.
+    scenes: Vec<u32>,
 }
 
 #[derive(Serialize)]
@@ -177,6 +179,14 @@ impl RunReport for SummaryJson {
                 split: run.dataset.split.name(),
                 depth: run.dataset.provenance.as_ref().map(|p| p.depth.clone()),
                 provenance: run.dataset.provenance.as_ref().map(|p| p.generator.clone()),
+                scenes: run
+                    .dataset
+                    .targets
+                    .iter()
+                    .map(|t| t.image.scene_id)
+                    .collect::<std::collections::BTreeSet<u32>>()
+                    .into_iter()
+                    .collect(),
             },
             backend: &run.backend,
             estimates: ev.estimates_read,

@@ -1,5 +1,7 @@
 //! `targets.csv`: one row per target (valid ground truth) with its outcome
-//! under each criterion (1 = matched by a correct estimate, 0 = not). The
+//! under each criterion (1 = matched by a correct estimate, 0 = not), and
+//! its share of the BOP'19 MSSD and MSPD thresholds it is matched at
+//! (`ar_mssd`, `ar_mspd`: their mean over targets is the AR). The
 //! rows of two runs on the same dataset line up, which is what paired tests
 //! (McNemar) and bootstrap intervals need.
 
@@ -27,7 +29,7 @@ impl RunReport for TargetsCsv {
             out.push(',');
             out.push_str(c.name());
         }
-        out.push('\n');
+        out.push_str(",ar_mssd,ar_mspd\n");
         for (i, t) in first.iter().enumerate() {
             let _ = write!(
                 out,
@@ -37,7 +39,8 @@ impl RunReport for TargetsCsv {
             for c in Criterion::ALL {
                 let _ = write!(out, ",{}", u8::from(hits[&c][i].hit));
             }
-            out.push('\n');
+            let [mssd, mspd] = &run.evaluation.target_ar;
+            let _ = writeln!(out, ",{},{}", mssd[i], mspd[i]);
         }
         Ok(out.into_bytes())
     }

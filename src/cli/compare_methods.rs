@@ -1,0 +1,164 @@
+//! `posebench compare-methods`: per-object tables of runs beside the
+//! published baselines.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use posebench::compare::{
+    CompareSettings, HtmlReport, JsonReport, Metric, RunDirectory, TABLE_FORMATS, compare,
+    parse_run, read_run,
+};
+use posebench::dataset::{Dataset, DatasetKind, open_dataset};
+use posebench::estimates::read_bop_results;
+use posebench::evaluation::evaluate;
+use posebench::protocol::Protocol;
+use posebench::published::{built_in, parse_published};
+use posebench::report::{RunContext, RunReport, SummaryJson, TargetsCsv, write_atomic};
+
+use super::progress::progress_bar;
+
+/// Arguments of `compare-methods`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// A run directory of run-eval, or a BOP results CSV (scored here on
+    /// `--dataset`), with its label: `NAME=DIR` or `NAME=FILE.csv` (repeat).
+    #[arg(long = "run", value_name = "NAME=DIR", value_parser = parse_run_arg)]
+    runs: Vec<(String, PathBuf)>,
+    /// The dataset that results CSVs given to --run are scored on.
+    #[arg(long, value_name = "DIR")]
+    dataset: Option<PathBuf>,
+    /// Dataset kind of --dataset (default: from its name or posebench.json).
+    #[arg(long, value_parser = super::run_eval::parse_kind)]
+    dataset_kind: Option<DatasetKind>,
+    /// Protocol for scoring results CSVs (`bop` or `densefusion`).
+    #[arg(long, default_value = "bop", value_parser = super::run_eval::parse_protocol)]
+    protocol: Protocol,
+    /// Output folder: linemod.{md,csv,tex}, occlusion.{md,csv,tex}, report.json, index.html.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// What to compare: ad (ADD(-S)), add, adi (ADD-S), proj (2D
+    /// projection), rete (5 cm 5 deg), ar_mssd, ar_mspd (BOP'19 average
+    /// recalls). The published columns exist for ad only.
+    #[arg(long, default_value = "ad", value_parser = parse_metric)]
+    metric: Metric,
+    /// Put runs scored with different protocols or scenes in one table, marked.
+    #[arg(long)]
+    allow_mixed: bool,
+    /// Bootstrap resamples per 95 % interval.
+    #[arg(long, default_value_t = 1000)]
+    resamples: usize,
+    /// Seed of the bootstrap.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Published results CSV instead of the built-in data/published/adds.csv.
+    #[arg(long, value_name = "FILE.csv")]
+    published: Option<PathBuf>,
+}
+
+fn parse_run_arg(s: &str) -> Result<(String, PathBuf), String> {
+    match s.split_once('=') {
+        Some((name, dir)) if !name.is_empty() && !dir.is_empty() => {
+            Ok((name.to_string(), PathBuf::from(dir)))
+        }
+        _ => Err(format!("'{s}' is not NAME=DIR")),
+    }
+}
+
+/// Scores a BOP results CSV on `dataset` and reads it as a run.
+fn score_results_file(
+    name: &str,
+    path: &Path,
+    dataset: &Dataset,
+    protocol: Protocol,
+) -> anyhow::Result<RunDirectory> {
+    let estimates = read_bop_results(path)?;
+    let settings = protocol.settings(dataset.kind, 0);
+    let evaluation = evaluate(dataset, &estimates, path, &settings, &progress_bar())?;
+    let context = RunContext {
+        evaluation: &evaluation,
+        dataset,
+        backend: format!("poses:{}", path.display()),
+        pipeline: None,
+    };
+    Ok(parse_run(
+        name,
+        path,
+        &SummaryJson.render(&context)?,
+        &TargetsCsv.render(&context)?,
+    )?)
+}
+
+fn parse_metric(s: &str) -> Result<Metric, String> {
+    Metric::all()
+        .into_iter()
+        .find(|m| m.name() == s)
+        .ok_or_else(|| format!("unknown metric '{s}' (ad, add, adi, proj, rete, ar_mssd, ar_mspd)"))
+}
+
+/// Runs `compare-methods`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(args.resamples > 0, "--resamples must be at least 1");
+    let published = match &args.published {
+        Some(path) => parse_published(path, &posebench::error::read_text(path)?)?,
+        None => built_in()?,
+    };
+    let mut runs = Vec::new();
+    let mut dataset = None;
+    for (name, path) in &args.runs {
+        anyhow::ensure!(
+            runs.iter().all(|r: &RunDirectory| &r.name != name),
+            "--run {name}= is given twice"
+        );
+        if path.is_file() {
+            if dataset.is_none() {
+                let root = args.dataset.as_ref().with_context(|| {
+                    format!(
+                        "--run {name}={} is a results file: --dataset is needed to score it",
+                        path.display()
+                    )
+                })?;
+                dataset = Some(open_dataset(root, args.dataset_kind)?);
+            }
+            let dataset = dataset.as_ref().context("the dataset was just opened")?;
+            runs.push(score_results_file(name, path, dataset, args.protocol)?);
+        } else {
+            runs.push(read_run(name, path)?);
+        }
+    }
+    let settings = CompareSettings {
+        metric: args.metric,
+        resamples: args.resamples,
+        seed: args.seed,
+        allow_mixed: args.allow_mixed,
+    };
+    let tables = compare(&published, &runs, &settings)?;
+    let mut files = Vec::new();
+    for table in &tables {
+        for format in TABLE_FORMATS {
+            let name = format!("{}.{}", table.benchmark.name(), format.extension());
+            files.push((args.out.join(name), format.render(table)));
+        }
+    }
+    files.push((args.out.join("report.json"), JsonReport.render(&tables)));
+    files.push((args.out.join("index.html"), HtmlReport.render(&tables)?));
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    for (path, text) in &files {
+        write_atomic(path, text.as_bytes())?;
+    }
+    for table in &tables {
+        let runs = table
+            .columns
+            .iter()
+            .filter(|c| matches!(c.kind, posebench::compare::ColumnKind::Run { .. }))
+            .count();
+        println!(
+            "{}: {} published columns, {runs} runs, {} checks of the published numbers",
+            table.benchmark.name(),
+            table.columns.len() - runs,
+            table.findings.len()
+        );
+    }
+    println!("wrote {}", args.out.display());
+    Ok(())
+}

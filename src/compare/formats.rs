@@ -1,0 +1,440 @@
+//! The files of a comparison report, one [`ReportFormat`] per table format
+//! (Markdown, CSV, LaTeX) and [`JsonReport`] for everything at once.
+
+use std::fmt::Write;
+
+use serde_json::{Value, json};
+
+use super::{ColumnKind, Metric, Table};
+use crate::evaluation::Criterion;
+
+/// A per-table file format.
+pub trait ReportFormat: Sync {
+    /// The file extension (`md`, `csv`, `tex`).
+    fn extension(&self) -> &'static str;
+    /// The file's content for one table.
+    fn render(&self, table: &Table) -> String;
+}
+
+/// Markdown: the table, then intervals, paired tests, checks and sources.
+pub struct MarkdownTable;
+/// CSV: one row per object plus the means, misses and nothing else.
+pub struct CsvTable;
+/// LaTeX (booktabs), names escaped.
+pub struct LatexTable;
+
+/// The per-table formats written for each table.
+pub const TABLE_FORMATS: &[&dyn ReportFormat] = &[&MarkdownTable, &CsvTable, &LatexTable];
+
+/// The heading of a benchmark's table.
+fn title(table: &Table) -> String {
+    let bench = match table.benchmark.name() {
+        "linemod" => "LINEMOD",
+        _ => "Occlusion LINEMOD",
+    };
+    let what = if table.metric.is_binary() {
+        "accuracy"
+    } else {
+        "score"
+    };
+    format!("{bench}: {} {what} (%)", metric_label(table.metric))
+}
+
+/// A metric as papers name it.
+pub fn metric_label(m: Metric) -> &'static str {
+    match m {
+        Metric::Hit(Criterion::Ad) => "ADD(-S)",
+        Metric::Hit(Criterion::Add) => "ADD",
+        Metric::Hit(Criterion::Adi) => "ADD-S",
+        Metric::Hit(Criterion::Proj) => "2D projection",
+        Metric::Hit(Criterion::Rete) => "5 cm 5 deg",
+        Metric::ArMssd => "MSSD average recall",
+        Metric::ArMspd => "MSPD average recall",
+    }
+}
+
+fn cell(v: Option<f64>) -> String {
+    v.map_or_else(|| "–".to_string(), |v| format!("{v:.1}"))
+}
+
+/// `(label, cells, bold flags)` of the object rows, the mean row, the
+/// frame-weighted row and the miss row.
+fn grid(table: &Table) -> Vec<(String, Vec<String>, Vec<bool>)> {
+    let is_best = |v: Option<f64>, best: Option<f64>| matches!((v, best), (Some(v), Some(b)) if format!("{v:.1}") == format!("{b:.1}"));
+    let mut rows = Vec::new();
+    for &id in &table.rows {
+        let best = table.best(id);
+        let values: Vec<Option<f64>> = table
+            .columns
+            .iter()
+            .map(|c| c.values.get(&id).copied())
+            .collect();
+        rows.push((
+            table.object_label(id),
+            values.iter().map(|&v| cell(v)).collect(),
+            values.iter().map(|&v| is_best(v, best)).collect(),
+        ));
+    }
+    let best = table.best_mean();
+    rows.push((
+        "Mean over objects".to_string(),
+        table.columns.iter().map(|c| cell(c.mean)).collect(),
+        table
+            .columns
+            .iter()
+            .map(|c| is_best(c.mean, best))
+            .collect(),
+    ));
+    let run_field = |f: &dyn Fn(&ColumnKind) -> Option<String>| -> Vec<String> {
+        table
+            .columns
+            .iter()
+            .map(|c| f(&c.kind).unwrap_or_else(|| "–".to_string()))
+            .collect()
+    };
+    let none = vec![false; table.columns.len()];
+    if !table
+        .columns
+        .iter()
+        .any(|c| matches!(c.kind, ColumnKind::Run { .. }))
+    {
+        return rows;
+    }
+    rows.push((
+        "Mean over frames (weighted)".to_string(),
+        run_field(&|k| match k {
+            ColumnKind::Run { frame_weighted, .. } => Some(format!("{frame_weighted:.1}")),
+            ColumnKind::Published { .. } => None,
+        }),
+        none.clone(),
+    ));
+    rows.push((
+        "Missed / targets".to_string(),
+        run_field(&|k| match k {
+            ColumnKind::Run {
+                missed, targets, ..
+            } => Some(format!(
+                "{} / {}",
+                missed.values().sum::<u64>(),
+                targets.values().sum::<u64>()
+            )),
+            ColumnKind::Published { .. } => None,
+        }),
+        none,
+    ));
+    rows
+}
+
+impl ReportFormat for MarkdownTable {
+    fn extension(&self) -> &'static str {
+        "md"
+    }
+
+    fn render(&self, table: &Table) -> String {
+        let mut out = format!("# {}\n\n", title(table));
+        if table.metric == Metric::Hit(Criterion::Ad) {
+            out.push_str("Objects marked * are symmetric (ADD-S). ");
+        }
+        out.push_str("Best per row in bold. A target without an estimate counts as wrong.\n\n");
+        let heads: Vec<&str> = table.columns.iter().map(|c| c.label.as_str()).collect();
+        let _ = writeln!(out, "| Object | {} |", heads.join(" | "));
+        let _ = writeln!(out, "|:--|{}", "--:|".repeat(heads.len()));
+        for (label, cells, bold) in grid(table) {
+            let cells: Vec<String> = cells
+                .iter()
+                .zip(bold)
+                .map(|(c, b)| if b { format!("**{c}**") } else { c.clone() })
+                .collect();
+            let _ = writeln!(out, "| {label} | {} |", cells.join(" | "));
+        }
+        let runs: Vec<_> = table
+            .columns
+            .iter()
+            .filter_map(|c| match &c.kind {
+                ColumnKind::Run { intervals, .. } => Some((c, intervals)),
+                ColumnKind::Published { .. } => None,
+            })
+            .collect();
+        if !runs.is_empty() {
+            let _ = writeln!(out, "\n## 95 % bootstrap intervals\n");
+            let labels: Vec<&str> = runs.iter().map(|(c, _)| c.label.as_str()).collect();
+            let _ = writeln!(out, "| Object | {} |", labels.join(" | "));
+            let _ = writeln!(out, "|:--|{}", "--:|".repeat(labels.len()));
+            for &id in &table.rows {
+                let cells: Vec<String> = runs
+                    .iter()
+                    .map(|(_, iv)| {
+                        iv.get(&id).map_or_else(
+                            || "–".to_string(),
+                            |i| format!("{:.1}–{:.1}", i.low, i.high),
+                        )
+                    })
+                    .collect();
+                let _ = writeln!(
+                    out,
+                    "| {} | {} |",
+                    table.object_label(id),
+                    cells.join(" | ")
+                );
+            }
+        }
+        if !table.pairs.is_empty() {
+            let _ = writeln!(out, "\n## Paired tests (exact McNemar, two-sided)\n");
+            let _ = writeln!(
+                out,
+                "Each cell: targets only the first run gets right / only the second, and the p-value.\n"
+            );
+            let heads: Vec<String> = table
+                .pairs
+                .iter()
+                .map(|p| format!("{} vs {}", p.first, p.second))
+                .collect();
+            let _ = writeln!(out, "| Object | {} |", heads.join(" | "));
+            let _ = writeln!(out, "|:--|{}", "--:|".repeat(heads.len()));
+            for &id in &table.rows {
+                let cells: Vec<String> = table
+                    .pairs
+                    .iter()
+                    .map(|p| {
+                        p.per_object.get(&id).map_or_else(
+                            || "–".to_string(),
+                            |t| {
+                                format!(
+                                    "{} / {}, {}",
+                                    t.only_first,
+                                    t.only_second,
+                                    p_text(t.p_value)
+                                )
+                            },
+                        )
+                    })
+                    .collect();
+                let _ = writeln!(
+                    out,
+                    "| {} | {} |",
+                    table.object_label(id),
+                    cells.join(" | ")
+                );
+            }
+        }
+        if !table.findings.is_empty() {
+            let _ = writeln!(out, "\n## Checks of the published numbers\n");
+            for f in &table.findings {
+                let _ = writeln!(out, "- {}", f.describe());
+            }
+        }
+        if !table.notes.is_empty() {
+            let _ = writeln!(out, "\n## Notes\n");
+            for n in &table.notes {
+                let _ = writeln!(out, "- {n}");
+            }
+        }
+        let _ = writeln!(out, "\n## Sources\n");
+        for c in &table.columns {
+            let source = match &c.kind {
+                ColumnKind::Published { source } => source.clone(),
+                ColumnKind::Run { dir, protocol, .. } => format!("{dir}, protocol {protocol}"),
+            };
+            let _ = writeln!(out, "- {}: {source}", c.label);
+        }
+        out
+    }
+}
+
+/// A p-value as printed: three decimals, or `p < 0.001`.
+fn p_text(p: f64) -> String {
+    if p < 0.001 {
+        "p < 0.001".to_string()
+    } else {
+        format!("p = {p:.3}")
+    }
+}
+
+/// Quotes a CSV field when it needs it.
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+impl ReportFormat for CsvTable {
+    fn extension(&self) -> &'static str {
+        "csv"
+    }
+
+    fn render(&self, table: &Table) -> String {
+        let mut out = String::from("object");
+        for c in &table.columns {
+            out.push(',');
+            out.push_str(&csv_field(&c.label));
+        }
+        out.push('\n');
+        for (label, cells, _) in grid(table) {
+            out.push_str(&csv_field(&label));
+            for c in cells {
+                out.push(',');
+                out.push_str(&csv_field(if c == "–" { "" } else { &c }));
+            }
+            out.push('\n');
+        }
+        out
+    }
+}
+
+/// Escapes LaTeX's special characters.
+pub fn latex_escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for ch in s.chars() {
+        match ch {
+            '\\' => out.push_str("\\textbackslash{}"),
+            '&' | '%' | '$' | '#' | '_' | '{' | '}' => {
+                out.push('\\');
+                out.push(ch);
+            }
+            '~' => out.push_str("\\textasciitilde{}"),
+            '^' => out.push_str("\\textasciicircum{}"),
+            '–' => out.push_str("--"),
+            '†' => out.push_str("\\textdagger{}"),
+            _ => out.push(ch),
+        }
+    }
+    out
+}
+
+impl ReportFormat for LatexTable {
+    fn extension(&self) -> &'static str {
+        "tex"
+    }
+
+    fn render(&self, table: &Table) -> String {
+        let n = table.columns.len();
+        let mut out =
+            String::from("% Needs \\usepackage{booktabs}.\n\\begin{table}\n\\centering\n");
+        let _ = writeln!(out, "\\caption{{{}}}", latex_escape(&title(table)));
+        let _ = writeln!(out, "\\begin{{tabular}}{{l{}}}\n\\toprule", "r".repeat(n));
+        let heads: Vec<String> = table
+            .columns
+            .iter()
+            .map(|c| latex_escape(&c.label))
+            .collect();
+        let _ = writeln!(out, "Object & {} \\\\\n\\midrule", heads.join(" & "));
+        let rows = grid(table);
+        let objects = table.rows.len();
+        for (i, (label, cells, bold)) in rows.into_iter().enumerate() {
+            if i == objects {
+                out.push_str("\\midrule\n");
+            }
+            let cells: Vec<String> = cells
+                .iter()
+                .zip(bold)
+                .map(|(c, b)| {
+                    let c = latex_escape(c);
+                    if b { format!("\\textbf{{{c}}}") } else { c }
+                })
+                .collect();
+            let _ = writeln!(out, "{} & {} \\\\", latex_escape(&label), cells.join(" & "));
+        }
+        out.push_str("\\bottomrule\n\\end{tabular}\n\\end{table}\n");
+        out
+    }
+}
+
+/// `report.json`: every table with its columns, intervals, tests, checks.
+pub struct JsonReport;
+
+impl JsonReport {
+    /// The report as pretty JSON.
+    pub fn render(&self, tables: &[Table]) -> String {
+        let tables: Vec<Value> = tables
+            .iter()
+            .map(|t| {
+                let columns: Vec<Value> = t
+                    .columns
+                    .iter()
+                    .map(|c| {
+                        let mut v = json!({
+                            "label": c.label,
+                            "values": c.values,
+                            "mean": c.mean,
+                        });
+                        match &c.kind {
+                            ColumnKind::Published { source } => {
+                                v["kind"] = json!("published");
+                                v["source"] = json!(source);
+                            }
+                            ColumnKind::Run {
+                                dir,
+                                protocol,
+                                targets,
+                                missed,
+                                frame_weighted,
+                                intervals,
+                                mixed,
+                                curve,
+                            } => {
+                                v["kind"] = json!("run");
+                                v["dir"] = json!(dir);
+                                v["protocol"] = json!(protocol);
+                                v["targets"] = json!(targets);
+                                v["missed"] = json!(missed);
+                                v["frame_weighted"] = json!(frame_weighted);
+                                v["intervals_95"] = json!(
+                                    intervals
+                                        .iter()
+                                        .map(|(k, i)| (k.to_string(), [i.low, i.high]))
+                                        .collect::<std::collections::BTreeMap<_, _>>()
+                                );
+                                v["mixed"] = json!(mixed);
+                                v["curve"] = json!(curve.as_ref().map(|c| json!({
+                                    "thresholds": c.thresholds,
+                                    "per_object": c.per_object,
+                                })));
+                            }
+                        }
+                        v
+                    })
+                    .collect();
+                json!({
+                    "benchmark": t.benchmark.name(),
+                    "metric": t.metric.name(),
+                    "rows": t.rows,
+                    "symmetric": t.symmetric,
+                    "columns": columns,
+                    "paired_tests": t.pairs.iter().map(|p| json!({
+                        "first": p.first,
+                        "second": p.second,
+                        "per_object": p.per_object.iter().map(|(k, x)| (k.to_string(), json!({
+                            "only_first": x.only_first,
+                            "only_second": x.only_second,
+                            "p_value": x.p_value,
+                        }))).collect::<serde_json::Map<_, _>>(),
+                    })).collect::<Vec<_>>(),
+                    "published_checks": t.findings.iter().map(|f| f.describe()).collect::<Vec<_>>(),
+                    "notes": t.notes,
+                })
+            })
+            .collect();
+        let mut text = serde_json::to_string_pretty(&json!({
+            "tool": format!("posebench {}", env!("CARGO_PKG_VERSION")),
+            "tables": tables,
+        }))
+        .unwrap_or_default();
+        text.push('\n');
+        text
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::latex_escape;
+
+    #[test]
+    fn latex_special_characters_are_escaped() {
+        assert_eq!(
+            latex_escape("A_1 & 50% #2 {x} ~ ^ \\ † –"),
+            "A\\_1 \\& 50\\% \\#2 \\{x\\} \\textasciitilde{} \\textasciicircum{} \\textbackslash{} \\textdagger{} --"
+        );
+    }
+}

@@ -1,0 +1,435 @@
+//! `compare-methods`: per-object tables like the paper's tables I (LINEMOD)
+//! and III (Occlusion LINEMOD), one column per method: the published
+//! baselines ([`crate::published`]) and the project's run directories, with
+//! bootstrap intervals and paired McNemar tests between runs.
+//!
+//! A run goes into the table of its dataset kind (`lm` to LINEMOD, `lmo` to
+//! Occlusion). Runs in one table must share the protocol, its settings and
+//! the scored scenes; otherwise they are refused, or with `allow_mixed`
+//! marked as mixed. Both tables are always built, with their published
+//! columns.
+
+mod formats;
+mod html;
+mod plots;
+mod runs;
+
+pub use formats::{CsvTable, JsonReport, LatexTable, MarkdownTable, ReportFormat, TABLE_FORMATS};
+pub use html::HtmlReport;
+pub use runs::{RunDirectory, parse_run, read_run};
+
+use std::collections::BTreeMap;
+
+use crate::dataset::{DatasetKind, linemod_object_name};
+use crate::error::{Error, Result};
+use crate::evaluation::Criterion;
+use crate::published::{Benchmark, Finding, PublishedColumn, check};
+use crate::stats::{Interval, bootstrap_interval, discordant, mcnemar_exact};
+
+/// What a table compares.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Metric {
+    /// Accuracy under a criterion (ADD(-S), ADD, ADD-S, 2D projection, 5 cm 5 deg).
+    Hit(Criterion),
+    /// BOP'19 average recall of MSSD.
+    ArMssd,
+    /// BOP'19 average recall of MSPD.
+    ArMspd,
+}
+
+impl Metric {
+    /// Every metric.
+    pub fn all() -> Vec<Metric> {
+        let mut all: Vec<Metric> = Criterion::ALL.into_iter().map(Metric::Hit).collect();
+        all.extend([Metric::ArMssd, Metric::ArMspd]);
+        all
+    }
+
+    /// The name on the command line (`ad`, ..., `ar_mssd`, `ar_mspd`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Metric::Hit(c) => c.name(),
+            Metric::ArMssd => "ar_mssd",
+            Metric::ArMspd => "ar_mspd",
+        }
+    }
+
+    /// Whether each target is right or wrong (paired tests need that).
+    pub fn is_binary(self) -> bool {
+        matches!(self, Metric::Hit(_))
+    }
+}
+
+/// An accuracy curve: thresholds (fractions of the diameter) and the
+/// accuracy at each, per object.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AccuracyCurve {
+    /// The thresholds.
+    pub thresholds: Vec<f64>,
+    /// Accuracy at each threshold, per object.
+    pub per_object: BTreeMap<u32, Vec<f64>>,
+}
+
+/// Settings of a comparison.
+#[derive(Clone, Debug)]
+pub struct CompareSettings {
+    /// What is compared.
+    pub metric: Metric,
+    /// Bootstrap resamples per interval.
+    pub resamples: usize,
+    /// Seed of the bootstrap.
+    pub seed: u64,
+    /// Put runs of different protocols or scenes in one table, marked.
+    pub allow_mixed: bool,
+}
+
+/// Where a column comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ColumnKind {
+    /// A published table.
+    Published {
+        /// The source.
+        source: String,
+    },
+    /// A run directory of this project.
+    Run {
+        /// Where the outcomes come from, in words (a run directory, or a
+        /// results file scored by compare-methods).
+        dir: String,
+        /// Protocol and scenes, for the reader.
+        protocol: String,
+        /// Targets per object.
+        targets: BTreeMap<u32, u64>,
+        /// Missed targets per object.
+        missed: BTreeMap<u32, u64>,
+        /// Frame-weighted accuracy (%).
+        frame_weighted: f64,
+        /// 95 % bootstrap interval per object (%).
+        intervals: BTreeMap<u32, Interval>,
+        /// Scored with other settings than the table's first run.
+        mixed: bool,
+        /// ADD(-S) accuracy (%) against the threshold (fraction of the
+        /// diameter), per object; for the ADD(-S) metric only.
+        curve: Option<AccuracyCurve>,
+    },
+}
+
+/// One column of a table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Column {
+    /// Its heading.
+    pub label: String,
+    /// Accuracy (%) per object.
+    pub values: BTreeMap<u32, f64>,
+    /// The mean to print: the stated one for a published column, the
+    /// unweighted mean over the run's objects for a run (a note says so
+    /// when the run lacks some of the table's objects).
+    pub mean: Option<f64>,
+    /// Where it comes from.
+    pub kind: ColumnKind,
+}
+
+/// A McNemar test of two runs on one object.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairedTest {
+    /// Targets only the first run gets right.
+    pub only_first: u64,
+    /// Targets only the second run gets right.
+    pub only_second: u64,
+    /// Two-sided exact p-value.
+    pub p_value: f64,
+}
+
+/// Two runs compared object by object.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PairComparison {
+    /// The first run's label.
+    pub first: String,
+    /// The second run's label.
+    pub second: String,
+    /// Per object.
+    pub per_object: BTreeMap<u32, PairedTest>,
+}
+
+/// One table of the report.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Table {
+    /// LINEMOD or Occlusion.
+    pub benchmark: Benchmark,
+    /// What is compared.
+    pub metric: Metric,
+    /// Object ids, in the paper's order (and objects only runs have, after).
+    pub rows: Vec<u32>,
+    /// Object ids treated as symmetric (ADD-S) by the metric.
+    pub symmetric: Vec<u32>,
+    /// The columns: published first, then runs in the given order.
+    pub columns: Vec<Column>,
+    /// What the checks of the published columns found.
+    pub findings: Vec<Finding>,
+    /// McNemar tests between every pair of runs on the same targets.
+    pub pairs: Vec<PairComparison>,
+    /// Notes (mixed settings, runs on other targets).
+    pub notes: Vec<String>,
+}
+
+impl Table {
+    /// The best value of a row, for bold type.
+    pub fn best(&self, obj_id: u32) -> Option<f64> {
+        self.columns
+            .iter()
+            .filter_map(|c| c.values.get(&obj_id).copied())
+            .fold(None, |best, v| Some(best.map_or(v, |b: f64| b.max(v))))
+    }
+
+    /// The best mean, for bold type.
+    pub fn best_mean(&self) -> Option<f64> {
+        self.columns
+            .iter()
+            .filter_map(|c| c.mean)
+            .fold(None, |best, v| Some(best.map_or(v, |b: f64| b.max(v))))
+    }
+
+    /// The row label of an object.
+    pub fn object_label(&self, obj_id: u32) -> String {
+        let name =
+            linemod_object_name(obj_id).map_or_else(|| format!("object {obj_id}"), str::to_string);
+        if self.symmetric.contains(&obj_id) {
+            format!("{name}*")
+        } else {
+            name
+        }
+    }
+}
+
+/// The benchmark table a dataset kind goes into.
+pub fn benchmark_of(kind: DatasetKind) -> Benchmark {
+    match kind {
+        DatasetKind::Lm => Benchmark::Linemod,
+        DatasetKind::Lmo => Benchmark::Occlusion,
+    }
+}
+
+/// Builds both tables from the published columns and the runs.
+pub fn compare(
+    published: &[PublishedColumn],
+    runs: &[RunDirectory],
+    settings: &CompareSettings,
+) -> Result<Vec<Table>> {
+    let findings = check(published);
+    [Benchmark::Linemod, Benchmark::Occlusion]
+        .into_iter()
+        .map(|benchmark| {
+            let runs: Vec<&RunDirectory> = runs
+                .iter()
+                .filter(|r| benchmark_of(r.kind) == benchmark)
+                .collect();
+            build_table(benchmark, published, &findings, &runs, settings)
+        })
+        .collect()
+}
+
+fn build_table(
+    benchmark: Benchmark,
+    published: &[PublishedColumn],
+    findings: &[Finding],
+    runs: &[&RunDirectory],
+    settings: &CompareSettings,
+) -> Result<Table> {
+    let mut rows: Vec<u32> = benchmark.object_ids().to_vec();
+    for r in runs {
+        for id in r.outcomes.keys() {
+            if !rows.contains(id) {
+                rows.push(*id);
+            }
+        }
+    }
+    let mut columns = Vec::new();
+    if settings.metric == Metric::Hit(Criterion::Ad) {
+        for p in published.iter().filter(|p| p.benchmark == benchmark) {
+            columns.push(Column {
+                label: p.label.clone(),
+                values: p.values.clone(),
+                mean: p.stated_mean,
+                kind: ColumnKind::Published {
+                    source: p.source.clone(),
+                },
+            });
+        }
+    }
+    let mut notes = Vec::new();
+    let reference = runs.first().map(|r| r.settings_key());
+    for r in runs {
+        let mixed = reference.as_ref().is_some_and(|k| *k != r.settings_key());
+        if mixed && !settings.allow_mixed {
+            return Err(Error::Config(format!(
+                "runs {} and {} of the {} table differ in {} (pass --allow-mixed to put them side by side, marked)",
+                runs[0].name,
+                r.name,
+                benchmark.name(),
+                runs[0].difference(r)
+            )));
+        }
+        if mixed {
+            notes.push(format!(
+                "{} (marked †) differs from {} in {}",
+                r.name,
+                runs[0].name,
+                runs[0].difference(r)
+            ));
+        }
+        let lacking = benchmark
+            .object_ids()
+            .iter()
+            .filter(|id| !r.outcomes.contains_key(id))
+            .count();
+        if lacking > 0 {
+            notes.push(format!(
+                "{} has no targets of {lacking} of the table's {} objects: its means are over its own objects",
+                r.name,
+                benchmark.object_ids().len()
+            ));
+        }
+        columns.push(run_column(r, &rows, settings, mixed)?);
+    }
+    let mut pairs = Vec::new();
+    if !settings.metric.is_binary() && runs.len() > 1 {
+        notes.push(
+            "paired tests need right-or-wrong outcomes: none for an average recall".to_string(),
+        );
+    }
+    for (i, a) in runs
+        .iter()
+        .enumerate()
+        .filter(|_| settings.metric.is_binary())
+    {
+        for b in &runs[i + 1..] {
+            match paired(a, b, settings.metric) {
+                Some(p) => pairs.push(p),
+                None => notes.push(format!(
+                    "{} and {} were scored on different targets: no paired test",
+                    a.name, b.name
+                )),
+            }
+        }
+    }
+    let symmetric = runs
+        .first()
+        .map(|r| r.symmetric_for(settings.metric))
+        .unwrap_or_else(|| vec![10, 11]);
+    Ok(Table {
+        benchmark,
+        metric: settings.metric,
+        rows,
+        symmetric,
+        columns,
+        findings: findings
+            .iter()
+            .filter(|f| f.benchmark() == benchmark)
+            .cloned()
+            .collect(),
+        pairs,
+        notes,
+    })
+}
+
+fn run_column(
+    r: &RunDirectory,
+    rows: &[u32],
+    settings: &CompareSettings,
+    mixed: bool,
+) -> Result<Column> {
+    let mut values = BTreeMap::new();
+    let mut intervals = BTreeMap::new();
+    let (mut hits_all, mut total_all) = (0.0f64, 0usize);
+    for (&id, outcomes) in &r.outcomes {
+        let hits: Vec<f64> = outcomes.iter().map(|o| o.score(settings.metric)).collect();
+        let correct: f64 = hits.iter().sum();
+        hits_all += correct;
+        total_all += hits.len();
+        values.insert(id, 100.0 * correct / hits.len().max(1) as f64);
+        if let Some(i) = bootstrap_interval(
+            &hits,
+            settings.resamples,
+            0.95,
+            settings.seed ^ u64::from(id).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+        ) {
+            intervals.insert(
+                id,
+                Interval {
+                    low: 100.0 * i.low,
+                    high: 100.0 * i.high,
+                },
+            );
+        }
+    }
+    let in_rows: Vec<f64> = rows
+        .iter()
+        .filter_map(|id| values.get(id).copied())
+        .collect();
+    let mean = (!in_rows.is_empty()).then(|| in_rows.iter().sum::<f64>() / in_rows.len() as f64);
+    Ok(Column {
+        label: if mixed {
+            format!("{} †", r.name)
+        } else {
+            r.name.clone()
+        },
+        values,
+        mean,
+        kind: ColumnKind::Run {
+            dir: if r.dir.is_file() {
+                format!(
+                    "results file {}, scored by compare-methods",
+                    r.dir.display()
+                )
+            } else {
+                format!("run directory {}", r.dir.display())
+            },
+            protocol: r.protocol.clone(),
+            targets: r.targets.clone(),
+            missed: r.missed.clone(),
+            frame_weighted: 100.0 * hits_all / total_all.max(1) as f64,
+            intervals,
+            mixed,
+            curve: (settings.metric == Metric::Hit(Criterion::Ad)).then(|| AccuracyCurve {
+                thresholds: r.ad_curve.thresholds.clone(),
+                per_object: r
+                    .ad_curve
+                    .per_object
+                    .iter()
+                    .map(|(&id, v)| (id, v.iter().map(|x| 100.0 * x).collect()))
+                    .collect(),
+            }),
+        },
+    })
+}
+
+/// The McNemar tests of two runs, object by object, when they were scored
+/// on exactly the same targets.
+fn paired(a: &RunDirectory, b: &RunDirectory, metric: Metric) -> Option<PairComparison> {
+    if a.outcomes.keys().ne(b.outcomes.keys()) {
+        return None;
+    }
+    let mut per_object = BTreeMap::new();
+    for (id, oa) in &a.outcomes {
+        let ob = &b.outcomes[id];
+        if oa.len() != ob.len() || oa.iter().zip(ob).any(|(x, y)| x.target != y.target) {
+            return None;
+        }
+        let ha: Vec<bool> = oa.iter().map(|o| o.score(metric) == 1.0).collect();
+        let hb: Vec<bool> = ob.iter().map(|o| o.score(metric) == 1.0).collect();
+        let (only_first, only_second) = discordant(&ha, &hb);
+        per_object.insert(
+            *id,
+            PairedTest {
+                only_first,
+                only_second,
+                p_value: mcnemar_exact(only_first, only_second),
+            },
+        );
+    }
+    Some(PairComparison {
+        first: a.name.clone(),
+        second: b.name.clone(),
+        per_object,
+    })
+}

@@ -1,0 +1,308 @@
+//! compare-methods end to end: snapshots of every format for fixed runs,
+//! paired tests with known answers, protocol safety, other metrics, bad
+//! input, and the HTML page rendered in headless Chromium.
+
+use std::path::{Path, PathBuf};
+
+use assert_cmd::Command;
+use serde_json::Value;
+
+const FIXTURES: &str = "tests/fixtures/compare";
+const SNAPSHOTS: &str = "tests/snapshots/compare";
+const FILES: [&str; 8] = [
+    "linemod.md",
+    "linemod.csv",
+    "linemod.tex",
+    "occlusion.md",
+    "occlusion.csv",
+    "occlusion.tex",
+    "report.json",
+    "index.html",
+];
+
+fn posebench() -> Command {
+    Command::cargo_bin("posebench").unwrap()
+}
+
+fn fixture(name: &str) -> String {
+    format!("{FIXTURES}/{name}")
+}
+
+/// Runs compare-methods with `args` into a new folder; returns it.
+fn compare(tmp: &Path, args: &[String]) -> PathBuf {
+    let out = tmp.join("report");
+    posebench()
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .arg("compare-methods")
+        .args(args)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    out
+}
+
+fn fixed_report(tmp: &Path) -> PathBuf {
+    let args: Vec<String> = [
+        format!("--run=A={}", fixture("lm-a")),
+        format!("--run=B={}", fixture("lm-b")),
+        format!("--run=O={}", fixture("lmo-a")),
+        "--resamples=200".to_string(),
+        "--seed=1".to_string(),
+    ]
+    .to_vec();
+    compare(tmp, &args)
+}
+
+#[test]
+fn every_format_matches_its_snapshot() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = fixed_report(tmp.path());
+    let update = std::env::var("UPDATE_SNAPSHOTS").is_ok_and(|v| v == "1");
+    let snapshots = Path::new(env!("CARGO_MANIFEST_DIR")).join(SNAPSHOTS);
+    for file in FILES {
+        let got = std::fs::read_to_string(out.join(file)).unwrap();
+        let path = snapshots.join(file);
+        if update {
+            std::fs::create_dir_all(&snapshots).unwrap();
+            std::fs::write(&path, &got).unwrap();
+            continue;
+        }
+        let expected = std::fs::read_to_string(&path).unwrap_or_else(|_| {
+            panic!(
+                "{} is missing (UPDATE_SNAPSHOTS=1 writes it)",
+                path.display()
+            )
+        });
+        assert!(got == expected, "{file} differs from {}", path.display());
+    }
+}
+
+#[test]
+fn tables_hold_the_published_columns_the_runs_and_known_paired_tests() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = fixed_report(tmp.path());
+    let report: Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let tables = report["tables"].as_array().unwrap();
+    let linemod = &tables[0];
+    let labels: Vec<&str> = linemod["columns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["label"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        labels,
+        [
+            "BB8",
+            "Pix2Pose",
+            "PVNet",
+            "PoseCNN",
+            "DenseFusion",
+            "DPOD",
+            "Paper",
+            "DenseFusion (own table)",
+            "PVN3D",
+            "A",
+            "B"
+        ]
+    );
+    let a = &linemod["columns"][9];
+    assert_eq!(a["values"]["1"], 80.0);
+    assert_eq!(a["values"]["10"], 80.0);
+    assert_eq!(a["mean"], 80.0);
+    let ape = &a["intervals_95"]["1"];
+    assert!(ape[0].as_f64().unwrap() < 80.0 && ape[1].as_f64().unwrap() > 80.0);
+    // A misses ape images 0, 5, 10, 15; B misses image 19:
+    // 1 / 4 discordant, p = 2 (1 + 5) / 32.
+    let test = &linemod["paired_tests"][0]["per_object"]["1"];
+    assert_eq!(
+        (test["only_first"].as_u64(), test["only_second"].as_u64()),
+        (Some(1), Some(4))
+    );
+    assert!((test["p_value"].as_f64().unwrap() - 0.375).abs() < 1e-12);
+    assert_eq!(linemod["published_checks"].as_array().unwrap().len(), 2);
+    // The lmo run goes to the Occlusion table, beside its published columns.
+    let occlusion = &tables[1];
+    assert_eq!(occlusion["columns"].as_array().unwrap().len(), 6);
+    assert_eq!(occlusion["columns"][5]["label"], "O");
+    let md = std::fs::read_to_string(out.join("occlusion.md")).unwrap();
+    assert!(md.contains("O has no targets of 6 of the table's 8 objects"));
+    // Best per row in bold, symmetric objects marked.
+    let linemod_md = std::fs::read_to_string(out.join("linemod.md")).unwrap();
+    assert!(linemod_md.contains("| eggbox* |"));
+    assert!(linemod_md.contains("**100.0**"));
+    let tex = std::fs::read_to_string(out.join("linemod.tex")).unwrap();
+    assert!(tex.contains("\\toprule") && tex.contains("\\textbf{99.4}"));
+}
+
+#[test]
+fn mixed_protocols_are_refused_or_marked() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run_args = [
+        format!("--run=A={}", fixture("lm-a")),
+        format!("--run=D={}", fixture("lm-densefusion")),
+    ];
+    let assert = posebench()
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .arg("compare-methods")
+        .args(&run_args)
+        .arg("--out")
+        .arg(tmp.path().join("refused"))
+        .assert()
+        .code(2);
+    let stderr = String::from_utf8(assert.get_output().stderr.clone()).unwrap();
+    assert!(
+        stderr.contains("differ in protocol (bop vs densefusion)")
+            && stderr.contains("--allow-mixed"),
+        "{stderr}"
+    );
+    assert!(!tmp.path().join("refused").exists());
+    let mut args = run_args.to_vec();
+    args.push("--allow-mixed".to_string());
+    let out = compare(tmp.path(), &args);
+    let md = std::fs::read_to_string(out.join("linemod.md")).unwrap();
+    assert!(md.contains("| D † |") || md.contains(" D † |"), "{md}");
+    assert!(md.contains("D (marked †) differs from A in protocol (bop vs densefusion)"));
+}
+
+#[test]
+fn other_metrics_have_no_published_columns() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = compare(
+        tmp.path(),
+        &[
+            format!("--run=A={}", fixture("lm-a")),
+            "--metric=proj".to_string(),
+        ],
+    );
+    let md = std::fs::read_to_string(out.join("linemod.md")).unwrap();
+    assert!(md.starts_with("# LINEMOD: 2D projection accuracy (%)"));
+    assert!(md.contains("| Object | A |"));
+    // Projection hits on odd images only: ape 8 of 20.
+    assert!(md.contains("| ape | **40.0** |"), "{md}");
+    assert!(!md.contains("symmetric (ADD-S)"));
+}
+
+#[test]
+fn average_recalls_are_compared_per_object_without_paired_tests() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = compare(
+        tmp.path(),
+        &[
+            format!("--run=A={}", fixture("lm-a")),
+            format!("--run=B={}", fixture("lm-b")),
+            "--metric=ar_mssd".to_string(),
+        ],
+    );
+    let md = std::fs::read_to_string(out.join("linemod.md")).unwrap();
+    assert!(
+        md.starts_with("# LINEMOD: MSSD average recall score (%)"),
+        "{md}"
+    );
+    // A: 16 of 20 ape targets at 0.8, 4 at 0.1: (16 * 0.8 + 4 * 0.1) / 20 = 66 %.
+    assert!(md.contains("| ape | 66.0 | **76.5** |"), "{md}");
+    assert!(md.contains("paired tests need right-or-wrong outcomes"));
+    assert!(!md.contains("McNemar"));
+}
+
+#[test]
+fn bad_input_names_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (args, message) in [
+        (
+            vec!["--run=X=no/such/dir".to_string()],
+            "no/such/dir/summary.json",
+        ),
+        (vec!["--run=X".to_string()], "is not NAME=DIR"),
+        (
+            vec![format!("--run=X={}/lm-a/targets.csv", FIXTURES)],
+            "is a results file: --dataset is needed",
+        ),
+        (
+            vec![
+                format!("--run=A={}", fixture("lm-a")),
+                format!("--run=A={}", fixture("lm-b")),
+            ],
+            "given twice",
+        ),
+        (
+            vec![
+                format!("--run=A={}", fixture("lm-a")),
+                "--metric=vsd".to_string(),
+            ],
+            "unknown metric 'vsd'",
+        ),
+    ] {
+        let assert = posebench()
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .arg("compare-methods")
+            .args(&args)
+            .arg("--out")
+            .arg(tmp.path().join("r"))
+            .assert()
+            .code(2);
+        let stderr = String::from_utf8(assert.get_output().stderr.clone()).unwrap();
+        assert!(stderr.contains(message), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"));
+    }
+}
+
+/// Debian's Chromium, or `None` (with a note) outside CI when it is missing.
+fn chromium() -> Option<PathBuf> {
+    let path = Path::new("/usr/bin/chromium");
+    if path.is_file() {
+        return Some(path.to_path_buf());
+    }
+    let in_ci = std::env::var("CI").is_ok_and(|v| v == "true");
+    assert!(
+        !in_ci,
+        "chromium is required in CI (.ci/run installs Debian's package)"
+    );
+    eprintln!("skipping: no /usr/bin/chromium (apt-get install chromium)");
+    None
+}
+
+#[test]
+fn the_html_page_renders_in_headless_chromium_with_its_tables_and_plots() {
+    let Some(chromium) = chromium() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let out = fixed_report(tmp.path());
+    let page = out.join("index.html").canonicalize().unwrap();
+    let output = std::process::Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+        ])
+        .arg(format!(
+            "--user-data-dir={}",
+            tmp.path().join("profile").display()
+        ))
+        .arg("--dump-dom")
+        .arg(format!("file://{}", page.display()))
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let dom = String::from_utf8(output.stdout).unwrap();
+    // The rendered DOM (after parsing) has both tables, their rows and the plots.
+    assert!(dom.contains("<h2>LINEMOD: ADD(-S) accuracy (%)</h2>"));
+    assert!(dom.contains("<h2>Occlusion LINEMOD: ADD(-S) accuracy (%)</h2>"));
+    assert!(dom.matches("<table>").count() >= 5, "tables");
+    assert!(dom.contains("<td>holepuncher</td>"));
+    assert!(dom.contains("<b>99.4</b>"));
+    // Two bar charts and one threshold plot per object with a run.
+    let svgs = dom.matches("<svg").count();
+    assert!(svgs >= 2 + 2 + 2, "{svgs} plots");
+    assert!(dom.contains("threshold (x diameter)"));
+}
