@@ -157,26 +157,13 @@ impl ReportFormat for MarkdownTable {
             .collect();
         if !runs.is_empty() {
             let _ = writeln!(out, "\n## 95 % bootstrap intervals\n");
-            let labels: Vec<&str> = runs.iter().map(|(c, _)| c.label.as_str()).collect();
-            let _ = writeln!(out, "| Object | {} |", labels.join(" | "));
-            let _ = writeln!(out, "|:--|{}", "--:|".repeat(labels.len()));
-            for &id in &table.rows {
-                let cells: Vec<String> = runs
-                    .iter()
-                    .map(|(_, iv)| {
-                        iv.get(&id).map_or_else(
-                            || "–".to_string(),
-                            |i| format!("{:.1}–{:.1}", i.low, i.high),
-                        )
-                    })
-                    .collect();
-                let _ = writeln!(
-                    out,
-                    "| {} | {} |",
-                    table.object_label(id),
-                    cells.join(" | ")
-                );
-            }
+            let heads: Vec<String> = runs.iter().map(|(c, _)| c.label.clone()).collect();
+            object_rows(&mut out, table, &heads, |id, j| {
+                runs[j].1.get(&id).map_or_else(
+                    || "–".to_string(),
+                    |i| format!("{:.1}–{:.1}", i.low, i.high),
+                )
+            });
         }
         if !table.pairs.is_empty() {
             let _ = writeln!(out, "\n## Paired tests (exact McNemar, two-sided)\n");
@@ -189,33 +176,19 @@ impl ReportFormat for MarkdownTable {
                 .iter()
                 .map(|p| format!("{} vs {}", p.first, p.second))
                 .collect();
-            let _ = writeln!(out, "| Object | {} |", heads.join(" | "));
-            let _ = writeln!(out, "|:--|{}", "--:|".repeat(heads.len()));
-            for &id in &table.rows {
-                let cells: Vec<String> = table
-                    .pairs
-                    .iter()
-                    .map(|p| {
-                        p.per_object.get(&id).map_or_else(
-                            || "–".to_string(),
-                            |t| {
-                                format!(
-                                    "{} / {}, {}",
-                                    t.only_first,
-                                    t.only_second,
-                                    p_text(t.p_value)
-                                )
-                            },
+            object_rows(&mut out, table, &heads, |id, j| {
+                table.pairs[j].per_object.get(&id).map_or_else(
+                    || "–".to_string(),
+                    |t| {
+                        format!(
+                            "{} / {}, {}",
+                            t.only_first,
+                            t.only_second,
+                            p_text(t.p_value)
                         )
-                    })
-                    .collect();
-                let _ = writeln!(
-                    out,
-                    "| {} | {} |",
-                    table.object_label(id),
-                    cells.join(" | ")
-                );
-            }
+                    },
+                )
+            });
         }
         if !table.findings.is_empty() {
             let _ = writeln!(out, "\n## Checks of the published numbers\n");
@@ -238,6 +211,27 @@ impl ReportFormat for MarkdownTable {
             let _ = writeln!(out, "- {}: {source}", c.label);
         }
         out
+    }
+}
+
+/// A Markdown table with one row per object of `table` and the columns
+/// `heads`; `cell(obj_id, column)` gives each cell.
+fn object_rows(
+    out: &mut String,
+    table: &Table,
+    heads: &[String],
+    cell: impl Fn(u32, usize) -> String,
+) {
+    let _ = writeln!(out, "| Object | {} |", heads.join(" | "));
+    let _ = writeln!(out, "|:--|{}", "--:|".repeat(heads.len()));
+    for &id in &table.rows {
+        let cells: Vec<String> = (0..heads.len()).map(|j| cell(id, j)).collect();
+        let _ = writeln!(
+            out,
+            "| {} | {} |",
+            table.object_label(id),
+            cells.join(" | ")
+        );
     }
 }
 
