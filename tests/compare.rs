@@ -42,6 +42,22 @@ fn compare(tmp: &Path, args: &[String]) -> PathBuf {
     out
 }
 
+/// Runs compare-methods with `args` into `out`, expects exit 2 with no
+/// panic, and returns its stderr.
+fn compare_fails(args: &[String], out: &Path) -> String {
+    let assert = posebench()
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .arg("compare-methods")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .assert()
+        .code(2);
+    let stderr = String::from_utf8(assert.get_output().stderr.clone()).unwrap();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
 fn fixed_report(tmp: &Path) -> PathBuf {
     let args: Vec<String> = [
         format!("--run=A={}", fixture("lm-a")),
@@ -144,15 +160,7 @@ fn mixed_protocols_are_refused_or_marked() {
         format!("--run=A={}", fixture("lm-a")),
         format!("--run=D={}", fixture("lm-densefusion")),
     ];
-    let assert = posebench()
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .arg("compare-methods")
-        .args(&run_args)
-        .arg("--out")
-        .arg(tmp.path().join("refused"))
-        .assert()
-        .code(2);
-    let stderr = String::from_utf8(assert.get_output().stderr.clone()).unwrap();
+    let stderr = compare_fails(&run_args, &tmp.path().join("refused"));
     assert!(
         stderr.contains("differ in protocol (bop vs densefusion)")
             && stderr.contains("--allow-mixed"),
@@ -235,17 +243,8 @@ fn bad_input_names_the_file() {
             "unknown metric 'vsd'",
         ),
     ] {
-        let assert = posebench()
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .arg("compare-methods")
-            .args(&args)
-            .arg("--out")
-            .arg(tmp.path().join("r"))
-            .assert()
-            .code(2);
-        let stderr = String::from_utf8(assert.get_output().stderr.clone()).unwrap();
+        let stderr = compare_fails(&args, &tmp.path().join("r"));
         assert!(stderr.contains(message), "{args:?}: {stderr}");
-        assert!(!stderr.contains("panicked"));
     }
 }
 
