@@ -66,6 +66,7 @@ fn samples(c: &mut Criterion) {
     let settings = SampleSettings {
         points: 500,
         seed: 0,
+        crop_size: 64,
     };
     let out = tmp.path().join("s.npz");
     let mut group = c.benchmark_group("samples_synthetic_test_split");

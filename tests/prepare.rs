@@ -480,6 +480,12 @@ fn npz_array(path: &Path, name: &str) -> (Vec<u64>, Vec<f64>) {
             .into_iter()
             .map(f64::from)
             .collect(),
+        npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Uint => npy
+            .into_vec::<u8>()
+            .unwrap()
+            .into_iter()
+            .map(f64::from)
+            .collect(),
         _ => npy
             .into_vec::<i64>()
             .unwrap()
@@ -520,6 +526,14 @@ fn samples_have_the_documented_shapes_and_unit_vectors_that_point_at_the_keypoin
     assert_eq!(npz_array(&out, "choose").0, vec![m, 64]);
     assert_eq!(npz_array(&out, "colors").0, vec![m, 64, 3]);
     assert_eq!(npz_array(&out, "crop").0, vec![m, 4]);
+    // The network's crop (scripts/check_samples.py checks each cell against
+    // the documented formula).
+    let (rgb_shape, rgb) = npz_array(&out, "rgb");
+    assert_eq!(rgb_shape, vec![m, 3, 64, 64]);
+    assert!(rgb.iter().any(|&v| v > 0.0) && rgb.iter().all(|&v| v <= 255.0));
+    let (shape, cells) = npz_array(&out, "crop_choose");
+    assert_eq!(shape, vec![m, 64]);
+    assert!(cells.iter().all(|&c| (0.0..4096.0).contains(&c)));
     let (_, r) = npz_array(&out, "R");
     let (_, t) = npz_array(&out, "t");
     let (kp_shape, kp) = npz_array(&out, "keypoints");

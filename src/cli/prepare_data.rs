@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use posebench::dataset::{DatasetKind, ModelSet, Split, open_dataset, open_dataset_split};
+use posebench::backend::onnx::DEFAULT_CROP_SIZE;
 use posebench::keypoints::DEFAULT_KEYPOINT_COUNT;
 use posebench::prepare::keypoints::KeypointsFile;
 use posebench::prepare::render_gt::render_ground_truth;
@@ -84,6 +85,9 @@ struct SampleArgs {
     /// Seed of the point selection.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Side of the RGB crops written for the network (px).
+    #[arg(long, default_value_t = DEFAULT_CROP_SIZE)]
+    crop_size: usize,
 }
 
 fn parse_split(s: &str) -> Result<Split, String> {
@@ -131,6 +135,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let settings = SampleSettings {
                 points: a.points,
                 seed: a.seed,
+                crop_size: a.crop_size,
             };
             let manifest = write_samples(
                 &dataset,

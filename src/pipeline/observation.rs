@@ -205,7 +205,16 @@ impl SquareCrop {
     /// cell `(r, c)` shows the image pixel under its centre), as planar RGB
     /// / 255 (`[3, height, width]`); 0 outside the image.
     pub fn resample(&self, rgb: &RgbImage, height: usize, width: usize) -> Vec<f32> {
-        let mut out = vec![0.0f32; 3 * height * width];
+        self.resample_bytes(rgb, height, width)
+            .into_iter()
+            .map(|v| f32::from(v) / 255.0)
+            .collect()
+    }
+
+    /// [`Self::resample`] as the image's bytes (`[3, height, width]`, 0
+    /// outside the image): what `prepare-data samples` stores.
+    pub fn resample_bytes(&self, rgb: &RgbImage, height: usize, width: usize) -> Vec<u8> {
+        let mut out = vec![0u8; 3 * height * width];
         let (iw, ih) = (rgb.width as i64, rgb.height as i64);
         for r in 0..height {
             let v = (self.y0 + (r as f64 + 0.5) * self.side / height as f64).floor() as i64;
@@ -219,7 +228,7 @@ impl SquareCrop {
                 }
                 let px = rgb.pixels[(v * iw + u) as usize];
                 for (channel, &value) in px.iter().enumerate() {
-                    out[(channel * height + r) * width + c] = f32::from(value) / 255.0;
+                    out[(channel * height + r) * width + c] = value;
                 }
             }
         }

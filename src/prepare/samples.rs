@@ -11,6 +11,13 @@
 //! vector `(x_k - p) / |x_k - p|` is written: the vector points from the
 //! point to the keypoint, as the paper's voting rule needs.
 //!
+//! For a symmetric object the pose is first made canonical
+//! ([`canonical_pose`]): of the poses that look the same (BOP's symmetry
+//! transformations of its models-info), the one whose rotation is closest
+//! to the camera's axes. The object looks identical at each of them, so the
+//! annotated one is an arbitrary choice that a network could not learn;
+//! the canonical one depends only on what the image shows.
+//!
 //! Arrays of the `.npz` (uncompressed, as `np.savez` writes it; C order,
 //! little-endian):
 //! `points` [M,N,3] f32 (m, camera frame), `colors` [M,N,3] f32 (RGB / 255),
@@ -19,7 +26,10 @@
 //! `scene_id`, `im_id`, `gt_id` [M] i64, `crop` [M,4] i64 (`x, y, w, h` of
 //! the visible mask's box, px), `R` [M,3,3] f32, `t` [M,3] f32 (m),
 //! `keypoints` [objects,K+1,3] f32 (m, model frame, the centre last),
-//! `keypoint_obj_ids` [objects] i64.
+//! `keypoint_obj_ids` [objects] i64, `rgb` [M,3,S,S] u8 (the square RGB
+//! crop around the mask that the ONNX backend gives a network, planar, 0
+//! outside the image) and `crop_choose` [M,N] i64 (each point's cell in
+//! it, `row * S + column`): the network's `rgb` and `choose` inputs.
 //!
 //! Each image is decoded once (RGB, depth, then its masks) for all of its
 //! targets; images are processed in parallel and the output does not depend
@@ -37,8 +47,9 @@ use serde::Serialize;
 use super::keypoints::KeypointsFile;
 use crate::dataset::{Dataset, ImageGt, ImageId};
 use crate::error::{Error, Result};
-use crate::math::{Point3, Vector3};
-use crate::pipeline::observation::{instance_seed, sample_points};
+use crate::math::{Point3, Pose, Vector3};
+use crate::metrics::symmetry::{BOP_MAX_SYM_DISC_STEP, symmetry_transformations};
+use crate::pipeline::observation::{SquareCrop, instance_seed, sample_points};
 use crate::progress::Progress;
 
 /// Default number of points per instance (the paper's N).
@@ -51,6 +62,8 @@ pub struct SampleSettings {
     pub points: usize,
     /// Seed of the point selection.
     pub seed: u64,
+    /// Side of the RGB crop (px), as the network reads it.
+    pub crop_size: usize,
 }
 
 /// One written instance.
@@ -63,6 +76,8 @@ struct InstanceSample {
     choose: Vec<i64>,
     directions: Vec<[f32; 3]>,
     crop: [i64; 4],
+    rgb: Vec<u8>,
+    crop_choose: Vec<i64>,
     rotation: [f32; 9],
     translation: [f32; 3],
 }
@@ -99,6 +114,8 @@ pub struct SamplesManifest {
     pub points_per_instance: usize,
     /// Seed of the point selection.
     pub seed: u64,
+    /// Side of the RGB crops (px).
+    pub crop_size: usize,
     /// Farthest-point keypoints per object (K; the centre is keypoint K).
     pub k: usize,
     /// The keypoints used: a file, or how they were computed.
@@ -119,6 +136,7 @@ fn sample_image(
     image: &ImageGt,
     wanted: &[(usize, u32)],
     keypoints: &KeypointsFile,
+    symmetries: &BTreeMap<u32, Vec<Pose>>,
     settings: &SampleSettings,
 ) -> Result<(Vec<InstanceSample>, Vec<SampleFailure>)> {
     let camera = &image.camera;
@@ -154,12 +172,14 @@ fn sample_image(
                 "the keypoints have no object {obj_id}"
             )));
         };
-        let pose = image.instances[gt_id].pose;
+        let pose = canonical_pose(&image.instances[gt_id].pose, &symmetries[&obj_id]);
         let keypoints_cam: Vec<Point3> = entry
             .keypoints
             .iter()
             .map(|&k| pose.transform_point(&Point3::from(k)))
             .collect();
+        let square = SquareCrop::around(sampled.mask_box);
+        let size = settings.crop_size;
         let mut s = InstanceSample {
             image: id,
             gt_id,
@@ -169,6 +189,12 @@ fn sample_image(
             choose: sampled.pixels.iter().map(|&p| p as i64).collect(),
             directions: Vec::with_capacity(sampled.points.len() * keypoints_cam.len()),
             crop: sampled.mask_box,
+            rgb: square.resample_bytes(&rgb, size, size),
+            crop_choose: sampled
+                .pixels
+                .iter()
+                .map(|&p| square.cell_of(p, camera.width as usize, size, size))
+                .collect(),
             rotation: pose.rotation_row_major().map(|v| v as f32),
             translation: [0, 1, 2].map(|i| (pose.translation[i] / 1000.0) as f32),
         };
@@ -181,6 +207,22 @@ fn sample_image(
         samples.push(s);
     }
     Ok((samples, failures))
+}
+
+/// Of the poses `pose ∘ S` for the symmetry transformations `S` (the
+/// identity among them), the one whose rotation has the largest trace:
+/// the closest to the camera's axes (the first such, on ties).
+pub fn canonical_pose(pose: &Pose, symmetries: &[Pose]) -> Pose {
+    symmetries
+        .iter()
+        .map(|s| pose.compose(s))
+        .fold(*pose, |best, candidate| {
+            if candidate.rotation.trace() > best.rotation.trace() + 1e-12 {
+                candidate
+            } else {
+                best
+            }
+        })
 }
 
 /// The unit vector from `p` towards `k` (zero when they coincide), as f32.
@@ -199,6 +241,12 @@ trait Element: npyz::AutoSerialize + Copy {
 impl Element for f32 {
     fn put(self, out: &mut Vec<u8>) {
         out.extend_from_slice(&self.to_le_bytes());
+    }
+}
+
+impl Element for u8 {
+    fn put(self, out: &mut Vec<u8>) {
+        out.push(self);
     }
 }
 
@@ -256,12 +304,32 @@ pub fn write_samples(
     if settings.points == 0 {
         return Err(Error::Config("--points must be at least 1".to_string()));
     }
+    if settings.crop_size == 0 {
+        return Err(Error::Config("--crop-size must be at least 1".to_string()));
+    }
     let wanted = dataset.target_instances();
+    let symmetries: BTreeMap<u32, Vec<Pose>> = dataset
+        .objects
+        .iter()
+        .map(|(&id, object)| {
+            (
+                id,
+                symmetry_transformations(&object.full.info, BOP_MAX_SYM_DISC_STEP),
+            )
+        })
+        .collect();
     progress.begin("sampling instances", wanted.len() as u64);
     let per_image: Vec<(Vec<InstanceSample>, Vec<SampleFailure>)> = wanted
         .par_iter()
         .map(|(id, list)| {
-            let r = sample_image(*id, &dataset.images[id], list, keypoints, settings);
+            let r = sample_image(
+                *id,
+                &dataset.images[id],
+                list,
+                keypoints,
+                &symmetries,
+                settings,
+            );
             progress.advance(1);
             r
         })
@@ -348,6 +416,21 @@ pub fn write_samples(
         &[m, 4],
         samples.iter().flat_map(|s| s.crop),
     )?;
+    let side = settings.crop_size as u64;
+    put_array(
+        &mut zip,
+        out,
+        "rgb",
+        &[m, 3, side, side],
+        samples.iter().flat_map(|s| s.rgb.iter().copied()),
+    )?;
+    put_array(
+        &mut zip,
+        out,
+        "crop_choose",
+        &[m, n],
+        samples.iter().flat_map(|s| s.crop_choose.iter().copied()),
+    )?;
     put_array(
         &mut zip,
         out,
@@ -404,6 +487,7 @@ pub fn write_samples(
         instances: samples.len(),
         points_per_instance: settings.points,
         seed: settings.seed,
+        crop_size: settings.crop_size,
         k: keypoints.k,
         keypoints: keypoints_source.to_string(),
         image_width: width,
@@ -423,8 +507,16 @@ pub fn write_samples(
                 "unit vectors (x_k - p) / |x_k - p| from each point to each keypoint (camera frame); keypoint K is the centre",
             ),
             ("crop", "[x, y, w, h] px of the visible mask's bounding box"),
-            ("R", "ground-truth rotation, model to camera"),
-            ("t", "ground-truth translation, m"),
+            (
+                "rgb",
+                "RGB bytes of the square crop of side max(w, h) centred on the mask's box, resampled to crop_size x crop_size by nearest neighbour, planar, 0 outside the image",
+            ),
+            ("crop_choose", "cell of each point in the crop, row * crop_size + column"),
+            (
+                "R",
+                "ground-truth rotation, model to camera; for a symmetric object the canonical one of its symmetric equivalents (largest trace), which the directions use",
+            ),
+            ("t", "ground-truth translation (m), of the same pose as R"),
             (
                 "keypoints",
                 "m, model frame, per object in keypoint_obj_ids order; the centre last",
@@ -445,4 +537,35 @@ pub fn write_samples(
 /// The manifest path of a samples file: the same name with `.json`.
 pub fn manifest_path(out: &Path) -> PathBuf {
     out.with_extension("json")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::Matrix3;
+
+    fn half_turn_z() -> Pose {
+        Pose {
+            rotation: Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0)),
+            translation: Vector3::new(4.0, 0.0, 0.0), // about the axis through x = 2
+        }
+    }
+
+    #[test]
+    fn the_canonical_pose_is_the_equivalent_closest_to_the_camera_axes() {
+        let symmetries = [Pose::identity(), half_turn_z()];
+        let near = Pose {
+            rotation: *nalgebra::Rotation3::from_euler_angles(0.1, 0.2, 0.3).matrix(),
+            translation: Vector3::new(1.0, 2.0, 300.0),
+        };
+        // Already the closer of the two: unchanged.
+        assert_eq!(canonical_pose(&near, &symmetries), near);
+        // Its half-turned twin maps back onto it, translation included.
+        let twin = near.compose(&half_turn_z());
+        let back = canonical_pose(&twin, &symmetries);
+        assert!((back.rotation - near.rotation).norm() < 1e-12);
+        assert!((back.translation - near.translation).norm() < 1e-9);
+        // Without symmetries, the pose itself.
+        assert_eq!(canonical_pose(&twin, &[Pose::identity()]), twin);
+    }
 }

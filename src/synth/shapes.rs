@@ -344,7 +344,8 @@ pub fn synthetic_objects() -> Vec<SynthObject> {
             id: 11,
             name: "can",
             mesh: can(),
-            symmetries_discrete: Vec::new(),
+            // Turned upside down it looks the same (the bands are symmetric in z).
+            symmetries_discrete: vec![half_turn(0)],
             symmetries_continuous: vec![([0.0, 0.0, 1.0], [0.0, 0.0, 0.0])],
         },
     ]
