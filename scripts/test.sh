@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The test suite: the Python environment the tests use (numpy reads the
-# .npz samples), then every Rust test in release mode.
+# .npz samples, onnxruntime runs the ONNX models, PyTorch runs the training
+# smoke test), then every Rust test in release mode.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup_python.sh
+bash scripts/setup_python.sh --train
 cargo test --release

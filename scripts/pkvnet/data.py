@@ -1,0 +1,161 @@
+"""Training data: the `.npz` of `posebench prepare-data samples`.
+
+Arrays read (see `src/prepare/samples.rs`): `points` [M,P,3] (m),
+`colors` [M,P,3], `crop_choose` [M,P], `rgb` [M,3,S,S] (bytes),
+`directions` [M,P,K+1,3], `obj_index` [M], `scene_id`, `im_id` [M],
+`keypoint_obj_ids` [objects].
+
+The paper's spatial sampling: each instance holds a pool of P points, and
+every iteration the network sees a fresh random subset of N of them (so its
+input, the global feature included, differs every time). Without it, each
+instance keeps one fixed subset of N, drawn once from the seed.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+REQUIRED = ("points", "colors", "crop_choose", "rgb", "directions", "obj_index", "scene_id", "im_id", "keypoint_obj_ids")
+
+
+class SamplesError(Exception):
+    """A samples file that cannot be used, with the file named."""
+
+
+@dataclass
+class Samples:
+    """Instances of a samples file, as tensors."""
+
+    points: torch.Tensor  # [M, P, 3] f32
+    colors: torch.Tensor  # [M, P, 3] f32
+    choose: torch.Tensor  # [M, P] i64
+    rgb: torch.Tensor  # [M, 3, S, S] u8
+    directions: torch.Tensor  # [M, P, K+1, 3] f32
+    obj_index: torch.Tensor  # [M] i64
+    image: np.ndarray  # [M, 2] (scene_id, im_id)
+    keypoint_obj_ids: list
+    path: str
+
+    @property
+    def count(self) -> int:
+        return self.points.shape[0]
+
+    @property
+    def pool(self) -> int:
+        return self.points.shape[1]
+
+    @property
+    def keypoints(self) -> int:
+        return self.directions.shape[2]
+
+    @property
+    def crop_size(self) -> int:
+        return self.rgb.shape[-1]
+
+    def subset(self, rows: np.ndarray) -> "Samples":
+        index = torch.from_numpy(rows)
+        return Samples(
+            self.points[index],
+            self.colors[index],
+            self.choose[index],
+            self.rgb[index],
+            self.directions[index],
+            self.obj_index[index],
+            self.image[rows],
+            self.keypoint_obj_ids,
+            self.path,
+        )
+
+
+def load(path: str) -> Samples:
+    """Reads a samples file; raises SamplesError naming the file and fault."""
+    try:
+        data = np.load(path)
+    except (OSError, ValueError) as e:
+        raise SamplesError(f"{path}: cannot read the samples file: {e}") from e
+    missing = [name for name in REQUIRED if name not in data.files]
+    if missing:
+        raise SamplesError(
+            f"{path}: missing arrays {', '.join(missing)} (write it with a posebench that has `prepare-data samples --crop-size`)"
+        )
+    points = data["points"]
+    m, p, _ = points.shape
+    directions = data["directions"]
+    if m == 0:
+        raise SamplesError(f"{path}: no instances")
+    if directions.shape[:2] != (m, p) or directions.shape[3] != 3:
+        raise SamplesError(f"{path}: directions have shape {directions.shape}, points {points.shape}")
+    image = np.stack([data["scene_id"], data["im_id"]], axis=1)
+    return Samples(
+        torch.from_numpy(points.astype(np.float32)),
+        torch.from_numpy(data["colors"].astype(np.float32)),
+        torch.from_numpy(data["crop_choose"].astype(np.int64)),
+        torch.from_numpy(data["rgb"]),
+        torch.from_numpy(directions.astype(np.float32)),
+        torch.from_numpy(data["obj_index"].astype(np.int64)),
+        image,
+        [int(i) for i in data["keypoint_obj_ids"]],
+        path,
+    )
+
+
+def split_by_image(samples: Samples, fraction: float, seed: int) -> tuple:
+    """Splits into (train, held-out) by whole images, so that no image gives
+    instances to both; `fraction` of the images are held out."""
+    images = np.unique(samples.image, axis=0)
+    rng = np.random.default_rng(seed)
+    held = max(1, int(round(fraction * len(images)))) if fraction > 0 else 0
+    chosen = images[rng.permutation(len(images))[:held]]
+    is_held = (samples.image[:, None, :] == chosen[None, :, :]).all(-1).any(-1)
+    train = np.flatnonzero(~is_held)
+    val = np.flatnonzero(is_held)
+    if len(train) == 0:
+        raise SamplesError(f"{samples.path}: no training instances left after holding out {held} images")
+    return samples.subset(train), (samples.subset(val) if len(val) else None)
+
+
+@dataclass
+class Batch:
+    """Network inputs and targets of one batch."""
+
+    points: torch.Tensor
+    colors: torch.Tensor
+    choose: torch.Tensor
+    rgb: torch.Tensor
+    obj_index: torch.Tensor
+    directions: torch.Tensor
+
+    def to(self, device) -> "Batch":
+        return Batch(*(t.to(device) for t in (self.points, self.colors, self.choose, self.rgb, self.obj_index, self.directions)))
+
+    def inputs(self) -> tuple:
+        return (self.points, self.colors, self.choose, self.rgb, self.obj_index)
+
+
+def batch(samples: Samples, rows: torch.Tensor, picks: torch.Tensor, jitter: torch.Tensor | None = None) -> Batch:
+    """The instances `rows` with the points `picks` ([len(rows), N] indices
+    into each pool). `jitter` ([len(rows), 2]: gain, offset) changes the
+    brightness of the crop and the colours alike."""
+    gather3 = lambda t: torch.gather(t[rows], 1, picks.unsqueeze(-1).expand(-1, -1, 3))
+    rgb = samples.rgb[rows].float() / 255.0
+    colors = gather3(samples.colors)
+    if jitter is not None:
+        gain, offset = jitter[:, 0], jitter[:, 1]
+        rgb = (rgb * gain.view(-1, 1, 1, 1) + offset.view(-1, 1, 1, 1)).clamp(0.0, 1.0)
+        colors = (colors * gain.view(-1, 1, 1) + offset.view(-1, 1, 1)).clamp(0.0, 1.0)
+    k = samples.keypoints
+    directions = torch.gather(samples.directions[rows], 1, picks.view(*picks.shape, 1, 1).expand(-1, -1, k, 3))
+    return Batch(
+        gather3(samples.points),
+        colors,
+        torch.gather(samples.choose[rows], 1, picks),
+        rgb,
+        samples.obj_index[rows],
+        directions,
+    )
+
+
+def random_picks(count: int, pool: int, n: int, generator: torch.Generator) -> torch.Tensor:
+    """`count` random subsets of n of `pool` points: [count, n]."""
+    return torch.rand(count, pool, generator=generator).argsort(dim=1)[:, :n]

@@ -1,0 +1,111 @@
+"""Export to ONNX with the contract of posebench's ONNX backend, checked
+against PyTorch through onnxruntime."""
+
+import json
+import logging
+import os
+import tempfile
+import warnings
+
+import numpy as np
+import onnx
+import onnxruntime
+import torch
+
+from .model import NetworkConfig, PointKeypointVotingNet
+
+INPUTS = ("points", "colors", "choose", "rgb", "obj_index")
+OUTPUT = "directions"
+# The exporter warns at length about optional torchvision operators.
+logging.getLogger("torch.onnx").setLevel(logging.ERROR)
+
+#: Largest difference allowed between onnxruntime's and PyTorch's outputs.
+TOLERANCE = 1e-4
+
+
+class ExportError(Exception):
+    """The export does not match PyTorch, or cannot be written."""
+
+
+def load_checkpoint(path: str, device="cpu") -> tuple:
+    """(model in eval mode, checkpoint dict) of a `model.pt` from train.py."""
+    checkpoint = torch.load(path, map_location=device, weights_only=True)
+    model = PointKeypointVotingNet(NetworkConfig(**checkpoint["config"]))
+    model.load_state_dict(checkpoint["state_dict"])
+    return model.to(device).eval(), checkpoint
+
+
+def checkpoint_metadata(checkpoint: dict) -> dict:
+    """The ONNX metadata of a checkpoint of train.py: what run-eval checks
+    (`posebench.keypoint_obj_ids`) and what a reader needs to know."""
+    return {
+        "posebench.network": "point-to-keypoint voting network (paper section III-A/B), scripts/pkvnet",
+        "posebench.keypoint_obj_ids": checkpoint["keypoint_obj_ids"],
+        "posebench.keypoints": checkpoint["config"]["keypoints"],
+        "posebench.points": checkpoint["points"],
+        "posebench.config": checkpoint["config"],
+        "posebench.samples": checkpoint["samples"],
+        "posebench.seed": checkpoint["seed"],
+    }
+
+
+def export(model: PointKeypointVotingNet, path: str, example: tuple, metadata: dict) -> float:
+    """Writes `path` (atomically) and returns the largest difference from
+    PyTorch over `example` (the five inputs, CPU tensors), at its batch size
+    and at batch 1. The batch (B) and point (N) dimensions are dynamic; the
+    crop is fixed at the model's crop size."""
+    model = model.cpu().eval()
+    batch = torch.export.Dim("batch", min=1, max=4096)
+    points = torch.export.Dim("points", min=4, max=65536)
+    dynamic = {
+        "points": {0: batch, 1: points},
+        "colors": {0: batch, 1: points},
+        "choose": {0: batch, 1: points},
+        "rgb": {0: batch},
+        "obj_index": {0: batch},
+    }
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        raw = os.path.join(tmp, "raw.onnx")
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            program = torch.onnx.export(
+                model,
+                example,
+                input_names=list(INPUTS),
+                output_names=[OUTPUT],
+                dynamic_shapes=dynamic,
+                dynamo=True,
+                external_data=False,
+                verbose=False,
+            )
+        program.save(raw, external_data=False)
+        graph = onnx.load(raw)
+        for key, value in metadata.items():
+            entry = graph.metadata_props.add()
+            entry.key = key
+            entry.value = value if isinstance(value, str) else json.dumps(value)
+        checked = os.path.join(tmp, "model.onnx")
+        onnx.save(graph, checked)
+        onnx.checker.check_model(checked)
+        difference = max(compare(model, checked, example), compare(model, checked, tuple(t[:1] for t in example)))
+        if not difference <= TOLERANCE:
+            raise ExportError(f"{path}: onnxruntime differs from PyTorch by {difference:.3g} (> {TOLERANCE})")
+        os.replace(checked, path)
+    return difference
+
+
+def compare(model: PointKeypointVotingNet, onnx_path: str, inputs: tuple) -> float:
+    """Largest absolute difference between onnxruntime and PyTorch on `inputs`."""
+    session = onnxruntime.InferenceSession(onnx_path, providers=["CPUExecutionProvider"])
+    names = [i.name for i in session.get_inputs()]
+    if names != list(INPUTS):
+        raise ExportError(f"{onnx_path}: inputs are {names}, the contract needs {list(INPUTS)}")
+    feed = {name: t.numpy() for name, t in zip(INPUTS, inputs)}
+    (ours,) = session.run([OUTPUT], feed)
+    with torch.no_grad():
+        reference = model(*inputs).numpy()
+    if ours.shape != reference.shape:
+        raise ExportError(f"{onnx_path}: output shape {ours.shape}, PyTorch gives {reference.shape}")
+    return float(np.abs(ours - reference).max())
