@@ -283,23 +283,61 @@ fn bad_method_settings_exit_2_with_one_line() {
     }
 }
 
-#[test]
-fn the_demo_prints_both_tables_and_says_it_runs_the_oracle() {
+/// Runs `demo ARGS` on a copy of the test dataset (so that the demo does
+/// not generate its own); returns the demo folder and what it printed.
+fn demo(args: &[&str]) -> (tempfile::TempDir, PathBuf, String) {
     let tmp = tempfile::tempdir().unwrap();
     let demo = tmp.path().join("demo");
     std::fs::create_dir_all(&demo).unwrap();
-    // Reuse the test dataset, so the demo does not generate its own.
     common::copy_tree(synth(), &demo.join("synthetic"));
     let assert = posebench()
         .args(["demo", "--out"])
         .arg(&demo)
+        .args(args)
         .assert()
         .success();
     let stdout = String::from_utf8(assert.get_output().stdout.clone()).unwrap();
-    assert!(stdout.contains("runs the oracle backend"));
     assert!(stdout.contains("## lm-style scene 000001"));
     assert!(stdout.contains("## lmo-style scene 000002"));
     assert_eq!(stdout.matches("| **Mean over objects** |").count(), 2);
+    (tmp, demo, stdout)
+}
+
+#[test]
+fn the_demo_runs_the_shipped_network_by_default_and_prints_both_tables() {
+    if common::project_python(None).is_none() {
+        return;
+    }
+    let (_tmp, demo, stdout) = demo(&[]);
+    assert!(
+        stdout.contains("backend: onnx:data/models/pkvnet-synth.onnx, the network of the paper"),
+        "{stdout}"
+    );
+    let card: Value = serde_json::from_slice(
+        &std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("data/models/pkvnet-synth.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    for (kind, scene) in [("lm", 1), ("lmo", 2)] {
+        let stated = card["evaluation"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|e| e["scene"] == scene && e["refine"].is_null())
+            .unwrap()["ad_mean_object"]
+            .as_f64()
+            .unwrap();
+        let s = summary(&demo.join(kind));
+        assert!(s["backend"].as_str().unwrap().starts_with("onnx:"));
+        let (mean, _) = ad(&demo.join(kind));
+        assert!(mean >= stated - 1e-9, "{kind}: {mean} < {stated}");
+    }
+}
+
+#[test]
+fn the_demo_runs_the_oracle_when_asked() {
+    let (_tmp, demo, stdout) = demo(&["--backend", "oracle:sigma_deg=2,outliers=0.2,seed=0"]);
+    assert!(stdout.contains("backend: oracle:sigma_deg=2,outliers=0.2,seed=0"));
     for kind in ["lm", "lmo"] {
         let (mean, _) = ad(&demo.join(kind));
         assert!(mean >= 0.95, "{kind}: {mean}");

@@ -19,6 +19,10 @@
 //! nearest neighbour, black outside the image
 //! ([`crate::pipeline::observation::SquareCrop`]).
 //!
+//! A model whose metadata has [`OBJECT_IDS_KEY`] (as `scripts/train.py`
+//! writes it) is checked against the keypoints' objects
+//! ([`OnnxModel::check_objects`]).
+//!
 //! # Where ONNX Runtime comes from
 //!
 //! The shared library is looked up, in order: `ORT_DYLIB_PATH` (a file), then
@@ -70,7 +74,12 @@ pub struct OnnxModel {
     keypoint_count: usize,
     crop: (usize, usize),
     batch: usize,
+    trained_objects: Option<Vec<u32>>,
 }
+
+/// The metadata key under which `scripts/train.py` records the object ids
+/// a network was trained on, in `obj_index` order (a JSON list).
+pub const OBJECT_IDS_KEY: &str = "posebench.keypoint_obj_ids";
 
 /// Finds the ONNX Runtime shared library (see the module documentation).
 pub fn find_onnxruntime() -> Result<PathBuf> {
@@ -84,11 +93,7 @@ pub fn find_onnxruntime() -> Result<PathBuf> {
             path.display()
         )));
     }
-    let mut roots: Vec<PathBuf> = std::env::current_dir().into_iter().collect();
-    if let Ok(exe) = std::env::current_exe() {
-        roots.extend(exe.ancestors().skip(1).map(Path::to_path_buf));
-    }
-    roots
+    project_roots()
         .iter()
         .find_map(|root| library_in_venv(&root.join(".venv")))
         .ok_or_else(|| {
@@ -96,6 +101,30 @@ pub fn find_onnxruntime() -> Result<PathBuf> {
                 "the ONNX Runtime library was not found (no {DYLIB_VARIABLE}, no .venv with onnxruntime here or above the executable): {INSTALL_HINT}"
             ))
         })
+}
+
+/// Where the project's files are looked for: the current folder, then each
+/// folder above the executable (so `target/release/posebench` finds the
+/// checkout it was built in).
+fn project_roots() -> Vec<PathBuf> {
+    let mut roots: Vec<PathBuf> = std::env::current_dir().into_iter().collect();
+    if let Ok(exe) = std::env::current_exe() {
+        roots.extend(exe.ancestors().skip(1).map(Path::to_path_buf));
+    }
+    roots
+}
+
+/// `relative` from the current folder when it is a file there, else the
+/// first under the [project roots](project_roots) that is: for files that
+/// ship with the project, such as the trained model in `data/models/`.
+pub fn find_project_file(relative: &Path) -> Option<PathBuf> {
+    if relative.is_file() {
+        return Some(relative.to_path_buf());
+    }
+    project_roots()
+        .into_iter()
+        .map(|root| root.join(relative))
+        .find(|path| path.is_file())
 }
 
 /// The library of the `onnxruntime` wheel in a virtual environment.
@@ -163,9 +192,11 @@ impl OnnxModel {
             keypoint_count,
             crop: (DEFAULT_CROP_SIZE, DEFAULT_CROP_SIZE),
             batch: batch.max(1),
+            trained_objects: None,
         };
         let session = model.new_session()?;
         model.crop = model.check_contract(&session, points)?;
+        model.trained_objects = model.read_trained_objects(&session)?;
         model
             .sessions
             .get_mut()
@@ -187,6 +218,43 @@ impl OnnxModel {
             .map_err(|e| fail(e.to_string()))?
             .commit_from_file(&self.path)
             .map_err(|e| fail(e.to_string()))
+    }
+
+    /// The object ids the network was trained on, in `obj_index` order, when
+    /// its metadata records them ([`OBJECT_IDS_KEY`]).
+    pub fn trained_objects(&self) -> Option<&[u32]> {
+        self.trained_objects.as_deref()
+    }
+
+    /// Checks that the network was trained on `objects` (the keypoints'
+    /// object ids, in `obj_index` order), when its metadata says.
+    pub fn check_objects(&self, objects: &[u32]) -> Result<()> {
+        match self.trained_objects() {
+            Some(trained) if trained != objects => Err(Error::data(
+                &self.path,
+                format!(
+                    "the network was trained on objects {trained:?} (its obj_index rows), but the keypoints are of objects {objects:?}"
+                ),
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    fn read_trained_objects(&self, session: &Session) -> Result<Option<Vec<u32>>> {
+        let metadata = session
+            .metadata()
+            .map_err(|e| Error::data(&self.path, format!("cannot read the model's metadata: {e}")))?;
+        metadata
+            .custom(OBJECT_IDS_KEY)
+            .map(|text| {
+                serde_json::from_str(&text).map_err(|e| {
+                    Error::data(
+                        &self.path,
+                        format!("metadata '{OBJECT_IDS_KEY}' is not a list of object ids ({e}): {text}"),
+                    )
+                })
+            })
+            .transpose()
     }
 
     /// Checks names, element types and shapes; returns the crop size.

@@ -1,12 +1,14 @@
 //! `posebench demo`: the method end to end on the synthetic dataset.
 //!
-//! Generates the synthetic dataset if it is missing, runs run-eval on its
-//! `lm`-style scene (1) and its `lmo`-style scene (2), and prints both
-//! per-object tables.
+//! Generates the synthetic dataset if it is missing, runs run-eval with the
+//! shipped network ([`SHIPPED_MODEL`], or `--backend`) on its `lm`-style
+//! scene (1) and its `lmo`-style scene (2), and prints both per-object
+//! tables.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use posebench::backend::onnx::find_project_file;
 use posebench::dataset::DatasetKind;
 use posebench::protocol::Protocol;
 use posebench::synth::{SynthConfig, generate};
@@ -14,8 +16,8 @@ use posebench::synth::{SynthConfig, generate};
 use super::progress::progress_bar;
 use super::run_eval::{self, MethodArgs};
 
-/// The backend the demo runs until a trained network ships with the project.
-const DEMO_BACKEND: &str = "oracle:sigma_deg=2,outliers=0.2,seed=0";
+/// The trained network that ships with posebench (model card beside it).
+pub const SHIPPED_MODEL: &str = "data/models/pkvnet-synth.onnx";
 
 /// Arguments of `demo`.
 #[derive(clap::Args)]
@@ -24,9 +26,11 @@ pub struct Args {
     /// the two run directories (`lm/`, `lmo/`).
     #[arg(long, value_name = "DIR", default_value = "results/demo")]
     out: PathBuf,
-    /// The backend to run (see run-eval).
-    #[arg(long, value_name = "KIND:ARG", default_value = DEMO_BACKEND)]
-    backend: String,
+    /// The backend to run (see run-eval). Default: the shipped network,
+    /// `onnx:data/models/pkvnet-synth.onnx`, looked up in the current folder
+    /// and above the executable.
+    #[arg(long, value_name = "KIND:ARG")]
+    backend: Option<String>,
     #[command(flatten)]
     method: MethodArgs,
 }
@@ -35,15 +39,26 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let dataset = args.out.join("synthetic");
     ensure_dataset(&dataset)?;
-    if args.backend == DEMO_BACKEND {
-        println!(
-            "backend: {DEMO_BACKEND}. No trained network ships with posebench yet, so the demo runs the \
-             oracle backend: the ground-truth unit vectors with 2 deg of angular noise and 20% random \
-             outliers, through the method's voting and pose fitting. Use --backend onnx:MODEL.onnx for a network."
-        );
-    } else {
-        println!("backend: {}", args.backend);
-    }
+    let backend = match &args.backend {
+        Some(backend) => {
+            println!("backend: {backend}");
+            backend.clone()
+        }
+        None => {
+            let model = find_project_file(Path::new(SHIPPED_MODEL)).with_context(|| {
+                format!(
+                    "the shipped network {SHIPPED_MODEL} is not in the current folder or above the executable: \
+                     run the demo from the posebench checkout, or pass --backend (for example --backend oracle)"
+                )
+            })?;
+            println!(
+                "backend: onnx:{}, the network of the paper trained on the synthetic dataset's training split \
+                 (model card: data/models/README.md), through the method's voting and pose fitting",
+                model.display()
+            );
+            format!("onnx:{}", model.display())
+        }
+    };
     for (scene, kind, name) in [
         (1, DatasetKind::Lm, "lm-style scene 000001"),
         (2, DatasetKind::Lmo, "lmo-style scene 000002"),
@@ -51,7 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let out = args.out.join(kind.name());
         let run_args = run_eval::Args {
             dataset: dataset.clone(),
-            backend: args.backend.clone(),
+            backend: backend.clone(),
             out: out.clone(),
             protocol: Protocol::Bop,
             dataset_kind: Some(kind),

@@ -152,12 +152,17 @@ pub(super) fn execute(args: &Args) -> anyhow::Result<Outcome> {
                 ModelSpec::Oracle(oracle) => {
                     Box::new(Oracle::new(*oracle, &dataset.images, &keypoints))
                 }
-                ModelSpec::Onnx(path) => Box::new(OnnxModel::load(
-                    path,
-                    keypoints.k + 1,
-                    pipeline_settings.points,
-                    args.method.batch_size,
-                )?),
+                ModelSpec::Onnx(path) => {
+                    let model = OnnxModel::load(
+                        path,
+                        keypoints.k + 1,
+                        pipeline_settings.points,
+                        args.method.batch_size,
+                    )?;
+                    let objects: Vec<u32> = keypoints.objects.keys().copied().collect();
+                    model.check_objects(&objects)?;
+                    Box::new(model)
+                }
             };
             let run = run_pipeline(
                 &dataset,

@@ -263,12 +263,7 @@ pub fn run_pipeline(
         },
         settings,
     };
-    let object_rows: BTreeMap<u32, usize> = keypoints
-        .objects
-        .keys()
-        .enumerate()
-        .map(|(row, &id)| (id, row))
-        .collect();
+    let object_rows = object_rows(keypoints);
     let images: Vec<(&ImageId, &Vec<(usize, u32)>)> = wanted.iter().collect();
     let mut run = PipelineRun::default();
     progress.begin("estimating poses", images.len() as u64);
@@ -382,6 +377,42 @@ fn load_refinement_models(
             ))
         })
         .collect()
+}
+
+/// The row of each object in the keypoints (a network's `obj_index`).
+fn object_rows(keypoints: &KeypointsFile) -> BTreeMap<u32, usize> {
+    keypoints
+        .objects
+        .keys()
+        .enumerate()
+        .map(|(row, &id)| (id, row))
+        .collect()
+}
+
+/// What a model reads of the target instances of image `id`, exactly as
+/// [`run_pipeline`] builds it (with an RGB crop of `crop_size` when given);
+/// instances without points are left out. For benchmarks and tests of
+/// direction models.
+pub fn observe(
+    dataset: &Dataset,
+    id: ImageId,
+    keypoints: &KeypointsFile,
+    crop_size: Option<(usize, usize)>,
+    settings: &PipelineSettings,
+) -> Result<Vec<Observation>> {
+    let wanted = dataset.target_instances();
+    let Some(list) = wanted.get(&id) else {
+        return Ok(Vec::new());
+    };
+    let observed = observe_image(
+        id,
+        &dataset.images[&id],
+        list,
+        &object_rows(keypoints),
+        crop_size,
+        settings,
+    )?;
+    Ok(observed.observations.into_iter().map(|(o, _)| o).collect())
 }
 
 /// Decodes one image and samples its instances.

@@ -65,3 +65,30 @@ pub fn generate_synth(args: &[&str]) -> (tempfile::TempDir, PathBuf) {
         .success();
     (tmp, root)
 }
+
+/// The Python of the project's environment (`.venv`, made by
+/// `scripts/setup_python.sh`), or `None` (with a note) where it is missing
+/// outside CI; in CI its absence fails the test. With `module`, the
+/// environment must also import it (`torch` needs `setup_python.sh --train`).
+pub fn project_python(module: Option<&str>) -> Option<PathBuf> {
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    let usable = python.is_file()
+        && module.is_none_or(|m| {
+            std::process::Command::new(&python)
+                .args(["-c", &format!("import {m}")])
+                .status()
+                .is_ok_and(|s| s.success())
+        });
+    if usable {
+        return Some(python);
+    }
+    let setup = match module {
+        Some("torch") => "bash scripts/setup_python.sh --train",
+        _ => "bash scripts/setup_python.sh",
+    };
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!("CI needs the project's Python environment: run {setup}");
+    }
+    eprintln!("skipping: the project's Python environment is missing (run {setup})");
+    None
+}
