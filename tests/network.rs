@@ -73,11 +73,7 @@ fn the_shipped_model_is_small_and_follows_the_contract() {
         masks: MaskSource::Dataset,
     };
     // A few instances of the lmo-style scene: six objects in one image.
-    let image = *dataset
-        .images
-        .keys()
-        .find(|id| id.scene_id == 2)
-        .unwrap();
+    let image = *dataset.images.keys().find(|id| id.scene_id == 2).unwrap();
     let observations = observe(&dataset, image, &keypoints, model.crop_size(), &settings).unwrap();
     assert!(observations.len() >= 3);
     let batch: Vec<_> = observations.iter().collect();
@@ -219,7 +215,10 @@ fn the_training_script_trains_exports_and_its_model_runs_in_run_eval() {
         onnx_files.push(std::fs::read(out.join("model.onnx")).unwrap());
     }
     // The same seed gives the same network, byte for byte.
-    assert!(onnx_files[0] == onnx_files[1], "two runs with one seed differ");
+    assert!(
+        onnx_files[0] == onnx_files[1],
+        "two runs with one seed differ"
+    );
 
     // run-eval evaluates the export (N = 64 points) end to end.
     let run = tmp.path().join("eval");
@@ -227,7 +226,10 @@ fn the_training_script_trains_exports_and_its_model_runs_in_run_eval() {
         .args(["run-eval", "--dataset"])
         .arg(&data)
         .arg("--backend")
-        .arg(format!("onnx:{}", tmp.path().join("a/model.onnx").display()))
+        .arg(format!(
+            "onnx:{}",
+            tmp.path().join("a/model.onnx").display()
+        ))
         .args(["--points", "64", "--out"])
         .arg(&run)
         .assert()

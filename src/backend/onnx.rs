@@ -241,16 +241,18 @@ impl OnnxModel {
     }
 
     fn read_trained_objects(&self, session: &Session) -> Result<Option<Vec<u32>>> {
-        let metadata = session
-            .metadata()
-            .map_err(|e| Error::data(&self.path, format!("cannot read the model's metadata: {e}")))?;
+        let metadata = session.metadata().map_err(|e| {
+            Error::data(&self.path, format!("cannot read the model's metadata: {e}"))
+        })?;
         metadata
             .custom(OBJECT_IDS_KEY)
             .map(|text| {
                 serde_json::from_str(&text).map_err(|e| {
                     Error::data(
                         &self.path,
-                        format!("metadata '{OBJECT_IDS_KEY}' is not a list of object ids ({e}): {text}"),
+                        format!(
+                            "metadata '{OBJECT_IDS_KEY}' is not a list of object ids ({e}): {text}"
+                        ),
                     )
                 })
             })

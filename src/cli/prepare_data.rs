@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
-use posebench::dataset::{DatasetKind, ModelSet, Split, open_dataset, open_dataset_split};
 use posebench::backend::onnx::DEFAULT_CROP_SIZE;
+use posebench::dataset::{DatasetKind, ModelSet, Split, open_dataset, open_dataset_split};
 use posebench::keypoints::DEFAULT_KEYPOINT_COUNT;
 use posebench::prepare::keypoints::KeypointsFile;
 use posebench::prepare::render_gt::render_ground_truth;

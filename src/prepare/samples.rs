@@ -511,7 +511,10 @@ pub fn write_samples(
                 "rgb",
                 "RGB bytes of the square crop of side max(w, h) centred on the mask's box, resampled to crop_size x crop_size by nearest neighbour, planar, 0 outside the image",
             ),
-            ("crop_choose", "cell of each point in the crop, row * crop_size + column"),
+            (
+                "crop_choose",
+                "cell of each point in the crop, row * crop_size + column",
+            ),
             (
                 "R",
                 "ground-truth rotation, model to camera; for a symmetric object the canonical one of its symmetric equivalents (largest trace), which the directions use",
