@@ -1,6 +1,6 @@
 """Exports a checkpoint of scripts/train.py (`model.pt`) to ONNX with the
 contract of posebench's ONNX backend, checked against PyTorch through
-onnxruntime (within 1e-4) on instances of a samples file.
+onnxruntime (within --tolerance, 1e-4) on instances of a samples file.
 
 Usage:
     .venv/bin/python scripts/export_onnx.py --checkpoint runs/net/model.pt \\
@@ -24,6 +24,7 @@ def main(argv=None) -> int:
     p.add_argument("--checkpoint", required=True, help="model.pt from scripts/train.py")
     p.add_argument("--samples", required=True, help=".npz of `prepare-data samples`: the check's inputs")
     p.add_argument("--out", required=True, help="the .onnx file to write")
+    p.add_argument("--tolerance", type=float, default=1e-4, help="largest difference from PyTorch")
     args = p.parse_args(argv)
     try:
         model, checkpoint = load_checkpoint(args.checkpoint)
@@ -47,7 +48,7 @@ def main(argv=None) -> int:
     picks = samples_io.random_picks(len(rows), samples.pool, points, torch.Generator().manual_seed(0))
     example = samples_io.batch(samples, rows, picks).inputs()
     try:
-        difference = export(model, args.out, example, checkpoint_metadata(checkpoint))
+        difference = export(model, args.out, example, checkpoint_metadata(checkpoint), args.tolerance)
     except ExportError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -58,6 +58,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--threads", type=int, help="CPU threads (default: all)")
     p.add_argument("--max-iterations", type=int, help="stop after this many iterations (smoke runs)")
+    p.add_argument(
+        "--export-tolerance", type=float, default=1e-4, help="largest difference of the ONNX export from PyTorch"
+    )
     # Network sizes (defaults: the small CPU model; the paper's size is
     # --width 64 --global-width 1024 --embedding 32 --cnn-width 64).
     p.add_argument("--width", type=int, default=16)
@@ -268,9 +271,11 @@ def main(argv=None) -> int:
     example_picks = (fixed_val if val is not None else fixed_train)[example_rows]
     example = samples_io.batch(example_source, example_rows, example_picks).inputs()
     try:
-        difference = export(model, os.path.join(args.out, "model.onnx"), example, checkpoint_metadata(checkpoint))
+        difference = export(
+            model, os.path.join(args.out, "model.onnx"), example, checkpoint_metadata(checkpoint), args.export_tolerance
+        )
     except ExportError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {e}; model.pt is kept (scripts/export_onnx.py exports it again)", file=sys.stderr)
         return 1
     print(f"exported {os.path.join(args.out, 'model.onnx')}: onnxruntime matches PyTorch within {difference:.2g}")
 

@@ -1,6 +1,7 @@
 """Export to ONNX with the contract of posebench's ONNX backend, checked
 against PyTorch through onnxruntime."""
 
+import copy
 import json
 import logging
 import os
@@ -49,7 +50,9 @@ def checkpoint_metadata(checkpoint: dict) -> dict:
     }
 
 
-def export(model: PointKeypointVotingNet, path: str, example: tuple, metadata: dict) -> float:
+def export(
+    model: PointKeypointVotingNet, path: str, example: tuple, metadata: dict, tolerance: float = TOLERANCE
+) -> float:
     """Writes `path` (atomically) and returns the largest difference from
     PyTorch over `example` (the five inputs, CPU tensors), at its batch size
     and at batch 1. The batch (B) and point (N) dimensions are dynamic; the
@@ -90,8 +93,12 @@ def export(model: PointKeypointVotingNet, path: str, example: tuple, metadata: d
         onnx.save(graph, checked)
         onnx.checker.check_model(checked)
         difference = max(compare(model, checked, example), compare(model, checked, tuple(t[:1] for t in example)))
-        if not difference <= TOLERANCE:
-            raise ExportError(f"{path}: onnxruntime differs from PyTorch by {difference:.3g} (> {TOLERANCE})")
+        if not difference <= tolerance:
+            raise ExportError(
+                f"{path}: onnxruntime differs from PyTorch by {difference:.3g} (> {tolerance:g}); PyTorch itself "
+                f"differs from its float64 result by {float64_difference(model, example):.3g} on these inputs, "
+                "so this much comes from float32 rounding in the network"
+            )
         os.replace(checked, path)
     return difference
 
@@ -109,3 +116,12 @@ def compare(model: PointKeypointVotingNet, onnx_path: str, inputs: tuple) -> flo
     if ours.shape != reference.shape:
         raise ExportError(f"{onnx_path}: output shape {ours.shape}, PyTorch gives {reference.shape}")
     return float(np.abs(ours - reference).max())
+
+
+def float64_difference(model: PointKeypointVotingNet, inputs: tuple) -> float:
+    """Largest difference between the model in float32 and in float64 on
+    `inputs`: how sensitive the network is to float32 rounding."""
+    wide = copy.deepcopy(model).double()
+    wide_inputs = tuple(t.double() if t.is_floating_point() else t for t in inputs)
+    with torch.no_grad():
+        return float((model(*inputs).double() - wide(*wide_inputs)).abs().max())
