@@ -4,6 +4,7 @@
 //! floats (row-major), `t` three floats in millimetres, `time` the seconds
 //! spent on the image (the same for every row of an image, or -1).
 
+use std::collections::HashMap;
 use std::io::Write;
 use std::path::Path;
 
@@ -63,6 +64,9 @@ pub fn parse_bop_results(path: &Path, bytes: &[u8]) -> Result<Vec<Estimate>> {
         ));
     }
     let mut estimates = Vec::new();
+    // Where each (scene, image, object, R, t) was first seen: a row that
+    // repeats one is an error (it would count one estimate twice).
+    let mut first_seen: HashMap<Vec<String>, u64> = HashMap::new();
     for record in reader.records() {
         let record = record.map_err(|e| {
             let line = e.position().map_or(0, |p| p.line());
@@ -109,6 +113,19 @@ pub fn parse_bop_results(path: &Path, bytes: &[u8]) -> Result<Vec<Estimate>> {
             }
             Ok(values)
         };
+        let key: Vec<String> = (0..6)
+            .map(|i| {
+                record[i]
+                    .split_ascii_whitespace()
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            })
+            .collect();
+        if let Some(first) = first_seen.insert(key, line) {
+            return Err(fail(format!(
+                "repeats line {first} (the same image, object and pose)"
+            )));
+        }
         let r: [f64; 9] = floats(4, 9)?.try_into().expect("length checked");
         let t: [f64; 3] = floats(5, 3)?.try_into().expect("length checked");
         let pose = Pose::from_row_major(&r, &t);
