@@ -219,6 +219,15 @@ fn the_training_script_trains_exports_and_its_model_runs_in_run_eval() {
         onnx_files[0] == onnx_files[1],
         "two runs with one seed differ"
     );
+    // The export records nothing of the machine it was made on (the
+    // exporter's stack traces name the source files by absolute path).
+    let checkout = root().to_str().unwrap().as_bytes();
+    for bytes in [&onnx_files[0], &std::fs::read(shipped_model()).unwrap()] {
+        assert!(
+            !bytes.windows(checkout.len()).any(|w| w == checkout),
+            "an ONNX file names the checkout's path"
+        );
+    }
 
     // run-eval evaluates the export (N = 64 points) end to end.
     let run = tmp.path().join("eval");

@@ -85,6 +85,7 @@ def export(
             )
         program.save(raw, external_data=False)
         graph = onnx.load(raw)
+        strip_provenance(graph)
         for key, value in metadata.items():
             entry = graph.metadata_props.add()
             entry.key = key
@@ -101,6 +102,19 @@ def export(
             )
         os.replace(checked, path)
     return difference
+
+
+def strip_provenance(graph: onnx.ModelProto) -> None:
+    """Removes what the exporter records of the exporting machine: the
+    per-node stack traces (with absolute source paths) and doc strings."""
+    for node in graph.graph.node:
+        del node.metadata_props[:]
+        node.doc_string = ""
+    for info in list(graph.graph.value_info) + list(graph.graph.input) + list(graph.graph.output):
+        del info.metadata_props[:]
+        info.doc_string = ""
+    graph.graph.doc_string = ""
+    graph.doc_string = ""
 
 
 def compare(model: PointKeypointVotingNet, onnx_path: str, inputs: tuple) -> float:
