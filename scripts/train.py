@@ -23,6 +23,7 @@ instance). Every random step is seeded by --seed.
 
 import argparse
 import csv
+import io
 import json
 import math
 import os
@@ -108,18 +109,26 @@ def evaluate(model, samples, picks, device, batch_size=64) -> dict:
     }
 
 
-def write_atomic(path: str, text: str) -> None:
+def write_atomic(path: str, write) -> None:
+    """Writes `path` through a temporary file in its folder, renamed when
+    complete (readable by all, as other outputs are); `write(tmp_path)`
+    fills the temporary file."""
     folder = os.path.dirname(os.path.abspath(path))
-    with tempfile.NamedTemporaryFile("w", dir=folder, delete=False, suffix=".tmp") as f:
-        f.write(text)
-    publish(f.name, path)
-
-
-def publish(tmp: str, path: str) -> None:
-    """Renames a finished temporary file to `path`, readable by all as
-    other outputs are."""
+    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+    os.close(fd)
+    write(tmp)
     os.chmod(tmp, 0o644)
     os.replace(tmp, path)
+
+
+def write_text(path: str, text: str) -> None:
+    """Writes `text` to `path` atomically."""
+
+    def fill(tmp):
+        with open(tmp, "w", newline="") as f:
+            f.write(text)
+
+    write_atomic(path, fill)
 
 
 def main(argv=None) -> int:
@@ -246,12 +255,12 @@ def main(argv=None) -> int:
         )
     seconds = time.monotonic() - started
 
-    with tempfile.NamedTemporaryFile("w", dir=args.out, delete=False, suffix=".tmp", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(log_rows[0]) if log_rows else ["epoch"])
-        writer.writeheader()
-        for row in log_rows:
-            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-    publish(f.name, os.path.join(args.out, "training_log.csv"))
+    log = io.StringIO(newline="")
+    writer = csv.DictWriter(log, fieldnames=list(log_rows[0]) if log_rows else ["epoch"])
+    writer.writeheader()
+    for row in log_rows:
+        writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    write_text(os.path.join(args.out, "training_log.csv"), log.getvalue())
 
     model = model.cpu().eval()
     checkpoint = {
@@ -262,9 +271,7 @@ def main(argv=None) -> int:
         "samples": os.path.basename(args.samples),
         "seed": args.seed,
     }
-    tmp_checkpoint = os.path.join(args.out, "model.pt.tmp")
-    torch.save(checkpoint, tmp_checkpoint)
-    os.replace(tmp_checkpoint, os.path.join(args.out, "model.pt"))
+    write_atomic(os.path.join(args.out, "model.pt"), lambda tmp: torch.save(checkpoint, tmp))
 
     example_source = val if val is not None else train
     example_rows = torch.arange(min(4, example_source.count))
@@ -294,7 +301,7 @@ def main(argv=None) -> int:
         "final": log_rows[-1] if log_rows else None,
         "onnx_max_difference": difference,
     }
-    write_atomic(os.path.join(args.out, "training.json"), json.dumps(summary, indent=2) + "\n")
+    write_text(os.path.join(args.out, "training.json"), json.dumps(summary, indent=2) + "\n")
     return 0
 
 
