@@ -16,6 +16,7 @@ pub mod dataset;
 pub mod error;
 pub mod estimates;
 pub mod evaluation;
+pub mod fuzzing;
 pub mod image_io;
 pub mod keypoints;
 pub mod math;
