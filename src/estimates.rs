@@ -5,11 +5,13 @@
 //! spent on the image (the same for every row of an image, or -1).
 
 use std::collections::HashMap;
-use std::io::Write;
-use std::path::Path;
+use std::fs::File;
+use std::hash::{Hash, Hasher};
+use std::io::{BufReader, Read, Write};
+use std::path::{Path, PathBuf};
 
 use crate::dataset::ImageId;
-use crate::error::{Error, Result, read_file};
+use crate::error::{Error, Result};
 use crate::math::Pose;
 
 /// The header of a BOP results file.
@@ -34,47 +36,70 @@ pub struct Estimate {
 
 /// Reads a BOP results CSV, checking every field.
 pub fn read_bop_results(path: &Path) -> Result<Vec<Estimate>> {
-    let bytes = read_file(path)?;
-    parse_bop_results(path, &bytes)
+    open_bop_results(path)?.collect()
 }
 
 /// Parses the bytes of a BOP results CSV (`path` names it in errors).
 pub fn parse_bop_results(path: &Path, bytes: &[u8]) -> Result<Vec<Estimate>> {
-    if bytes.iter().all(u8::is_ascii_whitespace) {
-        return Err(Error::data(
-            path,
-            "is empty (expected the header scene_id,im_id,obj_id,score,R,t,time)",
-        ));
-    }
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .trim(csv::Trim::All)
-        .from_reader(bytes);
-    let header = reader
-        .headers()
-        .map_err(|e| Error::data(path, format!("line 1: malformed CSV header: {e}")))?;
-    if header.iter().ne(HEADER.iter().copied()) {
-        return Err(Error::data(
-            path,
-            format!(
-                "line 1: header is '{}', expected '{}'",
-                header.iter().collect::<Vec<_>>().join(","),
-                HEADER.join(",")
-            ),
-        ));
-    }
-    let mut estimates = Vec::new();
-    // Where each (scene, image, object, R, t) was first seen: a row that
-    // repeats one is an error (it would count one estimate twice).
-    let mut first_seen: HashMap<Vec<String>, u64> = HashMap::new();
-    for record in reader.records() {
-        let record = record.map_err(|e| {
-            let line = e.position().map_or(0, |p| p.line());
-            Error::data(
-                path,
-                format!("line {line}: malformed CSV row: {}", csv_error_kind(&e)),
-            )
+    BopResults::new(path, bytes)?.collect()
+}
+
+/// Opens a BOP results CSV to read it one row at a time.
+pub fn open_bop_results(path: &Path) -> Result<BopResults<BufReader<File>>> {
+    let file = File::open(path).map_err(|e| Error::read(path, e))?;
+    BopResults::new(path, BufReader::new(file))
+}
+
+/// The rows of a BOP results CSV as estimates, read one at a time: memory
+/// does not grow with the rows but for 16 bytes each, the fingerprint that
+/// finds a row repeating an earlier one. Each item is an estimate or the
+/// error (file, line and fault) that ends the file.
+pub struct BopResults<R: Read> {
+    path: PathBuf,
+    records: csv::StringRecordsIntoIter<R>,
+    /// Where each row's fingerprint (a 128-bit hash of its scene, image,
+    /// object, score, R and t) was first seen.
+    first_seen: HashMap<u128, u64>,
+    failed: bool,
+}
+
+impl<R: Read> BopResults<R> {
+    /// Reads and checks the header of `source` (`path` names it in errors).
+    pub fn new(path: &Path, source: R) -> Result<Self> {
+        let mut reader = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .trim(csv::Trim::All)
+            .from_reader(source);
+        let header = reader.headers().map_err(|e| {
+            let fault = csv_error_kind(&e);
+            Error::data(path, format!("line 1: malformed CSV header: {fault}"))
         })?;
+        if header.iter().all(str::is_empty) {
+            return Err(Error::data(
+                path,
+                "is empty (expected the header scene_id,im_id,obj_id,score,R,t,time)",
+            ));
+        }
+        if header.iter().ne(HEADER.iter().copied()) {
+            return Err(Error::data(
+                path,
+                format!(
+                    "line 1: header is '{}', expected '{}'",
+                    header.iter().collect::<Vec<_>>().join(","),
+                    HEADER.join(",")
+                ),
+            ));
+        }
+        Ok(BopResults {
+            path: path.to_path_buf(),
+            records: reader.into_records(),
+            first_seen: HashMap::new(),
+            failed: false,
+        })
+    }
+
+    fn estimate(&mut self, record: &csv::StringRecord) -> Result<Estimate> {
+        let path = &self.path;
         let line = record.position().map_or(0, |p| p.line());
         let fail = |msg: String| Error::data(path, format!("line {line}: {msg}"));
         let int = |i: usize| {
@@ -113,15 +138,7 @@ pub fn parse_bop_results(path: &Path, bytes: &[u8]) -> Result<Vec<Estimate>> {
             }
             Ok(values)
         };
-        let key: Vec<String> = (0..6)
-            .map(|i| {
-                record[i]
-                    .split_ascii_whitespace()
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            })
-            .collect();
-        if let Some(first) = first_seen.insert(key, line) {
+        if let Some(first) = self.first_seen.insert(row_fingerprint(record), line) {
             return Err(fail(format!(
                 "repeats line {first} (the same image, object and pose)"
             )));
@@ -132,7 +149,7 @@ pub fn parse_bop_results(path: &Path, bytes: &[u8]) -> Result<Vec<Estimate>> {
         if let Some(fault) = pose.rotation_fault() {
             return Err(fail(fault));
         }
-        estimates.push(Estimate {
+        Ok(Estimate {
             image: ImageId {
                 scene_id: int(0)?,
                 im_id: int(1)?,
@@ -142,9 +159,49 @@ pub fn parse_bop_results(path: &Path, bytes: &[u8]) -> Result<Vec<Estimate>> {
             pose,
             time: float(6)?,
             line,
-        });
+        })
     }
-    Ok(estimates)
+}
+
+impl<R: Read> Iterator for BopResults<R> {
+    type Item = Result<Estimate>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.failed {
+            return None;
+        }
+        let item = match self.records.next()? {
+            Ok(record) => self.estimate(&record),
+            Err(e) => {
+                let line = e.position().map_or(0, |p| p.line());
+                Err(Error::data(
+                    &self.path,
+                    format!("line {line}: malformed CSV row: {}", csv_error_kind(&e)),
+                ))
+            }
+        };
+        self.failed = item.is_err();
+        Some(item)
+    }
+}
+
+/// A 128-bit hash of a row's first six fields (scene, image, object, score,
+/// R and t), with runs of whitespace inside a field read as one space: two
+/// rows that say the same thing have the same fingerprint, and two that do
+/// not collide with a chance of about 2^-128 per pair.
+fn row_fingerprint(record: &csv::StringRecord) -> u128 {
+    let half = |salt: u8| {
+        let mut hasher = std::hash::DefaultHasher::new();
+        salt.hash(&mut hasher);
+        for field in record.iter().take(6) {
+            for token in field.split_ascii_whitespace() {
+                token.hash(&mut hasher);
+            }
+            0xFFu8.hash(&mut hasher);
+        }
+        hasher.finish()
+    };
+    (u128::from(half(0)) << 64) | u128::from(half(1))
 }
 
 /// A one-line description of a CSV error without its position.

@@ -367,7 +367,7 @@ fn vsd_agrees_with_a_direct_per_pixel_implementation() {
                 .collect();
         let (gt_id, errors) = e.errors[0];
         let gt = ray_cast_depth(camera, &model.mesh, &image.instances[gt_id].pose);
-        let est = ray_cast_depth(camera, &model.mesh, &estimates[e.input_index].pose);
+        let est = ray_cast_depth(camera, &model.mesh, &e.pose);
         let vsd = errors.vsd.unwrap();
         for (k, tau) in posebench::metrics::vsd::bop19_vsd_taus()
             .into_iter()

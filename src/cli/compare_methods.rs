@@ -9,8 +9,8 @@ use posebench::compare::{
     parse_run, read_run,
 };
 use posebench::dataset::{Dataset, DatasetKind, open_dataset};
-use posebench::estimates::read_bop_results;
-use posebench::evaluation::evaluate;
+use posebench::estimates::open_bop_results;
+use posebench::evaluation::{Candidates, evaluate_candidates};
 use posebench::protocol::Protocol;
 use posebench::published::{built_in, parse_published};
 use posebench::report::{RunContext, RunReport, SummaryJson, TargetsCsv, write_atomic};
@@ -71,13 +71,14 @@ fn score_results_file(
     dataset: &Dataset,
     protocol: Protocol,
 ) -> anyhow::Result<RunDirectory> {
-    let estimates = read_bop_results(path)?;
+    let candidates = Candidates::collect(dataset, open_bop_results(path)?, path)?;
     let settings = protocol.settings(dataset.kind, 0);
-    let evaluation = evaluate(dataset, &estimates, path, &settings, &progress_bar())?;
+    let evaluation = evaluate_candidates(dataset, &candidates, &settings, &progress_bar())?;
     let context = RunContext {
         evaluation: &evaluation,
         dataset,
         backend: format!("poses:{}", path.display()),
+        shard: None,
         pipeline: None,
     };
     Ok(parse_run(

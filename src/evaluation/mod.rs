@@ -20,10 +20,12 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
-use crate::dataset::{Dataset, ImageGt, ImageId};
+use crate::dataset::{Dataset, ImageGt, ImageId, Target};
 use crate::error::{Error, Result};
 use crate::estimates::Estimate;
+use crate::math::Pose;
 use crate::metrics::matching::{
     Counts, Recall, average_recall, bop19_mspd_thresholds, bop19_mssd_thresholds, greedy_match,
 };
@@ -45,7 +47,7 @@ pub const ADD_THRESHOLD: f64 = 0.1;
 pub const PROJ_THRESHOLD: f64 = 5.0;
 
 /// Every error of one estimate against one ground truth.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ErrorSet {
     /// ADD (mm).
     pub add: f64,
@@ -71,16 +73,18 @@ pub struct ErrorSet {
 pub const VSD_TAU_COUNT: usize = 10;
 
 /// An evaluated estimate and its errors against each ground truth of its object.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvaluatedEstimate {
-    /// Index of the estimate in the input.
-    pub input_index: usize,
+    /// Line of the results file the estimate came from (0 if none).
+    pub line: u64,
     /// The image.
     pub image: ImageId,
     /// Object id.
     pub obj_id: u32,
     /// Confidence score.
     pub score: f64,
+    /// The estimated pose.
+    pub pose: Pose,
     /// `(gt_id, errors)` for every ground truth of the object, by `gt_id`.
     pub errors: Vec<(usize, ErrorSet)>,
 }
@@ -217,6 +221,274 @@ struct TargetGroup {
     evaluated: std::ops::Range<usize>,
 }
 
+/// The estimates that scoring keeps, read in one pass: for each target
+/// (image, object), its `inst_count` highest-scoring estimates (ties keep
+/// file order). Memory grows with the targets, not with the estimates.
+#[derive(Clone, Debug, Default)]
+pub struct Candidates {
+    by_target: BTreeMap<(ImageId, u32), Vec<Estimate>>,
+    /// Estimates read, kept or not.
+    pub read: usize,
+}
+
+impl Candidates {
+    /// Reads `estimates` (from `source`, named in errors) for the targets of
+    /// `dataset`; an estimate of an object the dataset does not have is an
+    /// error.
+    pub fn collect(
+        dataset: &Dataset,
+        estimates: impl IntoIterator<Item = Result<Estimate>>,
+        source: &Path,
+    ) -> Result<Self> {
+        let wanted: BTreeMap<(ImageId, u32), usize> = dataset
+            .targets
+            .iter()
+            .map(|t| ((t.image, t.obj_id), t.inst_count as usize))
+            .collect();
+        let mut candidates = Candidates::default();
+        for estimate in estimates {
+            let e = estimate?;
+            candidates.read += 1;
+            if !dataset.objects.contains_key(&e.obj_id) {
+                let known = dataset
+                    .objects
+                    .keys()
+                    .map(u32::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                return Err(Error::data(
+                    source,
+                    format!(
+                        "line {}: object id {} is not in the dataset (its objects: {known})",
+                        e.line, e.obj_id
+                    ),
+                ));
+            }
+            let key = (e.image, e.obj_id);
+            if let Some(&keep) = wanted.get(&key) {
+                let kept = candidates.by_target.entry(key).or_default();
+                // After every estimate of an equal or higher score: ties keep file order.
+                let at = kept.partition_point(|k| k.score >= e.score);
+                if at < keep {
+                    kept.insert(at, e);
+                    kept.truncate(keep);
+                }
+            }
+        }
+        Ok(candidates)
+    }
+
+    /// The kept estimates of a target, by decreasing score.
+    pub fn of_target(&self, image: ImageId, obj_id: u32) -> &[Estimate] {
+        self.by_target
+            .get(&(image, obj_id))
+            .map_or(&[], Vec::as_slice)
+    }
+}
+
+/// Scores estimates against a dataset: the models and valid ground truths,
+/// loaded once, then any set of images scored on its own
+/// ([`Scoring::score_images`]) and the outcomes combined
+/// ([`Scoring::aggregate`]). Scoring the images in parts gives exactly what
+/// scoring them at once gives.
+pub struct Scoring<'a> {
+    dataset: &'a Dataset,
+    settings: ProtocolSettings,
+    models: BTreeMap<u32, EvalModel>,
+    valid: BTreeMap<ImageId, Vec<bool>>,
+    targets_by_image: BTreeMap<ImageId, Vec<&'a Target>>,
+    with_depth: bool,
+}
+
+impl<'a> Scoring<'a> {
+    /// Loads what scoring `dataset` under `settings` needs.
+    pub fn new(dataset: &'a Dataset, settings: &ProtocolSettings) -> Result<Self> {
+        let obj_ids: BTreeSet<u32> = dataset.targets.iter().map(|t| t.obj_id).collect();
+        let models = load_eval_models(dataset, settings, &obj_ids)?;
+        let with_depth = dataset
+            .targets
+            .iter()
+            .all(|t| dataset.images[&t.image].files.depth.is_some());
+        if with_depth && let Some(m) = models.values().find(|m| m.mesh.faces.is_empty()) {
+            return Err(Error::data(
+                &m.path,
+                "mesh has no faces, so it cannot be rendered for VSD",
+            ));
+        }
+        let mut targets_by_image: BTreeMap<ImageId, Vec<&Target>> = BTreeMap::new();
+        for t in &dataset.targets {
+            targets_by_image.entry(t.image).or_default().push(t);
+        }
+        Ok(Scoring {
+            dataset,
+            settings: settings.clone(),
+            valid: valid_ground_truths(dataset),
+            models,
+            targets_by_image,
+            with_depth,
+        })
+    }
+
+    /// The images with targets, in order.
+    pub fn images(&self) -> impl Iterator<Item = ImageId> + '_ {
+        self.targets_by_image.keys().copied()
+    }
+
+    /// Number of valid ground truths (targets) of an image.
+    pub fn instances_of(&self, image: ImageId) -> usize {
+        self.valid
+            .get(&image)
+            .map_or(0, |v| v.iter().filter(|&&b| b).count())
+    }
+
+    /// Every error of each kept estimate of the targets of `images` against
+    /// each ground truth of its object (VSD too when the dataset has depth),
+    /// in target order and by decreasing score within a target.
+    pub fn score_images(
+        &self,
+        images: &[ImageId],
+        candidates: &Candidates,
+    ) -> Result<Vec<EvaluatedEstimate>> {
+        let per_image: Vec<Vec<EvaluatedEstimate>> = images
+            .par_iter()
+            .map(|&id| self.score_image(id, candidates))
+            .collect::<Result<_>>()?;
+        Ok(per_image.into_iter().flatten().collect())
+    }
+
+    fn score_image(&self, id: ImageId, candidates: &Candidates) -> Result<Vec<EvaluatedEstimate>> {
+        let image = &self.dataset.images[&id];
+        let mut evaluated = Vec::new();
+        for target in self.targets_by_image.get(&id).into_iter().flatten() {
+            let model = &self.models[&target.obj_id];
+            for est in candidates.of_target(id, target.obj_id) {
+                let errors = image
+                    .instances
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, g)| g.obj_id == est.obj_id)
+                    .map(|(gt_id, g)| {
+                        (
+                            gt_id,
+                            pair_errors(model, image, &self.settings, est, &g.pose),
+                        )
+                    })
+                    .collect();
+                evaluated.push(EvaluatedEstimate {
+                    line: est.line,
+                    image: id,
+                    obj_id: est.obj_id,
+                    score: est.score,
+                    pose: est.pose,
+                    errors,
+                });
+            }
+        }
+        if self.with_depth && !evaluated.is_empty() {
+            self.add_vsd(id, image, &mut evaluated)?;
+        }
+        Ok(evaluated)
+    }
+
+    /// Computes the VSD of every evaluated pair of one image: the test depth
+    /// is decoded once, each ground truth rendered once, each estimate once
+    /// (and only when some ground truth's sphere projection overlaps it).
+    fn add_vsd(
+        &self,
+        id: ImageId,
+        image: &ImageGt,
+        evaluated: &mut [EvaluatedEstimate],
+    ) -> Result<()> {
+        let camera = &image.camera;
+        let taus = bop19_vsd_taus();
+        let dist_test = depth_to_distance(&image.read_depth(id)?, camera);
+        let mut gt_dist: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+        for ev in evaluated {
+            let model = &self.models[&ev.obj_id];
+            let radius = 0.5 * model.diameter;
+            let est_pose = ev.pose;
+            let mut est_dist: Option<Vec<f64>> = None;
+            for (gt_id, errors) in &mut ev.errors {
+                let gt_pose = image.instances[*gt_id].pose;
+                let mut vsd_errors = [1.0; VSD_TAU_COUNT];
+                if sphere_projections_overlap(radius, &est_pose.translation, &gt_pose.translation) {
+                    let g = gt_dist.entry(*gt_id).or_insert_with(|| {
+                        depth_to_distance(
+                            &render_depth(camera, &model.mesh, &gt_pose).depth,
+                            camera,
+                        )
+                    });
+                    let e = est_dist.get_or_insert_with(|| {
+                        depth_to_distance(
+                            &render_depth(camera, &model.mesh, &est_pose).depth,
+                            camera,
+                        )
+                    });
+                    vsd_errors.copy_from_slice(&vsd(
+                        &dist_test,
+                        g,
+                        e,
+                        VSD_DELTA_MM,
+                        &taus,
+                        model.diameter,
+                    ));
+                }
+                errors.vsd = Some(vsd_errors);
+            }
+        }
+        Ok(())
+    }
+
+    /// The evaluation of the targets of `images` from their evaluated
+    /// estimates (as [`Scoring::score_images`] gives them, in image order).
+    pub fn aggregate(
+        self,
+        images: &BTreeSet<ImageId>,
+        evaluated: Vec<EvaluatedEstimate>,
+        estimates_read: usize,
+    ) -> Result<Evaluation> {
+        let dataset = self.dataset;
+        let mut groups = Vec::new();
+        let mut next = 0;
+        for target in dataset.targets.iter().filter(|t| images.contains(&t.image)) {
+            let gts = dataset.images[&target.image]
+                .instances
+                .iter()
+                .enumerate()
+                .filter(|(_, g)| g.obj_id == target.obj_id)
+                .map(|(gt_id, _)| (gt_id, self.valid[&target.image][gt_id]))
+                .collect();
+            let start = next;
+            while next < evaluated.len()
+                && (evaluated[next].image, evaluated[next].obj_id) == (target.image, target.obj_id)
+            {
+                next += 1;
+            }
+            groups.push(TargetGroup {
+                image: target.image,
+                obj_id: target.obj_id,
+                gts,
+                evaluated: start..next,
+            });
+        }
+        if next != evaluated.len() {
+            return Err(Error::Config(format!(
+                "internal: evaluated estimate {next} of {} belongs to no target in order",
+                evaluated.len()
+            )));
+        }
+        Ok(score_groups(
+            dataset,
+            &self.settings,
+            groups,
+            evaluated,
+            self.models,
+            self.with_depth,
+            estimates_read,
+        ))
+    }
+}
+
 /// Scores `estimates` (read from `source`, named in errors) on `dataset`.
 pub fn evaluate(
     dataset: &Dataset,
@@ -225,93 +497,40 @@ pub fn evaluate(
     settings: &ProtocolSettings,
     progress: &dyn Progress,
 ) -> Result<Evaluation> {
-    for e in estimates {
-        if !dataset.objects.contains_key(&e.obj_id) {
-            let known = dataset
-                .objects
-                .keys()
-                .map(u32::to_string)
-                .collect::<Vec<_>>()
-                .join(", ");
-            return Err(Error::data(
-                source,
-                format!(
-                    "line {}: object id {} is not in the dataset (its objects: {known})",
-                    e.line, e.obj_id
-                ),
-            ));
-        }
-    }
-    let mut by_target: BTreeMap<(ImageId, u32), Vec<usize>> = BTreeMap::new();
-    for (i, e) in estimates.iter().enumerate() {
-        by_target.entry((e.image, e.obj_id)).or_default().push(i);
-    }
+    let candidates = Candidates::collect(dataset, estimates.iter().copied().map(Ok), source)?;
+    evaluate_candidates(dataset, &candidates, settings, progress)
+}
 
-    let valid = valid_ground_truths(dataset);
-    let mut groups = Vec::with_capacity(dataset.targets.len());
-    let mut jobs: Vec<usize> = Vec::new();
-    for target in &dataset.targets {
-        let image = &dataset.images[&target.image];
-        let gts = image
-            .instances
-            .iter()
-            .enumerate()
-            .filter(|(_, g)| g.obj_id == target.obj_id)
-            .map(|(gt_id, _)| (gt_id, valid[&target.image][gt_id]))
-            .collect();
-        let start = jobs.len();
-        if let Some(candidates) = by_target.get(&(target.image, target.obj_id)) {
-            let mut sorted = candidates.clone();
-            sorted.sort_by(|&a, &b| estimates[b].score.total_cmp(&estimates[a].score));
-            sorted.truncate(target.inst_count as usize);
-            jobs.extend(sorted);
-        }
-        groups.push(TargetGroup {
-            image: target.image,
-            obj_id: target.obj_id,
-            gts,
-            evaluated: start..jobs.len(),
-        });
+/// Scores the estimates that [`Candidates::collect`] kept (from a file read
+/// one row at a time, say) on `dataset`.
+pub fn evaluate_candidates(
+    dataset: &Dataset,
+    candidates: &Candidates,
+    settings: &ProtocolSettings,
+    progress: &dyn Progress,
+) -> Result<Evaluation> {
+    let scoring = Scoring::new(dataset, settings)?;
+    let images: Vec<ImageId> = scoring.images().collect();
+    progress.begin("scoring estimates", images.len() as u64);
+    let mut evaluated = Vec::new();
+    for chunk in images.chunks(64) {
+        evaluated.extend(scoring.score_images(chunk, candidates)?);
+        progress.advance(chunk.len() as u64);
     }
-
-    let obj_ids: BTreeSet<u32> = dataset.targets.iter().map(|t| t.obj_id).collect();
-    let models = load_eval_models(dataset, settings, &obj_ids)?;
-
-    progress.begin("scoring estimates", jobs.len() as u64);
-    let evaluated: Vec<EvaluatedEstimate> = jobs
-        .par_iter()
-        .map(|&i| {
-            let est = &estimates[i];
-            let image = &dataset.images[&est.image];
-            let model = &models[&est.obj_id];
-            let errors = image
-                .instances
-                .iter()
-                .enumerate()
-                .filter(|(_, g)| g.obj_id == est.obj_id)
-                .map(|(gt_id, g)| (gt_id, pair_errors(model, image, settings, est, &g.pose)))
-                .collect();
-            progress.advance(1);
-            EvaluatedEstimate {
-                input_index: i,
-                image: est.image,
-                obj_id: est.obj_id,
-                score: est.score,
-                errors,
-            }
-        })
-        .collect();
     progress.end();
+    scoring.aggregate(&images.into_iter().collect(), evaluated, candidates.read)
+}
 
-    let with_depth = dataset
-        .targets
-        .iter()
-        .all(|t| dataset.images[&t.image].files.depth.is_some());
-    let mut evaluated = evaluated;
-    if with_depth {
-        add_vsd(dataset, estimates, &models, &mut evaluated, progress)?;
-    }
-
+/// Recalls and average recalls of the target groups.
+fn score_groups(
+    dataset: &Dataset,
+    settings: &ProtocolSettings,
+    groups: Vec<TargetGroup>,
+    evaluated: Vec<EvaluatedEstimate>,
+    models: BTreeMap<u32, EvalModel>,
+    with_depth: bool,
+    estimates_read: usize,
+) -> Evaluation {
     let mut targets = BTreeMap::new();
     let mut missed = BTreeMap::new();
     for g in &groups {
@@ -384,14 +603,14 @@ pub fn evaluate(
     let ar_vsd = vsd_recalls
         .as_ref()
         .map(|r| average_recall(&r.iter().flatten().cloned().collect::<Vec<_>>()));
-    Ok(Evaluation {
+    Evaluation {
         target_hits,
         ad_curve,
         target_ar,
         settings: settings.clone(),
         vsd_recalls,
         ar_vsd,
-        estimates_read: estimates.len(),
+        estimates_read,
         ar_mssd: average_recall(&mssd_recalls),
         ar_mspd: average_recall(&mspd_recalls),
         evaluated,
@@ -401,7 +620,7 @@ pub fn evaluate(
         mssd_recalls,
         mspd_recalls,
         models,
-    })
+    }
 }
 
 /// Every error of `est` against the ground-truth pose `gt`.
@@ -445,84 +664,6 @@ fn pair_errors(
         proj: pose_error::projection_error_px(p, &image.camera, &est.pose, gt),
         vsd: None,
     }
-}
-
-/// Computes the VSD of every evaluated pair, one image at a time: the test
-/// depth is decoded once, each ground truth is rendered once, each estimate
-/// once (and only when some ground truth's sphere projection overlaps it).
-fn add_vsd(
-    dataset: &Dataset,
-    estimates: &[Estimate],
-    models: &BTreeMap<u32, EvalModel>,
-    evaluated: &mut [EvaluatedEstimate],
-    progress: &dyn Progress,
-) -> Result<()> {
-    for m in models.values() {
-        if m.mesh.faces.is_empty() {
-            return Err(Error::data(
-                &m.path,
-                "mesh has no faces, so it cannot be rendered for VSD",
-            ));
-        }
-    }
-    let mut by_image: BTreeMap<ImageId, Vec<usize>> = BTreeMap::new();
-    for (i, e) in evaluated.iter().enumerate() {
-        by_image.entry(e.image).or_default().push(i);
-    }
-    let taus = bop19_vsd_taus();
-    progress.begin("VSD (rendering)", by_image.len() as u64);
-    let per_image: Vec<Vec<(usize, usize, [f64; VSD_TAU_COUNT])>> = by_image
-        .par_iter()
-        .map(|(image_id, indices)| {
-            let image = &dataset.images[image_id];
-            let camera = &image.camera;
-            let depth = image.read_depth(*image_id)?;
-            let dist_test = depth_to_distance(&depth, camera);
-            let mut gt_dist: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
-            let mut out = Vec::new();
-            for &i in indices {
-                let ev = &evaluated[i];
-                let model = &models[&ev.obj_id];
-                let est_pose = estimates[ev.input_index].pose;
-                let mut est_dist: Option<Vec<f64>> = None;
-                for &(gt_id, _) in &ev.errors {
-                    let gt_pose = image.instances[gt_id].pose;
-                    let radius = 0.5 * model.diameter;
-                    let mut errors = [1.0; VSD_TAU_COUNT];
-                    if sphere_projections_overlap(
-                        radius,
-                        &est_pose.translation,
-                        &gt_pose.translation,
-                    ) {
-                        let g = gt_dist.entry(gt_id).or_insert_with(|| {
-                            depth_to_distance(
-                                &render_depth(camera, &model.mesh, &gt_pose).depth,
-                                camera,
-                            )
-                        });
-                        let e = est_dist.get_or_insert_with(|| {
-                            depth_to_distance(
-                                &render_depth(camera, &model.mesh, &est_pose).depth,
-                                camera,
-                            )
-                        });
-                        let v = vsd(&dist_test, g, e, VSD_DELTA_MM, &taus, model.diameter);
-                        errors.copy_from_slice(&v);
-                    }
-                    out.push((i, gt_id, errors));
-                }
-            }
-            progress.advance(1);
-            Ok(out)
-        })
-        .collect::<Result<_>>()?;
-    progress.end();
-    for (i, gt_id, errors) in per_image.into_iter().flatten() {
-        if let Some((_, e)) = evaluated[i].errors.iter_mut().find(|(g, _)| *g == gt_id) {
-            e.vsd = Some(errors);
-        }
-    }
-    Ok(())
 }
 
 /// For each image, whether each ground truth is valid: one of the
