@@ -18,6 +18,7 @@ pub mod estimates;
 pub mod evaluation;
 pub mod fuzzing;
 pub mod image_io;
+pub mod job;
 pub mod keypoints;
 pub mod math;
 pub mod mesh;

@@ -24,7 +24,7 @@ pub type Matrix3 = na::Matrix3<Real>;
 pub const ORTHONORMAL_TOLERANCE: Real = 2e-2;
 
 /// A rigid transformation from the model frame to the camera frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Pose {
     /// Rotation `R` (row-major in files).
     pub rotation: Matrix3,

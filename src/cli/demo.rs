@@ -73,6 +73,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             seed: 0,
             scenes: vec![scene],
             method: args.method.clone(),
+            resume: false,
+            shard: None,
         };
         println!("\n## {name}\n");
         let outcome = run_eval::execute(&run_args)?;

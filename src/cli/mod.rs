@@ -6,6 +6,7 @@
 
 mod compare_methods;
 mod demo;
+mod merge;
 mod prepare_data;
 mod progress;
 mod run_eval;
@@ -34,6 +35,8 @@ struct Cli {
 enum Command {
     /// Score a model backend's poses on a dataset and write a run directory.
     RunEval(run_eval::Args),
+    /// Combine the shard directories of a sharded run-eval into the whole run.
+    Merge(merge::Args),
     /// Per-object LINEMOD and Occlusion tables of runs beside the published
     /// baselines, with intervals and paired tests.
     CompareMethods(compare_methods::Args),
@@ -70,6 +73,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::RunEval(args) => run_eval::run(args),
         Command::Demo(args) => demo::run(args),
+        Command::Merge(args) => merge::run(args),
         Command::CompareMethods(args) => compare_methods::run(args),
         Command::PrepareData(args) => prepare_data::run(args),
         Command::Synth(args) => synth::run(args),

@@ -3,29 +3,34 @@
 //! write a run directory.
 
 use std::collections::BTreeSet;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use posebench::backend::onnx::{DEFAULT_BATCH, OnnxModel};
 use posebench::backend::{BackendSpec, DirectionModel, ModelSpec, Oracle};
-use posebench::dataset::{Dataset, DatasetKind, ModelSet, open_dataset};
-use posebench::estimates::{Estimate, read_bop_results};
-use posebench::evaluation::{Criterion, Evaluation, evaluate};
+use posebench::dataset::{Dataset, DatasetKind, ImageId, ModelSet, open_dataset};
+use posebench::estimates::open_bop_results;
+use posebench::evaluation::{Candidates, Criterion, Evaluation, Scoring};
+use posebench::job::journal::{JOURNAL_FILE, Journal, JournalHeader, Wave};
+use posebench::job::{BlockRecord, Shard, assemble, owned_blocks, plan_blocks, run_blocks};
 use posebench::keypoints::DEFAULT_KEYPOINT_COUNT;
 use posebench::pipeline::icp::IcpSettings;
 use posebench::pipeline::voting::{
     DEFAULT_CONFIDENCE, DEFAULT_HYPOTHESES, DEFAULT_THETA, VotingSettings,
 };
-use posebench::pipeline::{MaskSource, PipelineRun, PipelineSettings, run_pipeline};
+use posebench::pipeline::{MaskSource, Pipeline, PipelineRun, PipelineSettings};
 use posebench::prepare::keypoints::KeypointsFile;
 use posebench::prepare::samples::DEFAULT_POINT_COUNT;
-use posebench::protocol::Protocol;
+use posebench::protocol::{Protocol, ProtocolSettings};
 use posebench::report::{PipelineContext, RunContext, write_run};
+use serde::{Deserialize, Serialize};
 
 use super::progress::progress_bar;
 
-/// Arguments of `run-eval`.
-#[derive(clap::Args, Clone)]
+/// Arguments of `run-eval`. Those that decide the results are recorded in
+/// the run's journal ([`run_settings`]); `--out`, `--resume` and `--shard`
+/// are not.
+#[derive(clap::Args, Clone, Serialize, Deserialize)]
 pub struct Args {
     /// Dataset folder: BOP (`lm`, `lmo`) or DenseFusion's `Linemod_preprocessed`.
     #[arg(long, value_name = "DIR")]
@@ -38,15 +43,18 @@ pub struct Args {
     pub backend: String,
     /// Output run directory (created; existing files are replaced).
     #[arg(long, value_name = "DIR")]
+    #[serde(skip)]
     pub out: PathBuf,
     /// Evaluation protocol: `bop` (models_eval, every vertex, ADD-S ground
     /// truth to estimate) or `densefusion` (models, 500 seeded vertices,
     /// ADD-S estimate to ground truth, symmetric {10, 11}).
     #[arg(long, default_value = "bop", value_parser = parse_protocol)]
+    #[serde(with = "protocol_name")]
     pub protocol: Protocol,
     /// Dataset kind (`lm` or `lmo`); decides the symmetric objects. Default:
     /// inferred from the dataset folder's name.
     #[arg(long, value_parser = parse_kind)]
+    #[serde(with = "kind_name")]
     pub dataset_kind: Option<DatasetKind>,
     /// Seed of every random draw: the densefusion protocol's vertices, the
     /// pipeline's point sampling and voting.
@@ -57,10 +65,59 @@ pub struct Args {
     pub scenes: Vec<u32>,
     #[command(flatten)]
     pub method: MethodArgs,
+    /// Continue the interrupted run in `--out` from the blocks its journal
+    /// (`run.journal`) holds; the settings must be the run's. Without a
+    /// journal there, the run starts from the beginning.
+    #[arg(long)]
+    #[serde(skip)]
+    pub resume: bool,
+    /// Compute only shard I of N: the blocks of images `b` with
+    /// `b mod N = I - 1` (a deterministic 1/N of the targets). `posebench
+    /// merge` combines the N shard directories into the whole run.
+    #[arg(long, value_name = "I/N", value_parser = Shard::parse)]
+    #[serde(skip)]
+    pub shard: Option<Shard>,
+}
+
+/// Serde of a protocol by its name.
+mod protocol_name {
+    use posebench::protocol::Protocol;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(p: &Protocol, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(p.name())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Protocol, D::Error> {
+        let name = String::deserialize(d)?;
+        Protocol::parse(&name).ok_or_else(|| serde::de::Error::custom(format!("protocol {name}")))
+    }
+}
+
+/// Serde of an optional dataset kind by its name.
+mod kind_name {
+    use posebench::dataset::DatasetKind;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(k: &Option<DatasetKind>, s: S) -> Result<S::Ok, S::Error> {
+        match k {
+            Some(k) => s.serialize_some(k.name()),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<DatasetKind>, D::Error> {
+        Option::<String>::deserialize(d)?
+            .map(|name| {
+                DatasetKind::parse(&name)
+                    .ok_or_else(|| serde::de::Error::custom(format!("dataset kind {name}")))
+            })
+            .transpose()
+    }
 }
 
 /// Settings of the method's pipeline (oracle and onnx backends).
-#[derive(clap::Args, Clone)]
+#[derive(clap::Args, Clone, Serialize, Deserialize)]
 pub struct MethodArgs {
     /// Points sampled per instance (the paper's N).
     #[arg(long, default_value_t = DEFAULT_POINT_COUNT)]
@@ -127,85 +184,293 @@ pub(super) struct Outcome {
 
 /// Runs `run-eval` without printing.
 pub(super) fn execute(args: &Args) -> anyhow::Result<Outcome> {
-    let backend = BackendSpec::parse(&args.backend)?;
-    if args.out.is_file() {
-        anyhow::bail!("--out {} is a file, not a folder", args.out.display());
-    }
-    let mut dataset = open_dataset(&args.dataset, args.dataset_kind)?;
-    if !args.scenes.is_empty() {
-        let scenes: BTreeSet<u32> = args.scenes.iter().copied().collect();
-        dataset.retain_scenes(&scenes);
-        anyhow::ensure!(
-            !dataset.targets.is_empty(),
-            "{}: no targets in scenes {:?}",
-            args.dataset.display(),
-            args.scenes
-        );
-    }
-    let settings = args.protocol.settings(dataset.kind, args.seed);
+    let prepared = Prepared::new(args)?;
+    let scoring = Scoring::new(&prepared.dataset, &prepared.protocol)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create the run directory {}", args.out.display()))?;
+    let journal_path = args.out.join(JOURNAL_FILE);
+    let settings = run_settings(args, &prepared.backend)?;
     let progress = progress_bar();
-    let (estimates, source, pipeline) = match &backend {
-        BackendSpec::Poses(path) => (read_bop_results(path)?, path.clone(), None),
-        BackendSpec::Model(spec) => {
-            let (pipeline_settings, keypoints, keypoints_source) = method_setup(args, &dataset)?;
-            let model: Box<dyn DirectionModel + '_> = match spec {
-                ModelSpec::Oracle(oracle) => {
-                    Box::new(Oracle::new(*oracle, &dataset.images, &keypoints))
-                }
-                ModelSpec::Onnx(path) => {
-                    let model = OnnxModel::load(
-                        path,
-                        keypoints.k + 1,
-                        pipeline_settings.points,
-                        args.method.batch_size,
-                    )?;
-                    let objects: Vec<u32> = keypoints.objects.keys().copied().collect();
-                    model.check_objects(&objects)?;
-                    Box::new(model)
-                }
+    let poses_path = args.out.join("poses.csv");
+    let (blocks, waves, estimates_read) = match (&prepared.backend, &prepared.method) {
+        (BackendSpec::Poses(path), _) => {
+            let candidates = Candidates::collect(&prepared.dataset, open_bop_results(path)?, path)?;
+            let blocks = plan_blocks(&scoring, block_instances(args, &prepared.backend));
+            let header =
+                JournalHeader::new(settings, args.shard, blocks.len(), Some(candidates.read));
+            let (mut journal, done) = open_journal(args, &journal_path, &header)?;
+            let owned = owned_blocks(blocks.len(), args.shard);
+            let work = |block, images: &[ImageId]| {
+                Ok(BlockRecord {
+                    block,
+                    pipeline: None,
+                    evaluated: scoring.score_images(images, &candidates)?,
+                })
             };
-            let run = run_pipeline(
-                &dataset,
+            let waves = run_blocks(&blocks, &owned, done, &mut journal, work, &progress)?;
+            (blocks, waves, Some(candidates.read))
+        }
+        (BackendSpec::Model(spec), Some(method)) => {
+            let model = load_model(spec, method, args, &prepared.dataset)?;
+            let pipeline = Pipeline::new(
+                &prepared.dataset,
                 model.as_ref(),
-                &keypoints,
-                &pipeline_settings,
-                &progress,
+                &method.keypoints,
+                &method.settings,
             )?;
-            let estimates: Vec<Estimate> = run.estimates(args.method.omit_times);
-            (
-                estimates,
-                args.out.join("poses.csv"),
-                Some((run, pipeline_settings, keypoints_source)),
-            )
+            let blocks = plan_blocks(&scoring, block_instances(args, &prepared.backend));
+            let header = JournalHeader::new(settings, args.shard, blocks.len(), None);
+            let (mut journal, done) = open_journal(args, &journal_path, &header)?;
+            let owned = owned_blocks(blocks.len(), args.shard);
+            let work = |block, images: &[ImageId]| {
+                let run = pipeline.solve_images(images)?;
+                let estimates = run.estimates(args.method.omit_times);
+                let candidates = Candidates::collect(
+                    &prepared.dataset,
+                    estimates.into_iter().map(Ok),
+                    &poses_path,
+                )?;
+                Ok(BlockRecord {
+                    block,
+                    evaluated: scoring.score_images(images, &candidates)?,
+                    pipeline: Some(run),
+                })
+            };
+            let waves = run_blocks(&blocks, &owned, done, &mut journal, work, &progress)?;
+            (blocks, waves, None)
+        }
+        (BackendSpec::Model(_), None) => {
+            anyhow::bail!("internal: a model backend without the method's settings")
         }
     };
-    let evaluation = evaluate(&dataset, &estimates, &source, &settings, &progress)?;
+    let owned = owned_blocks(blocks.len(), args.shard);
+    finish(
+        args,
+        &prepared,
+        scoring,
+        &blocks,
+        &owned,
+        waves,
+        estimates_read,
+    )
+}
+
+/// Target instances per block of a run over saved poses.
+const BLOCK_INSTANCES: usize = 64;
+
+/// Target instances per block: [`BLOCK_INSTANCES`], and for the method at
+/// least two batches, so that a block's batches are full and run in parallel.
+pub(super) fn block_instances(args: &Args, backend: &BackendSpec) -> usize {
+    match backend {
+        BackendSpec::Poses(_) => BLOCK_INSTANCES,
+        BackendSpec::Model(_) => BLOCK_INSTANCES.max(2 * args.method.batch_size),
+    }
+}
+
+/// What a run (or a merge) sets up before computing anything.
+pub(super) struct Prepared {
+    /// The dataset, its scenes filtered.
+    pub dataset: Dataset,
+    /// The protocol's settings.
+    pub protocol: ProtocolSettings,
+    /// The backend.
+    pub backend: BackendSpec,
+    /// The method's settings and keypoints (model backends).
+    pub method: Option<MethodSetup>,
+}
+
+/// The method's settings and keypoints.
+pub(super) struct MethodSetup {
+    /// The pipeline's settings.
+    pub settings: PipelineSettings,
+    /// The keypoints.
+    pub keypoints: KeypointsFile,
+    /// Where the keypoints come from, in words.
+    pub keypoints_source: String,
+}
+
+impl Prepared {
+    /// Opens the dataset and checks the settings of `args`.
+    pub fn new(args: &Args) -> anyhow::Result<Self> {
+        let backend = BackendSpec::parse(&args.backend)?;
+        if args.out.is_file() {
+            anyhow::bail!("--out {} is a file, not a folder", args.out.display());
+        }
+        let mut dataset = open_dataset(&args.dataset, args.dataset_kind)?;
+        if !args.scenes.is_empty() {
+            let scenes: BTreeSet<u32> = args.scenes.iter().copied().collect();
+            dataset.retain_scenes(&scenes);
+            anyhow::ensure!(
+                !dataset.targets.is_empty(),
+                "{}: no targets in scenes {:?}",
+                args.dataset.display(),
+                args.scenes
+            );
+        }
+        let protocol = args.protocol.settings(dataset.kind, args.seed);
+        let method = match &backend {
+            BackendSpec::Poses(_) => None,
+            BackendSpec::Model(_) => Some(method_setup(args, &dataset)?),
+        };
+        Ok(Prepared {
+            dataset,
+            protocol,
+            backend,
+            method,
+        })
+    }
+}
+
+/// Loads the direction model of a model backend.
+fn load_model<'a>(
+    spec: &ModelSpec,
+    method: &'a MethodSetup,
+    args: &Args,
+    dataset: &'a Dataset,
+) -> anyhow::Result<Box<dyn DirectionModel + 'a>> {
+    Ok(match spec {
+        ModelSpec::Oracle(oracle) => {
+            Box::new(Oracle::new(*oracle, &dataset.images, &method.keypoints))
+        }
+        ModelSpec::Onnx(path) => {
+            let model = OnnxModel::load(
+                path,
+                method.keypoints.k + 1,
+                method.settings.points,
+                args.method.batch_size,
+            )?;
+            let objects: Vec<u32> = method.keypoints.objects.keys().copied().collect();
+            model.check_objects(&objects)?;
+            Box::new(model)
+        }
+    })
+}
+
+/// Starts the run's journal, or continues it with `--resume` (a new one
+/// when there is none to continue).
+fn open_journal(
+    args: &Args,
+    path: &Path,
+    header: &JournalHeader,
+) -> anyhow::Result<(Journal, Vec<Wave>)> {
+    if args.resume && path.is_file() {
+        return Ok(Journal::resume(path, header)?);
+    }
+    if args.resume {
+        eprintln!(
+            "note: {} has no journal to resume from: starting the run",
+            args.out.display()
+        );
+    }
+    Ok((Journal::create(path, header)?, Vec::new()))
+}
+
+/// Puts the waves of a run (or of every shard) together, scores them and
+/// writes the run directory `args.out`.
+pub(super) fn finish(
+    args: &Args,
+    prepared: &Prepared,
+    scoring: Scoring,
+    blocks: &[Vec<ImageId>],
+    expected: &[usize],
+    waves: Vec<Wave>,
+    estimates_read: Option<usize>,
+) -> anyhow::Result<Outcome> {
+    let assembled = assemble(blocks, expected, waves)?;
+    let estimates_read = estimates_read.unwrap_or_else(|| {
+        assembled
+            .pipeline
+            .as_ref()
+            .map_or(0, |run| run.solved.len())
+    });
+    let evaluation = scoring.aggregate(&assembled.images, assembled.evaluated, estimates_read)?;
     let run = RunContext {
         evaluation: &evaluation,
-        dataset: &dataset,
-        backend: backend.describe(),
-        pipeline: pipeline.as_ref().map(|(run, s, source)| PipelineContext {
-            run,
-            settings: s,
-            keypoints_source: source.clone(),
-            omit_times: args.method.omit_times,
-            threads: rayon::current_num_threads(),
-        }),
+        dataset: &prepared.dataset,
+        backend: prepared.backend.describe(),
+        shard: args.shard,
+        pipeline: match (&assembled.pipeline, &prepared.method) {
+            (Some(run), Some(method)) => Some(PipelineContext {
+                run,
+                settings: &method.settings,
+                keypoints_source: method.keypoints_source.clone(),
+                omit_times: args.method.omit_times,
+                threads: rayon::current_num_threads(),
+            }),
+            _ => None,
+        },
     };
     write_run(&args.out, &run)
         .with_context(|| format!("writing the run directory {}", args.out.display()))?;
     Ok(Outcome {
         evaluation,
-        pipeline: pipeline.map(|(run, _, _)| run),
-        depth: dataset.provenance.as_ref().map(|p| p.depth.clone()),
+        pipeline: assembled.pipeline,
+        depth: prepared
+            .dataset
+            .provenance
+            .as_ref()
+            .map(|p| p.depth.clone()),
     })
 }
 
+/// The settings of a run as a JSON object: every argument that decides its
+/// results, and the SHA-256 of the files it reads but the dataset (the
+/// results file or network, the keypoints), so that a changed input is
+/// never mixed into a resumed or merged run.
+pub(super) fn run_settings(args: &Args, backend: &BackendSpec) -> anyhow::Result<String> {
+    let mut value = serde_json::to_value(args).context("recording the run's settings")?;
+    let mut inputs = serde_json::Map::new();
+    let backend_file = match backend {
+        BackendSpec::Poses(path) | BackendSpec::Model(ModelSpec::Onnx(path)) => Some(path),
+        BackendSpec::Model(ModelSpec::Oracle(_)) => None,
+    };
+    for (name, path) in [
+        ("backend", backend_file),
+        ("keypoints", args.method.keypoints.as_ref()),
+    ] {
+        if let Some(path) = path {
+            inputs.insert(name.to_string(), sha256_of(path)?.into());
+        }
+    }
+    value["input_sha256"] = inputs.into();
+    Ok(value.to_string())
+}
+
+/// The arguments recorded in [`run_settings`].
+pub(super) fn args_of_settings(settings: &str) -> anyhow::Result<Args> {
+    let mut value: serde_json::Value = serde_json::from_str(settings)?;
+    if let Some(map) = value.as_object_mut() {
+        map.remove("input_sha256");
+    }
+    Ok(serde_json::from_value(value)?)
+}
+
+/// The SHA-256 of a file, in hex.
+fn sha256_of(path: &Path) -> anyhow::Result<String> {
+    use sha2::Digest;
+    use std::io::Read;
+    let mut file =
+        std::fs::File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut hasher = sha2::Sha256::new();
+    let mut buffer = vec![0u8; 1 << 16];
+    loop {
+        let n = file
+            .read(&mut buffer)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buffer[..n]);
+    }
+    Ok(hasher
+        .finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect())
+}
+
 /// The pipeline's settings and keypoints from the arguments.
-fn method_setup(
-    args: &Args,
-    dataset: &Dataset,
-) -> anyhow::Result<(PipelineSettings, KeypointsFile, String)> {
+fn method_setup(args: &Args, dataset: &Dataset) -> anyhow::Result<MethodSetup> {
     let m = &args.method;
     anyhow::ensure!(m.points > 0, "--points must be at least 1");
     anyhow::ensure!(m.hypotheses > 0, "--hypotheses must be at least 1");
@@ -244,7 +509,11 @@ fn method_setup(
             .clone()
             .map_or(MaskSource::Dataset, MaskSource::Predicted),
     };
-    Ok((settings, keypoints, source))
+    Ok(MethodSetup {
+        settings,
+        keypoints,
+        keypoints_source: source,
+    })
 }
 
 /// Prints the one-line summary of a run.

@@ -176,7 +176,7 @@ impl ObjectInfo {
 }
 
 /// Identifies an image: scene and image id.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct ImageId {
     /// Scene id (BOP scene folder, or LINEMOD object folder).
     pub scene_id: u32,

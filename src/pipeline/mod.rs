@@ -7,11 +7,12 @@
 //! the voted ones ([`pose_fit`]), and optionally ICP against the observed
 //! points ([`icp`]).
 //!
-//! Images are processed in chunks (bounded memory): the images of a chunk
-//! are decoded and sampled in parallel, then its instances go through the
-//! model in batches, in parallel. Every random draw is seeded per instance,
-//! and batches are formed in a fixed order, so the poses do not depend on
-//! the thread count. An instance that cannot be solved (no points, too few
+//! A [`Pipeline`] solves a set of images at a time (the caller's blocks
+//! bound the memory): their images are decoded and sampled in parallel, then
+//! their instances go through the model in batches, in parallel. Every
+//! random draw is seeded per instance, and batches are formed within the set
+//! in a fixed order, so the poses do not depend on the thread count. An
+//! instance that cannot be solved (no points, too few
 //! voted keypoints, collinear keypoints) is a recorded failure with its
 //! stage and reason; it gives no estimate, so it counts as a miss.
 
@@ -25,6 +26,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use crate::backend::DirectionModel;
 use crate::dataset::{Dataset, ImageGt, ImageId};
@@ -34,16 +36,10 @@ use crate::image_io::read_mask_png;
 use crate::math::{Point3, Pose, Vector3};
 use crate::mesh::load_mesh;
 use crate::prepare::keypoints::KeypointsFile;
-use crate::progress::Progress;
 use icp::{IcpSettings, IcpTarget, refine_icp};
 use observation::{Observation, RgbCrop, instance_seed, sample_points};
 use pose_fit::fit_pose;
 use voting::{VotedKeypoint, VotingSettings, vote_keypoint};
-
-/// Fewest images decoded and solved together. A chunk also holds at least
-/// two batches per worker thread, so that every thread has work; chunks
-/// bound the memory of a run.
-const MIN_CHUNK_IMAGES: usize = 64;
 
 /// Mixed into the seed so that voting and point sampling draw independent streams.
 const VOTING_STREAM: u64 = 0x766F_7469_6E67;
@@ -84,7 +80,7 @@ pub struct PipelineSettings {
 }
 
 /// A stage of the pipeline, for timings and failures.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub enum Stage {
     /// Decoding the RGB, depth and mask images (per image).
     Load,
@@ -125,7 +121,7 @@ impl Stage {
 }
 
 /// One solved instance: its pose and how it was found.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SolvedInstance {
     /// The image.
     pub image: ImageId,
@@ -144,7 +140,7 @@ pub struct SolvedInstance {
 }
 
 /// An instance the pipeline could not solve.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct InstanceFailure {
     /// The image.
     pub image: ImageId,
@@ -159,7 +155,7 @@ pub struct InstanceFailure {
 }
 
 /// The result of a pipeline run.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct PipelineRun {
     /// The solved instances, by image and `gt_id`.
     pub solved: Vec<SolvedInstance>,
@@ -192,6 +188,18 @@ impl PipelineRun {
                 line: 0,
             })
             .collect()
+    }
+
+    /// Appends `later`, the run of images after this run's: the lists
+    /// follow each other and the wall times add up.
+    pub fn append(&mut self, later: PipelineRun) {
+        self.solved.extend(later.solved);
+        self.failures.extend(later.failures);
+        self.image_seconds.extend(later.image_seconds);
+        for (stage, seconds) in later.stage_seconds {
+            self.stage_seconds.entry(stage).or_default().extend(seconds);
+        }
+        self.wall_seconds += later.wall_seconds;
     }
 
     /// Instances attempted.
@@ -227,56 +235,80 @@ enum Outcome {
     Failed(InstanceFailure, [f64; 3]),
 }
 
-/// Runs the pipeline over the target instances of `dataset`.
-pub fn run_pipeline(
-    dataset: &Dataset,
-    model: &dyn DirectionModel,
-    keypoints: &KeypointsFile,
-    settings: &PipelineSettings,
-    progress: &dyn Progress,
-) -> Result<PipelineRun> {
-    let start = Instant::now();
-    if settings.points == 0 {
-        return Err(Error::Config("--points must be at least 1".to_string()));
-    }
-    if model.keypoint_count() != keypoints.k + 1 {
-        return Err(Error::Config(format!(
-            "the model predicts {} vectors per point but the keypoints are K + 1 = {}",
-            model.keypoint_count(),
-            keypoints.k + 1
-        )));
-    }
-    let wanted = dataset.target_instances();
-    for (_, obj_id) in wanted.values().flatten() {
-        if !keypoints.objects.contains_key(obj_id) {
+/// The method's pipeline, set up for one dataset, model and keypoints: any
+/// set of images can then be solved on its own ([`Pipeline::solve_images`]).
+/// Batches are formed only within the images given, in a fixed order, and
+/// every random draw is seeded per instance, so the poses of a set of images
+/// depend neither on the thread count nor on what else is solved.
+pub struct Pipeline<'a> {
+    dataset: &'a Dataset,
+    model: &'a dyn DirectionModel,
+    solver: Solver<'a>,
+    object_rows: BTreeMap<u32, usize>,
+    wanted: BTreeMap<ImageId, Vec<(usize, u32)>>,
+}
+
+impl<'a> Pipeline<'a> {
+    /// Checks that `model`, `keypoints` and `settings` fit `dataset` and
+    /// loads what refinement needs.
+    pub fn new(
+        dataset: &'a Dataset,
+        model: &'a dyn DirectionModel,
+        keypoints: &'a KeypointsFile,
+        settings: &'a PipelineSettings,
+    ) -> Result<Self> {
+        if settings.points == 0 {
+            return Err(Error::Config("--points must be at least 1".to_string()));
+        }
+        if model.keypoint_count() != keypoints.k + 1 {
             return Err(Error::Config(format!(
-                "the keypoints have no object {obj_id}, which the dataset's targets need"
+                "the model predicts {} vectors per point but the keypoints are K + 1 = {}",
+                model.keypoint_count(),
+                keypoints.k + 1
             )));
         }
+        let wanted = dataset.target_instances();
+        for (_, obj_id) in wanted.values().flatten() {
+            if !keypoints.objects.contains_key(obj_id) {
+                return Err(Error::Config(format!(
+                    "the keypoints have no object {obj_id}, which the dataset's targets need"
+                )));
+            }
+        }
+        let solver = Solver {
+            keypoints,
+            models: if settings.icp.is_some() {
+                load_refinement_models(dataset, &wanted)?
+            } else {
+                BTreeMap::new()
+            },
+            settings,
+        };
+        Ok(Pipeline {
+            dataset,
+            model,
+            solver,
+            object_rows: object_rows(keypoints),
+            wanted,
+        })
     }
-    let solver = Solver {
-        keypoints,
-        models: if settings.icp.is_some() {
-            load_refinement_models(dataset, &wanted)?
-        } else {
-            BTreeMap::new()
-        },
-        settings,
-    };
-    let object_rows = object_rows(keypoints);
-    let images: Vec<(&ImageId, &Vec<(usize, u32)>)> = wanted.iter().collect();
-    let mut run = PipelineRun::default();
-    progress.begin("estimating poses", images.len() as u64);
-    let chunk_images = MIN_CHUNK_IMAGES.max(2 * rayon::current_num_threads() * model.batch_size());
-    for chunk in images.chunks(chunk_images) {
-        let observed: Vec<ObservedImage> = chunk
+
+    /// Solves the target instances of `images` (images without targets are
+    /// skipped): their decoding and sampling in parallel, then the model in
+    /// batches, in parallel. `wall_seconds` of the result is this call's.
+    pub fn solve_images(&self, images: &[ImageId]) -> Result<PipelineRun> {
+        let start = Instant::now();
+        let settings = self.solver.settings;
+        let model = self.model;
+        let observed: Vec<ObservedImage> = images
             .par_iter()
-            .map(|&(id, list)| {
+            .filter_map(|id| self.wanted.get(id).map(|list| (id, list)))
+            .map(|(id, list)| {
                 observe_image(
                     *id,
-                    &dataset.images[id],
+                    &self.dataset.images[id],
                     list,
-                    &object_rows,
+                    &self.object_rows,
                     model.crop_size(),
                     settings,
                 )
@@ -303,10 +335,11 @@ pub fn run_pipeline(
                 observations
                     .iter()
                     .zip(vectors)
-                    .map(|(o, v)| Ok((solver.solve(o, &v)?, network)))
+                    .map(|(o, v)| Ok((self.solver.solve(o, &v)?, network)))
                     .collect()
             })
             .collect::<Result<_>>()?;
+        let mut run = PipelineRun::default();
         let mut outcomes = outcomes.into_iter().flatten();
         for image in observed {
             let mut seconds = image.load_seconds;
@@ -343,12 +376,10 @@ pub fn run_pipeline(
             run.failures.extend(failures);
             run.solved.extend(solved);
             run.image_seconds.insert(image.image, seconds);
-            progress.advance(1);
         }
+        run.wall_seconds = start.elapsed().as_secs_f64();
+        Ok(run)
     }
-    progress.end();
-    run.wall_seconds = start.elapsed().as_secs_f64();
-    Ok(run)
 }
 
 fn push_time(run: &mut PipelineRun, stage: Stage, seconds: f64) {
@@ -390,7 +421,7 @@ fn object_rows(keypoints: &KeypointsFile) -> BTreeMap<u32, usize> {
 }
 
 /// What a model reads of the target instances of image `id`, exactly as
-/// [`run_pipeline`] builds it (with an RGB crop of `crop_size` when given);
+/// [`Pipeline::solve_images`] builds it (with an RGB crop of `crop_size` when given);
 /// instances without points are left out. For benchmarks and tests of
 /// direction models.
 pub fn observe(

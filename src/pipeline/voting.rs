@@ -59,7 +59,7 @@ pub const DEFAULT_CONFIDENCE: f64 = 0.99;
 const MIN_LINES_DETERMINANT: f64 = 1e-6;
 
 /// A voted keypoint.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct VotedKeypoint {
     /// The keypoint in the camera frame (mm).
     pub position: Point3,

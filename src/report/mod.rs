@@ -32,6 +32,8 @@ pub struct RunContext<'a> {
     pub dataset: &'a Dataset,
     /// The backend, as given (`poses:FILE.csv`).
     pub backend: String,
+    /// The shard, when the run is one.
+    pub shard: Option<crate::job::Shard>,
     /// The method's pipeline, when it produced the poses.
     pub pipeline: Option<PipelineContext<'a>>,
 }

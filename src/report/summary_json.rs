@@ -23,6 +23,9 @@ struct Summary<'a> {
     protocol_settings: Settings,
     dataset: DatasetSummary,
     backend: &'a str,
+    /// The shard (`I/N`) of a shard run: its scores are of its targets only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    shard: Option<String>,
     estimates: usize,
     targets: u64,
     evaluated: usize,
@@ -189,6 +192,7 @@ impl RunReport for SummaryJson {
                     .collect(),
             },
             backend: &run.backend,
+            shard: run.shard.map(|s| s.to_string()),
             estimates: ev.estimates_read,
             targets: ev.target_count(),
             evaluated: ev.evaluated.len(),

@@ -1,0 +1,258 @@
+//! Resumable and sharded runs: a run killed (SIGKILL) in the middle and
+//! resumed, and a run split into shards and merged, give the files of the
+//! run made at once, byte for byte (but `timings.json`, which measures the
+//! run, and the journal itself).
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use posebench::job::journal::{JOURNAL_FILE, read_journal};
+
+/// Files of a run that are its results (all but the journal and the timings).
+fn result_files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap())
+        .map(|e| e.file_name().into_string().unwrap())
+        .filter(|name| name != JOURNAL_FILE && name != "timings.json")
+        .map(|name| {
+            let bytes = std::fs::read(dir.join(&name)).unwrap();
+            (name, bytes)
+        })
+        .collect()
+}
+
+fn assert_same_files(expected: &Path, actual: &Path) {
+    let (a, b) = (result_files(expected), result_files(actual));
+    assert_eq!(
+        a.keys().collect::<Vec<_>>(),
+        b.keys().collect::<Vec<_>>(),
+        "{} and {} hold different files",
+        expected.display(),
+        actual.display()
+    );
+    assert!(a.contains_key("summary.json") && a.contains_key("errors.csv"));
+    for (name, bytes) in &a {
+        assert!(
+            bytes == &b[name],
+            "{name} differs between {} and {}",
+            expected.display(),
+            actual.display()
+        );
+    }
+}
+
+fn posebench() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_posebench"))
+}
+
+fn run(command: &mut Command) -> Output {
+    let output = command.output().unwrap();
+    assert!(
+        output.status.success(),
+        "{command:?} failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
+
+/// `run-eval` of the method with the noisy oracle on `dataset` into `out`.
+fn oracle_run(dataset: &Path, out: &Path) -> Command {
+    let mut command = posebench();
+    command
+        .args([
+            "run-eval",
+            "--backend",
+            "oracle:sigma_deg=5,outliers=0.2,seed=3",
+        ])
+        .args(["--refine", "icp", "--omit-times", "--dataset"])
+        .arg(dataset)
+        .arg("--out")
+        .arg(out);
+    command
+}
+
+#[test]
+fn a_killed_run_resumes_to_the_files_of_an_uninterrupted_one() {
+    let (tmp, dataset) = common::generate_synth(&[]);
+    let whole = tmp.path().join("whole");
+    run(oracle_run(&dataset, &whole).args(["--threads", "2"]));
+
+    let killed = tmp.path().join("killed");
+    let mut child = oracle_run(&dataset, &killed)
+        .args(["--threads", "1"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let journal = killed.join(JOURNAL_FILE);
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let waves = read_journal(&journal).map_or(0, |c| c.waves.len());
+        if waves >= 1 {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no wave in the journal after 120 s"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert!(
+        !killed.join("summary.json").exists(),
+        "the run finished before it was killed: the test needs a longer run"
+    );
+    let before = read_journal(&journal).unwrap();
+    let blocks_before: usize = before.waves.iter().map(|w| w.blocks.len()).sum();
+    let block_count = before.header.block_count;
+    assert!(blocks_before >= 1 && blocks_before < block_count);
+
+    let resumed = run(oracle_run(&dataset, &killed).args(["--resume", "--threads", "2"]));
+    assert!(String::from_utf8_lossy(&resumed.stdout).contains("ADD(-S)"));
+    assert_same_files(&whole, &killed);
+    let after = read_journal(&journal).unwrap();
+    let blocks_after: usize = after.waves.iter().map(|w| w.blocks.len()).sum();
+    assert_eq!(blocks_after, block_count, "every block once");
+    assert_eq!(&after.waves[..before.waves.len()], &before.waves[..]);
+
+    // Resuming a finished run computes nothing and writes the same files.
+    run(oracle_run(&dataset, &killed).arg("--resume"));
+    assert_same_files(&whole, &killed);
+    assert_eq!(read_journal(&journal).unwrap().waves, after.waves);
+
+    // A resume with other settings is refused and names the setting.
+    let refused = oracle_run(&dataset, &killed)
+        .args(["--resume", "--seed", "7"])
+        .output()
+        .unwrap();
+    assert_eq!(refused.status.code(), Some(2));
+    let message = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        message.contains("run.journal: cannot resume: the run there has seed 0, not 7"),
+        "{message}"
+    );
+}
+
+#[test]
+fn shards_merge_into_the_files_of_the_whole_run() {
+    let (tmp, dataset) = common::generate_synth(&[]);
+    let dir = tmp.path();
+
+    // The method (oracle backend): three shards, at different thread counts.
+    let whole = dir.join("whole");
+    run(&mut oracle_run(&dataset, &whole));
+    for (i, threads) in [(1, "2"), (2, "1"), (3, "2")] {
+        let shard = dir.join(format!("shard{i}"));
+        run(oracle_run(&dataset, &shard).args([
+            "--shard",
+            &format!("{i}/3"),
+            "--threads",
+            threads,
+        ]));
+        let summary = std::fs::read_to_string(shard.join("summary.json")).unwrap();
+        assert!(
+            summary.contains(&format!("\"shard\": \"{i}/3\"")),
+            "{summary}"
+        );
+    }
+    let merged = dir.join("merged");
+    // In any order.
+    run(posebench()
+        .arg("merge")
+        .args([dir.join("shard3"), dir.join("shard1"), dir.join("shard2")])
+        .arg("--out")
+        .arg(&merged));
+    assert_same_files(&whole, &merged);
+
+    // Saved poses (the whole run's): two shards.
+    let poses = whole.join("poses.csv");
+    let scored = |out: &Path, shard: Option<&str>| {
+        let mut command = posebench();
+        command
+            .args(["run-eval", "--dataset"])
+            .arg(&dataset)
+            .arg("--backend")
+            .arg(format!("poses:{}", poses.display()))
+            .arg("--out")
+            .arg(out);
+        if let Some(shard) = shard {
+            command.args(["--shard", shard]);
+        }
+        run(&mut command);
+    };
+    scored(&dir.join("scored"), None);
+    scored(&dir.join("scored1"), Some("1/2"));
+    scored(&dir.join("scored2"), Some("2/2"));
+    run(posebench()
+        .arg("merge")
+        .args([dir.join("scored1"), dir.join("scored2")])
+        .arg("--out")
+        .arg(dir.join("scored_merged")));
+    assert_same_files(&dir.join("scored"), &dir.join("scored_merged"));
+}
+
+#[test]
+fn merge_refuses_shards_that_are_not_one_whole_run() {
+    let (tmp, dataset) = common::generate_synth(&[]);
+    let dir = tmp.path();
+    let shard = |name: &str, args: &[&str]| {
+        let out = dir.join(name);
+        run(oracle_run(&dataset, &out).args(args));
+        out
+    };
+    let one = shard("one", &["--shard", "1/2"]);
+    let two = shard("two", &["--shard", "2/2"]);
+    let two_again = shard("two_again", &["--shard", "2/2"]);
+    let other_seed = shard("other_seed", &["--shard", "2/2", "--seed", "5"]);
+    let whole = shard("whole", &[]);
+
+    let refusal = |shards: &[&Path]| {
+        let output = posebench()
+            .arg("merge")
+            .args(shards)
+            .arg("--out")
+            .arg(dir.join("merged"))
+            .output()
+            .unwrap();
+        assert_eq!(output.status.code(), Some(2), "{shards:?}");
+        assert!(
+            !dir.join("merged").exists(),
+            "no output from a refused merge"
+        );
+        let stderr = String::from_utf8(output.stderr).unwrap();
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        stderr
+    };
+    assert!(refusal(&[&one]).contains("shards 2/2 are missing"));
+    assert!(refusal(&[&one, &two, &two_again]).contains("shard 2/2 is given twice"));
+    let e = refusal(&[&one, &other_seed]);
+    assert!(
+        e.contains("not a shard of the run of") && e.contains("seed 5, not 0"),
+        "{e}"
+    );
+    assert!(refusal(&[&whole]).contains("not a shard's journal"));
+    assert!(refusal(&[&dir.join("nowhere")]).contains("run.journal"));
+
+    // A shard cut short (as a kill leaves it) is named as incomplete.
+    let journal = two.join(JOURNAL_FILE);
+    let content = read_journal(&journal).unwrap();
+    assert!(!content.waves.is_empty());
+    let header_only = {
+        let bytes = std::fs::read(&journal).unwrap();
+        let len = u32::from_le_bytes(bytes[..4].try_into().unwrap()) as usize;
+        bytes[..8 + len].to_vec()
+    };
+    std::fs::write(&journal, header_only).unwrap();
+    let e = refusal(&[&one, &two]);
+    assert!(
+        e.contains("shard 2/2 is incomplete") && e.contains("--resume"),
+        "{e}"
+    );
+}
