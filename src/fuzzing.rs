@@ -20,6 +20,7 @@ use crate::error::{Error, Result, read_text};
 use crate::estimates::{Estimate, read_bop_results};
 use crate::evaluation::evaluate;
 use crate::image_io::{read_depth_png, read_mask_png, read_rgb};
+use crate::job::journal::{JOURNAL_FILE, Journal, read_journal};
 use crate::mesh::load_mesh;
 use crate::prepare::keypoints::KeypointsFile;
 use crate::progress::Silent;
@@ -48,11 +49,14 @@ pub enum FuzzTarget {
     /// A run directory's `summary.json` or `targets.csv` (compare-methods),
     /// or a published-results CSV.
     RunFiles,
+    /// A run's journal (`run-eval --resume`, `merge`), read and then opened
+    /// to resume.
+    Journal,
 }
 
 impl FuzzTarget {
     /// Every target.
-    pub const ALL: [FuzzTarget; 8] = [
+    pub const ALL: [FuzzTarget; 9] = [
         FuzzTarget::Ply,
         FuzzTarget::Obj,
         FuzzTarget::BopJson,
@@ -61,6 +65,7 @@ impl FuzzTarget {
         FuzzTarget::Png,
         FuzzTarget::KeypointsJson,
         FuzzTarget::RunFiles,
+        FuzzTarget::Journal,
     ];
 
     /// The target's name: its binary in `fuzz/` and its corpus folder.
@@ -74,6 +79,7 @@ impl FuzzTarget {
             FuzzTarget::Png => "png",
             FuzzTarget::KeypointsJson => "keypoints_json",
             FuzzTarget::RunFiles => "run_files",
+            FuzzTarget::Journal => "journal",
         }
     }
 
@@ -123,6 +129,11 @@ impl FuzzTarget {
                 let run = write_fixture_run(dir)?;
                 put(&run, file, content)?;
                 read_run("fuzzed", &run).map(drop)
+            }
+            FuzzTarget::Journal => {
+                let path = put(dir, JOURNAL_FILE, data)?;
+                let content = read_journal(&path)?;
+                Journal::resume(&path, &content.header).map(drop)
             }
         }
     }
@@ -195,6 +206,7 @@ fn write_fixture_run(dir: &Path) -> Result<PathBuf> {
             evaluation: &evaluation,
             dataset: &dataset,
             backend: "poses:ground-truth".to_string(),
+            shard: None,
             pipeline: None,
         },
     )?;

@@ -11,6 +11,10 @@ input, the global feature included, differs every time). Without it, each
 instance keeps one fixed subset of N, drawn once from the seed.
 """
 
+import lzma
+import math
+import zipfile
+import zlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,31 +72,104 @@ class Samples:
         )
 
 
+def _read_arrays(path: str) -> dict:
+    """The arrays of an `.npz`, each checked before it is read: its `.npy`
+    header must promise no more bytes than its member holds, so a header that
+    claims a huge shape cannot make numpy allocate for it."""
+    arrays = {}
+    with zipfile.ZipFile(path) as archive:
+        for info in archive.infolist():
+            name = info.filename.removesuffix(".npy")
+            if name not in REQUIRED:
+                continue
+            with archive.open(info) as member:
+                version = np.lib.format.read_magic(member)
+                if version == (1, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_1_0(member)
+                elif version == (2, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_2_0(member)
+                else:
+                    raise ValueError(f"array {name} has .npy version {version}")
+                header = member.tell()
+            if dtype.hasobject:
+                raise ValueError(f"array {name} holds Python objects")
+            size = math.prod(shape) * dtype.itemsize
+            if size > info.file_size - header:
+                raise ValueError(f"array {name} claims shape {shape} ({size} bytes) but holds {info.file_size - header}")
+            with archive.open(info) as member:
+                arrays[name] = np.lib.format.read_array(member, allow_pickle=False)
+    return arrays
+
+
+def _check(path: str, a: dict) -> None:
+    """Checks the shapes, types and ranges of the arrays against each other."""
+
+    def fail(message: str) -> None:
+        raise SamplesError(f"{path}: {message}")
+
+    def kind(name: str, kinds: str) -> None:
+        if a[name].dtype.kind not in kinds:
+            fail(f"{name} has type {a[name].dtype}")
+
+    points = a["points"]
+    if points.ndim != 3 or points.shape[2] != 3:
+        fail(f"points have shape {points.shape}, expected [M, P, 3]")
+    m, p, _ = points.shape
+    if m == 0 or p == 0:
+        fail("no instances" if m == 0 else "no points")
+    expected = {
+        "colors": (m, p, 3),
+        "crop_choose": (m, p),
+        "obj_index": (m,),
+        "scene_id": (m,),
+        "im_id": (m,),
+    }
+    for name, shape in expected.items():
+        if a[name].shape != shape:
+            fail(f"{name} has shape {a[name].shape}, expected {shape}")
+    directions = a["directions"]
+    if directions.ndim != 4 or directions.shape[:2] != (m, p) or directions.shape[3] != 3:
+        fail(f"directions have shape {directions.shape}, points {points.shape}")
+    rgb = a["rgb"]
+    if rgb.ndim != 4 or rgb.shape[:2] != (m, 3) or rgb.shape[2] != rgb.shape[3] or rgb.shape[2] == 0:
+        fail(f"rgb has shape {rgb.shape}, expected [{m}, 3, S, S]")
+    if rgb.dtype != np.uint8:
+        fail(f"rgb has type {rgb.dtype}, expected uint8")
+    ids = a["keypoint_obj_ids"]
+    if ids.ndim != 1 or ids.size == 0:
+        fail(f"keypoint_obj_ids has shape {ids.shape}")
+    for name in ("points", "colors", "directions"):
+        kind(name, "fiu")
+        if not np.isfinite(a[name]).all():
+            fail(f"{name} has a NaN or infinite value")
+    for name in ("crop_choose", "obj_index", "scene_id", "im_id", "keypoint_obj_ids"):
+        kind(name, "iu")
+    if a["obj_index"].min() < 0 or a["obj_index"].max() >= ids.size:
+        fail(f"obj_index is outside the {ids.size} objects of keypoint_obj_ids")
+    cells = rgb.shape[2] * rgb.shape[3]
+    if a["crop_choose"].min() < 0 or a["crop_choose"].max() >= cells:
+        fail(f"crop_choose is outside the {rgb.shape[2]} x {rgb.shape[3]} crop")
+
+
 def load(path: str) -> Samples:
     """Reads a samples file; raises SamplesError naming the file and fault."""
     try:
-        data = np.load(path)
-    except (OSError, ValueError) as e:
+        data = _read_arrays(path)
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zipfile.LargeZipFile, NotImplementedError, RuntimeError, zlib.error, lzma.LZMAError) as e:
         raise SamplesError(f"{path}: cannot read the samples file: {e}") from e
-    missing = [name for name in REQUIRED if name not in data.files]
+    missing = [name for name in REQUIRED if name not in data]
     if missing:
         raise SamplesError(
             f"{path}: missing arrays {', '.join(missing)} (write it with a posebench that has `prepare-data samples --crop-size`)"
         )
-    points = data["points"]
-    m, p, _ = points.shape
-    directions = data["directions"]
-    if m == 0:
-        raise SamplesError(f"{path}: no instances")
-    if directions.shape[:2] != (m, p) or directions.shape[3] != 3:
-        raise SamplesError(f"{path}: directions have shape {directions.shape}, points {points.shape}")
+    _check(path, data)
     image = np.stack([data["scene_id"], data["im_id"]], axis=1)
     return Samples(
-        torch.from_numpy(points.astype(np.float32)),
+        torch.from_numpy(data["points"].astype(np.float32)),
         torch.from_numpy(data["colors"].astype(np.float32)),
         torch.from_numpy(data["crop_choose"].astype(np.int64)),
-        torch.from_numpy(data["rgb"]),
-        torch.from_numpy(directions.astype(np.float32)),
+        torch.from_numpy(data["rgb"].copy()),
+        torch.from_numpy(data["directions"].astype(np.float32)),
         torch.from_numpy(data["obj_index"].astype(np.int64)),
         image,
         [int(i) for i in data["keypoint_obj_ids"]],
