@@ -11,7 +11,7 @@ use posebench::backend::{BackendSpec, DirectionModel, ModelSpec, Oracle};
 use posebench::dataset::{Dataset, DatasetKind, ImageId, ModelSet, open_dataset};
 use posebench::estimates::open_bop_results;
 use posebench::evaluation::{Candidates, Criterion, Evaluation, Scoring};
-use posebench::job::journal::{JOURNAL_FILE, Journal, JournalHeader, Wave};
+use posebench::job::journal::{JOURNAL_FILE, Journal, JournalHeader, Wave, read_journal};
 use posebench::job::{BlockRecord, Shard, assemble, owned_blocks, plan_blocks, run_blocks};
 use posebench::keypoints::DEFAULT_KEYPOINT_COUNT;
 use posebench::pipeline::icp::IcpSettings;
@@ -182,8 +182,28 @@ pub(super) struct Outcome {
     pub depth: Option<String>,
 }
 
-/// Runs `run-eval` without printing.
+/// Runs `run-eval` without printing. On an error, a journal without a
+/// completed block is removed, and so is `--out` if the run created it and
+/// it is empty: bad input leaves no output. A journal with completed blocks
+/// stays, for `--resume` once the input is mended.
 pub(super) fn execute(args: &Args) -> anyhow::Result<Outcome> {
+    let out_existed = args.out.exists();
+    let outcome = compute(args);
+    if outcome.is_err() {
+        let journal = args.out.join(JOURNAL_FILE);
+        if read_journal(&journal).is_ok_and(|c| c.waves.is_empty()) {
+            let _ = std::fs::remove_file(&journal);
+        }
+        if !out_existed {
+            // Fails, as it should, unless the folder is empty.
+            let _ = std::fs::remove_dir(&args.out);
+        }
+    }
+    outcome
+}
+
+/// The work of [`execute`].
+fn compute(args: &Args) -> anyhow::Result<Outcome> {
     let prepared = Prepared::new(args)?;
     let scoring = Scoring::new(&prepared.dataset, &prepared.protocol)?;
     std::fs::create_dir_all(&args.out)

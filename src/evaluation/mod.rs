@@ -3,9 +3,11 @@
 //!
 //! 1. For each target (image, object, `inst_count`), the `inst_count`
 //!    estimates of that object with the highest scores are evaluated (ties
-//!    keep file order); the others are ignored.
+//!    keep file order); the others are ignored ([`Candidates`], which keeps
+//!    only these while the estimates stream in).
 //! 2. Each evaluated estimate gets every error ([`ErrorSet`]) against every
-//!    ground truth of its object in the image, in parallel over estimates.
+//!    ground truth of its object in the image, in parallel over images
+//!    ([`Scoring::score_images`], on any subset of the images).
 //! 3. The valid ground truths of an image are, per target object, its
 //!    `inst_count` most visible instances.
 //! 4. For each criterion, estimates are matched greedily to valid ground
