@@ -112,10 +112,12 @@ impl FuzzTarget {
             }
             FuzzTarget::Png => {
                 let path = put(dir, "image.png", data)?;
+                // As the datasets read them (the camera's size), and of any size.
+                let sized = read_depth_png(&path, 0.1, Some((8, 6)));
                 let depth = read_depth_png(&path, 0.1, None);
                 let mask = read_mask_png(&path, None);
                 let rgb = read_rgb(&path, None);
-                depth.and(mask).and(rgb).map(drop)
+                sized.and(depth).and(mask).and(rgb).map(drop)
             }
             FuzzTarget::KeypointsJson => {
                 KeypointsFile::read(&put(dir, "keypoints.json", data)?).map(|k| drop(k.to_json()))

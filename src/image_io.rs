@@ -21,34 +21,41 @@ pub struct RgbImage {
     pub pixels: Vec<[u8; 3]>,
 }
 
-fn decode(path: &Path) -> Result<DynamicImage> {
-    let bytes = read_file(path)?;
-    ImageReader::new(Cursor::new(bytes))
-        .with_guessed_format()
-        .map_err(|e| Error::read(path, e))?
-        .decode()
-        .map_err(|e| Error::data(path, format!("cannot decode image: {e}")))
-}
+/// The most bytes one decoded image may take (64 megapixels at 16 bits):
+/// the image's header is checked against it before anything is allocated.
+pub const MAX_DECODED_BYTES: u64 = 128 * 1024 * 1024;
 
-fn check_size(path: &Path, image: &DynamicImage, size: Option<(u32, u32)>) -> Result<()> {
-    match size {
-        Some((w, h)) if (image.width(), image.height()) != (w, h) => Err(Error::data(
+/// Decodes an image file, checking its size from the header first: it must
+/// be `size` when given, and decode to at most [`MAX_DECODED_BYTES`], so a
+/// small file whose header claims a huge image allocates nothing.
+fn decode(path: &Path, size: Option<(u32, u32)>) -> Result<DynamicImage> {
+    let bytes = read_file(path)?;
+    let reader = || {
+        ImageReader::new(Cursor::new(&bytes[..]))
+            .with_guessed_format()
+            .map_err(|e| Error::read(path, e))
+    };
+    let cannot = |e: image::ImageError| Error::data(path, format!("cannot decode image: {e}"));
+    let (width, height) = reader()?.into_dimensions().map_err(cannot)?;
+    if let Some((w, h)) = size
+        && (width, height) != (w, h)
+    {
+        return Err(Error::data(
             path,
-            format!(
-                "image is {} x {} but the camera is {w} x {h}",
-                image.width(),
-                image.height()
-            ),
-        )),
-        _ => Ok(()),
+            format!("image is {width} x {height} but the camera is {w} x {h}"),
+        ));
     }
+    let mut limits = image::Limits::default();
+    limits.max_alloc = Some(MAX_DECODED_BYTES);
+    let mut reader = reader()?;
+    reader.limits(limits);
+    reader.decode().map_err(cannot)
 }
 
 /// Reads a 16-bit depth PNG as millimetres (`value * depth_scale`; 0 where
 /// there is no depth). `size` is the expected `(width, height)`.
 pub fn read_depth_png(path: &Path, depth_scale: f64, size: Option<(u32, u32)>) -> Result<Vec<f32>> {
-    let image = decode(path)?;
-    check_size(path, &image, size)?;
+    let image = decode(path, size)?;
     let DynamicImage::ImageLuma16(buffer) = image else {
         return Err(Error::data(
             path,
@@ -68,8 +75,7 @@ pub fn read_depth_png(path: &Path, depth_scale: f64, size: Option<(u32, u32)>) -
 /// Reads a mask PNG (any non-zero pixel is in the mask; 8- or 16-bit, grey
 /// or colour).
 pub fn read_mask_png(path: &Path, size: Option<(u32, u32)>) -> Result<Vec<bool>> {
-    let image = decode(path)?;
-    check_size(path, &image, size)?;
+    let image = decode(path, size)?;
     Ok(image
         .to_luma8()
         .into_raw()
@@ -80,8 +86,7 @@ pub fn read_mask_png(path: &Path, size: Option<(u32, u32)>) -> Result<Vec<bool>>
 
 /// Reads an RGB image (PNG or any format the `image` crate decodes).
 pub fn read_rgb(path: &Path, size: Option<(u32, u32)>) -> Result<RgbImage> {
-    let image = decode(path)?;
-    check_size(path, &image, size)?;
+    let image = decode(path, size)?;
     let (width, height) = (image.width(), image.height());
     let pixels = image
         .to_rgb8()
@@ -135,4 +140,69 @@ pub fn write_rgb_png(path: &Path, width: u32, height: u32, pixels: &[[u8; 3]]) -
     let buffer =
         ImageBuffer::<Rgb<u8>, _>::from_raw(width, height, raw).ok_or_else(|| size_error(path))?;
     write(path, &encode(path, DynamicImage::ImageRgb8(buffer))?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// What the fuzzer found (fuzz/regressions/png; fuzz builds skip the
+    /// PNG checksums, so here with them right): a PNG of a few bytes whose
+    /// header claims a 16-bit grey image of 8 x 33,554,432 (512 MiB decoded).
+    fn huge_header() -> tempfile::TempPath {
+        let chunk = |kind: &[u8], data: &[u8]| {
+            let mut c = (data.len() as u32).to_be_bytes().to_vec();
+            c.extend_from_slice(kind);
+            c.extend_from_slice(data);
+            let crc = crc32fast::hash(&c[4..]);
+            c.extend_from_slice(&crc.to_be_bytes());
+            c
+        };
+        let mut ihdr = 8u32.to_be_bytes().to_vec();
+        ihdr.extend_from_slice(&33_554_432u32.to_be_bytes());
+        ihdr.extend_from_slice(&[16, 0, 0, 0, 0]);
+        let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+        png.extend(chunk(b"IHDR", &ihdr));
+        png.extend(chunk(
+            b"IDAT",
+            &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01],
+        ));
+        png.extend(chunk(b"IEND", &[]));
+        let mut file = tempfile::NamedTempFile::new().unwrap();
+        std::io::Write::write_all(&mut file, &png).unwrap();
+        file.into_temp_path()
+    }
+
+    #[test]
+    fn a_header_claiming_a_huge_image_is_refused_before_decoding() {
+        let path = huge_header();
+        let e = read_depth_png(&path, 1.0, None).unwrap_err().to_string();
+        assert!(
+            e.contains("cannot decode image") && e.contains("limit"),
+            "{e}"
+        );
+        let e = read_depth_png(&path, 1.0, Some((640, 480)))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("image is 8 x 33554432 but the camera is 640 x 480"),
+            "{e}"
+        );
+        let e = read_mask_png(&path, Some((640, 480)))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("but the camera is 640 x 480"), "{e}");
+    }
+
+    #[test]
+    fn images_of_the_camera_size_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("d.png");
+        write_png_u16(&path, 4, 3, (0..12).collect()).unwrap();
+        assert_eq!(read_depth_png(&path, 0.5, Some((4, 3))).unwrap()[11], 5.5);
+        let e = read_depth_png(&path, 0.5, Some((3, 4)))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("image is 4 x 3 but the camera is 3 x 4"), "{e}");
+    }
 }
