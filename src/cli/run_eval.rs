@@ -212,14 +212,27 @@ fn compute(args: &Args) -> anyhow::Result<Outcome> {
     let settings = run_settings(args, &prepared.backend)?;
     let progress = progress_bar();
     let poses_path = args.out.join("poses.csv");
-    let (blocks, waves, estimates_read) = match (&prepared.backend, &prepared.method) {
+    let blocks = plan_blocks(&scoring, block_instances(args, &prepared.backend));
+    let owned = owned_blocks(blocks.len(), args.shard);
+    // The blocks of the journal in --out (with --resume), then the others.
+    let run_journalled = |estimates_read: Option<usize>,
+                          work: &(
+                               dyn Fn(usize, &[ImageId]) -> posebench::Result<BlockRecord> + Sync
+                           )| {
+        let header = JournalHeader::new(settings.clone(), args.shard, blocks.len(), estimates_read);
+        let (mut journal, done) = open_journal(args, &journal_path, &header)?;
+        anyhow::Ok(run_blocks(
+            &blocks,
+            &owned,
+            done,
+            &mut journal,
+            work,
+            &progress,
+        )?)
+    };
+    let (waves, estimates_read) = match (&prepared.backend, &prepared.method) {
         (BackendSpec::Poses(path), _) => {
             let candidates = Candidates::collect(&prepared.dataset, open_bop_results(path)?, path)?;
-            let blocks = plan_blocks(&scoring, block_instances(args, &prepared.backend));
-            let header =
-                JournalHeader::new(settings, args.shard, blocks.len(), Some(candidates.read));
-            let (mut journal, done) = open_journal(args, &journal_path, &header)?;
-            let owned = owned_blocks(blocks.len(), args.shard);
             let work = |block, images: &[ImageId]| {
                 Ok(BlockRecord {
                     block,
@@ -227,8 +240,10 @@ fn compute(args: &Args) -> anyhow::Result<Outcome> {
                     evaluated: scoring.score_images(images, &candidates)?,
                 })
             };
-            let waves = run_blocks(&blocks, &owned, done, &mut journal, work, &progress)?;
-            (blocks, waves, Some(candidates.read))
+            (
+                run_journalled(Some(candidates.read), &work)?,
+                Some(candidates.read),
+            )
         }
         (BackendSpec::Model(spec), Some(method)) => {
             let model = load_model(spec, method, args, &prepared.dataset)?;
@@ -238,10 +253,6 @@ fn compute(args: &Args) -> anyhow::Result<Outcome> {
                 &method.keypoints,
                 &method.settings,
             )?;
-            let blocks = plan_blocks(&scoring, block_instances(args, &prepared.backend));
-            let header = JournalHeader::new(settings, args.shard, blocks.len(), None);
-            let (mut journal, done) = open_journal(args, &journal_path, &header)?;
-            let owned = owned_blocks(blocks.len(), args.shard);
             let work = |block, images: &[ImageId]| {
                 let run = pipeline.solve_images(images)?;
                 let estimates = run.estimates(args.method.omit_times);
@@ -256,14 +267,12 @@ fn compute(args: &Args) -> anyhow::Result<Outcome> {
                     pipeline: Some(run),
                 })
             };
-            let waves = run_blocks(&blocks, &owned, done, &mut journal, work, &progress)?;
-            (blocks, waves, None)
+            (run_journalled(None, &work)?, None)
         }
         (BackendSpec::Model(_), None) => {
             anyhow::bail!("internal: a model backend without the method's settings")
         }
     };
-    let owned = owned_blocks(blocks.len(), args.shard);
     finish(
         args,
         &prepared,
