@@ -10,7 +10,7 @@ use posebench::backend::onnx::{DEFAULT_BATCH, OnnxModel};
 use posebench::backend::{BackendSpec, DirectionModel, ModelSpec, Oracle};
 use posebench::dataset::{Dataset, DatasetKind, ImageId, ModelSet, open_dataset};
 use posebench::estimates::open_bop_results;
-use posebench::evaluation::{Candidates, Criterion, Evaluation, Scoring};
+use posebench::evaluation::{Criterion, Evaluation, Scoring};
 use posebench::job::journal::{JOURNAL_FILE, Journal, JournalHeader, Wave, read_journal};
 use posebench::job::{BlockRecord, Shard, assemble, owned_blocks, plan_blocks, run_blocks};
 use posebench::keypoints::DEFAULT_KEYPOINT_COUNT;
@@ -232,7 +232,7 @@ fn compute(args: &Args) -> anyhow::Result<Outcome> {
     };
     let (waves, estimates_read) = match (&prepared.backend, &prepared.method) {
         (BackendSpec::Poses(path), _) => {
-            let candidates = Candidates::collect(&prepared.dataset, open_bop_results(path)?, path)?;
+            let candidates = scoring.candidates(open_bop_results(path)?, path)?;
             let work = |block, images: &[ImageId]| {
                 Ok(BlockRecord {
                     block,
@@ -256,11 +256,7 @@ fn compute(args: &Args) -> anyhow::Result<Outcome> {
             let work = |block, images: &[ImageId]| {
                 let run = pipeline.solve_images(images)?;
                 let estimates = run.estimates(args.method.omit_times);
-                let candidates = Candidates::collect(
-                    &prepared.dataset,
-                    estimates.into_iter().map(Ok),
-                    &poses_path,
-                )?;
+                let candidates = scoring.candidates(estimates.into_iter().map(Ok), &poses_path)?;
                 Ok(BlockRecord {
                     block,
                     evaluated: scoring.score_images(images, &candidates)?,

@@ -242,11 +242,16 @@ impl Candidates {
         estimates: impl IntoIterator<Item = Result<Estimate>>,
         source: &Path,
     ) -> Result<Self> {
-        let wanted: BTreeMap<(ImageId, u32), usize> = dataset
-            .targets
-            .iter()
-            .map(|t| ((t.image, t.obj_id), t.inst_count as usize))
-            .collect();
+        Self::collect_for(dataset, &inst_counts(dataset), estimates, source)
+    }
+
+    /// [`Candidates::collect`] with the `inst_count` of each target given.
+    fn collect_for(
+        dataset: &Dataset,
+        wanted: &BTreeMap<(ImageId, u32), usize>,
+        estimates: impl IntoIterator<Item = Result<Estimate>>,
+        source: &Path,
+    ) -> Result<Self> {
         let mut candidates = Candidates::default();
         for estimate in estimates {
             let e = estimate?;
@@ -288,6 +293,15 @@ impl Candidates {
     }
 }
 
+/// The `inst_count` of each target (image, object) of `dataset`.
+fn inst_counts(dataset: &Dataset) -> BTreeMap<(ImageId, u32), usize> {
+    dataset
+        .targets
+        .iter()
+        .map(|t| ((t.image, t.obj_id), t.inst_count as usize))
+        .collect()
+}
+
 /// Scores estimates against a dataset: the models and valid ground truths,
 /// loaded once, then any set of images scored on its own
 /// ([`Scoring::score_images`]) and the outcomes combined
@@ -299,6 +313,7 @@ pub struct Scoring<'a> {
     models: BTreeMap<u32, EvalModel>,
     valid: BTreeMap<ImageId, Vec<bool>>,
     targets_by_image: BTreeMap<ImageId, Vec<&'a Target>>,
+    inst_counts: BTreeMap<(ImageId, u32), usize>,
     with_depth: bool,
 }
 
@@ -327,8 +342,19 @@ impl<'a> Scoring<'a> {
             valid: valid_ground_truths(dataset),
             models,
             targets_by_image,
+            inst_counts: inst_counts(dataset),
             with_depth,
         })
+    }
+
+    /// [`Candidates::collect`] for this dataset, without building its map of
+    /// targets again (a run collects once per block).
+    pub fn candidates(
+        &self,
+        estimates: impl IntoIterator<Item = Result<Estimate>>,
+        source: &Path,
+    ) -> Result<Candidates> {
+        Candidates::collect_for(self.dataset, &self.inst_counts, estimates, source)
     }
 
     /// The images with targets, in order.
