@@ -23,6 +23,8 @@ pub mod keypoints;
 pub mod math;
 pub mod mesh;
 pub mod metrics;
+pub mod observation;
+pub mod output;
 pub mod pipeline;
 pub mod prepare;
 pub mod progress;

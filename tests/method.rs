@@ -13,7 +13,7 @@ use posebench::backend::DirectionModel;
 use posebench::backend::onnx::OnnxModel;
 use posebench::dataset::ImageId;
 use posebench::math::Point3;
-use posebench::pipeline::observation::{Observation, RgbCrop, SampledPoints};
+use posebench::observation::{Observation, RgbCrop, SampledPoints};
 use serde_json::Value;
 
 fn posebench() -> Command {

@@ -13,9 +13,9 @@ use posebench::backend::DirectionModel;
 use posebench::backend::onnx::OnnxModel;
 use posebench::dataset::open_dataset;
 use posebench::keypoints::DEFAULT_KEYPOINT_COUNT;
+use posebench::keypoints::KeypointsFile;
 use posebench::pipeline::voting::VotingSettings;
 use posebench::pipeline::{MaskSource, PipelineSettings, observe};
-use posebench::prepare::keypoints::KeypointsFile;
 use serde_json::Value;
 
 fn root() -> &'static Path {

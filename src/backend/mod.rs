@@ -18,7 +18,7 @@ pub mod oracle;
 use std::path::PathBuf;
 
 use crate::error::{Error, Result};
-use crate::pipeline::observation::Observation;
+use crate::observation::Observation;
 
 pub use oracle::{Oracle, OracleSettings};
 

@@ -17,7 +17,7 @@
 //! dynamic, [`DEFAULT_CROP_SIZE`] is used. The crop is the square of side
 //! `max(w, h)` centred on the visible mask's box, resampled to `H x W` by
 //! nearest neighbour, black outside the image
-//! ([`crate::pipeline::observation::SquareCrop`]).
+//! ([`crate::observation::SquareCrop`]).
 //!
 //! A model whose metadata has [`OBJECT_IDS_KEY`] (as `scripts/train.py`
 //! writes it) is checked against the keypoints' objects
@@ -38,7 +38,7 @@ use ort::value::{Tensor, TensorElementType, ValueType};
 
 use super::DirectionModel;
 use crate::error::{Error, Result};
-use crate::pipeline::observation::Observation;
+use crate::observation::Observation;
 
 /// Crop size used when the model's `rgb` input has dynamic height or width.
 pub const DEFAULT_CROP_SIZE: usize = 64;

@@ -20,9 +20,9 @@ use rand_distr::{Distribution, StandardNormal};
 use super::DirectionModel;
 use crate::dataset::{ImageGt, ImageId};
 use crate::error::{Error, Result};
+use crate::keypoints::KeypointsFile;
 use crate::math::{Point3, Vector3};
-use crate::pipeline::observation::{Observation, instance_seed};
-use crate::prepare::keypoints::KeypointsFile;
+use crate::observation::{Observation, instance_seed};
 
 /// Settings of the oracle.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

@@ -11,9 +11,10 @@ use posebench::compare::{
 use posebench::dataset::{Dataset, DatasetKind, open_dataset};
 use posebench::estimates::open_bop_results;
 use posebench::evaluation::{Candidates, evaluate_candidates};
+use posebench::output::write_atomic;
 use posebench::protocol::Protocol;
 use posebench::published::{built_in, parse_published};
-use posebench::report::{RunContext, RunReport, SummaryJson, TargetsCsv, write_atomic};
+use posebench::report::{RunContext, RunReport, SummaryJson, TargetsCsv};
 
 use super::progress::progress_bar;
 

@@ -5,12 +5,12 @@ use std::path::PathBuf;
 use posebench::backend::onnx::DEFAULT_CROP_SIZE;
 use posebench::dataset::{DatasetKind, ModelSet, Split, open_dataset, open_dataset_split};
 use posebench::keypoints::DEFAULT_KEYPOINT_COUNT;
-use posebench::prepare::keypoints::KeypointsFile;
+use posebench::keypoints::KeypointsFile;
+use posebench::output::write_atomic;
 use posebench::prepare::render_gt::render_ground_truth;
 use posebench::prepare::samples::{
     DEFAULT_POINT_COUNT, SampleSettings, manifest_path, write_samples,
 };
-use posebench::report::write_atomic;
 
 use super::progress::progress_bar;
 

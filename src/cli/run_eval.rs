@@ -14,12 +14,12 @@ use posebench::evaluation::{Criterion, Evaluation, Scoring};
 use posebench::job::journal::{JOURNAL_FILE, Journal, JournalHeader, Wave, read_journal};
 use posebench::job::{BlockRecord, Shard, assemble, owned_blocks, plan_blocks, run_blocks};
 use posebench::keypoints::DEFAULT_KEYPOINT_COUNT;
+use posebench::keypoints::KeypointsFile;
 use posebench::pipeline::icp::IcpSettings;
 use posebench::pipeline::voting::{
     DEFAULT_CONFIDENCE, DEFAULT_HYPOTHESES, DEFAULT_THETA, VotingSettings,
 };
 use posebench::pipeline::{MaskSource, Pipeline, PipelineRun, PipelineSettings};
-use posebench::prepare::keypoints::KeypointsFile;
 use posebench::prepare::samples::DEFAULT_POINT_COUNT;
 use posebench::protocol::{Protocol, ProtocolSettings};
 use posebench::report::{PipelineContext, RunContext, write_run};

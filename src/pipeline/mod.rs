@@ -1,7 +1,7 @@
 //! The method of the paper as a pipeline: segmented RGB-D in, pose out.
 //!
 //! For each target instance: its visible mask (the dataset's, or a
-//! predicted one), N points of its depth ([`observation`]), the unit vectors
+//! predicted one), N points of its depth ([`crate::observation`]), the unit vectors
 //! of a [`DirectionModel`] (in batches), RANSAC voting of each keypoint
 //! ([`voting`]), the weighted least-squares pose from the model keypoints to
 //! the voted ones ([`pose_fit`]), and optionally ICP against the observed
@@ -17,7 +17,6 @@
 //! stage and reason; it gives no estimate, so it counts as a miss.
 
 pub mod icp;
-pub mod observation;
 pub mod pose_fit;
 pub mod voting;
 
@@ -33,11 +32,11 @@ use crate::dataset::{Dataset, ImageGt, ImageId};
 use crate::error::{Error, Result};
 use crate::estimates::Estimate;
 use crate::image_io::read_mask_png;
+use crate::keypoints::KeypointsFile;
 use crate::math::{Point3, Pose, Vector3};
 use crate::mesh::load_mesh;
-use crate::prepare::keypoints::KeypointsFile;
+use crate::observation::{Observation, RgbCrop, instance_seed, sample_points};
 use icp::{IcpSettings, IcpTarget, refine_icp};
-use observation::{Observation, RgbCrop, instance_seed, sample_points};
 use pose_fit::fit_pose;
 use voting::{VotedKeypoint, VotingSettings, vote_keypoint};
 

@@ -125,7 +125,7 @@ pub fn render_ground_truth(
             dataset.format
         )));
     }
-    let staging = crate::report::stage_folder(out)?;
+    let staging = crate::output::stage_folder(out)?;
     let root = staging.path();
 
     let meshes: BTreeMap<u32, Mesh> = dataset
@@ -185,6 +185,6 @@ pub fn render_ground_truth(
         scenes: BTreeMap::new(),
     };
     crate::dataset::bop_write::write_json(&root.join(PROVENANCE_FILE), &provenance)?;
-    crate::report::publish_folder(staging, out)?;
+    crate::output::publish_folder(staging, out)?;
     Ok(dataset.images.len())
 }

@@ -44,12 +44,12 @@ use npyz::WriterBuilder;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::keypoints::KeypointsFile;
 use crate::dataset::{Dataset, ImageGt, ImageId};
 use crate::error::{Error, Result};
+use crate::keypoints::KeypointsFile;
 use crate::math::{Point3, Pose, Vector3};
 use crate::metrics::symmetry::{BOP_MAX_SYM_DISC_STEP, symmetry_transformations};
-use crate::pipeline::observation::{SquareCrop, instance_seed, sample_points};
+use crate::observation::{SquareCrop, instance_seed, sample_points};
 use crate::progress::Progress;
 
 /// Default number of points per instance (the paper's N).
@@ -349,7 +349,7 @@ pub fn write_samples(
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     std::fs::create_dir_all(tmp_dir).map_err(|e| Error::write(tmp_dir, e))?;
-    let tmp = crate::report::readable_temp_file(tmp_dir).map_err(|e| Error::write(out, e))?;
+    let tmp = crate::output::readable_temp_file(tmp_dir).map_err(|e| Error::write(out, e))?;
     let mut zip = zip::ZipWriter::new(std::io::BufWriter::new(
         tmp.reopen().map_err(|e| Error::write(out, e))?,
     ));
@@ -533,7 +533,7 @@ pub fn write_samples(
         .map_err(|e| Error::data(&manifest_path, e.to_string()))?;
     json.push(b'\n');
     tmp.persist(out).map_err(|e| Error::write(out, e.error))?;
-    crate::report::write_atomic(&manifest_path, &json)?;
+    crate::output::write_atomic(&manifest_path, &json)?;
     Ok(manifest)
 }
 

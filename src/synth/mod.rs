@@ -382,7 +382,7 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
     if config.test_images == 0 {
         return Err(Error::Config("--images must be at least 1".to_string()));
     }
-    let staging = crate::report::stage_folder(out)?;
+    let staging = crate::output::stage_folder(out)?;
     let root: PathBuf = staging.path().to_path_buf();
 
     let objects = synthetic_objects();
@@ -450,7 +450,7 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
     };
     write_json(&root.join(PROVENANCE_FILE), &provenance)?;
 
-    crate::report::publish_folder(staging, out)?;
+    crate::output::publish_folder(staging, out)?;
     Ok(SynthSummary {
         images: total,
         instances,
