@@ -37,7 +37,7 @@ fn inference(c: &mut Criterion) {
         points: POINTS,
         seed: 0,
         voting: VotingSettings::default(),
-        icp: None,
+        refiners: Vec::new(),
         masks: MaskSource::Dataset,
     };
     let observations: Vec<Observation> = dataset

@@ -67,7 +67,9 @@ def main(path: str) -> None:
     x, y, w, h = (data["crop"][:, i, None].astype(np.float64) for i in range(4))
     square = np.maximum(np.maximum(w, h), 1.0)
     u, v = data["choose"] % width, data["choose"] // width
-    cell = lambda c, origin: np.clip(np.floor((c + 0.5 - origin) * side / square), 0, side - 1)
+    def cell(c, origin):
+        return np.clip(np.floor((c + 0.5 - origin) * side / square), 0, side - 1)
+
     expected_cells = cell(v, y + h / 2 - square / 2) * side + cell(u, x + w / 2 - square / 2)
     assert np.array_equal(cells, expected_cells.astype(np.int64)), "crop_choose is not each point's crop cell"
     print(f"{path}: {m} instances x {n} points x {k1} keypoints: shapes, unit length and directions OK")

@@ -8,15 +8,11 @@ Usage:
 """
 
 import argparse
-import os
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-
-import torch  # noqa: E402
-
-from pkvnet import data as samples_io  # noqa: E402
-from pkvnet.export import ExportError, checkpoint_metadata, export, load_checkpoint  # noqa: E402
+import torch
+from pkvnet import data as samples_io
+from pkvnet.export import ExportError, checkpoint_metadata, export, load_checkpoint
 
 
 def main(argv=None) -> int:

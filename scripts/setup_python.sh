@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Creates the project's Python environment in .venv (from PyPI only).
-#   bash scripts/setup_python.sh          numpy, onnxruntime, onnx (requirements.txt):
-#                                         what run-eval's onnx backend and the tests need
+#   bash scripts/setup_python.sh          numpy, onnxruntime, onnx, ruff (requirements.txt):
+#                                         what run-eval's onnx backend and the tests need;
+#                                         and the project's package pkvnet (scripts/pyproject.toml)
 #   bash scripts/setup_python.sh --train  also PyTorch (requirements-train.txt) for
 #                                         scripts/train.py; about 5 GB, mostly CUDA libraries
 # Safe to run again: it only installs what is missing.
@@ -18,3 +19,5 @@ if [ ! -x .venv/bin/python ]; then
     "$python" -m venv .venv
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r "$requirements"
+# The project's own package (scripts/pkvnet), editable: the scripts import it.
+.venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e scripts

@@ -31,15 +31,12 @@ import sys
 import tempfile
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
-import torch.nn.functional as F  # noqa: E402
-
-from pkvnet import data as samples_io  # noqa: E402
-from pkvnet.export import ExportError, checkpoint_metadata, export  # noqa: E402
-from pkvnet.model import NetworkConfig, PointKeypointVotingNet  # noqa: E402
+import numpy as np
+import torch
+import torch.nn.functional as F
+from pkvnet import data as samples_io
+from pkvnet.export import ExportError, checkpoint_metadata, export
+from pkvnet.model import NetworkConfig, PointKeypointVotingNet
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -131,8 +128,12 @@ def write_text(path: str, text: str) -> None:
     write_atomic(path, fill)
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
+class TrainingError(Exception):
+    """Bad input or settings: the message is printed and the exit code is 2."""
+
+
+def configure_torch(args) -> torch.device:
+    """Seeds PyTorch, makes it deterministic, and returns the device."""
     torch.manual_seed(args.seed)
     # Subnormal floats slow CPU arithmetic many times over as weights and
     # activations shrink; flushing them to zero keeps every epoch as fast.
@@ -140,13 +141,16 @@ def main(argv=None) -> int:
     torch.use_deterministic_algorithms(True, warn_only=False)
     if args.device.startswith("cuda"):
         if not torch.cuda.is_available():
-            print("error: --device cuda, but PyTorch sees no CUDA GPU", file=sys.stderr)
-            return 2
+            raise TrainingError("--device cuda, but PyTorch sees no CUDA GPU")
         os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
         torch.backends.cudnn.benchmark = False
     if args.threads:
         torch.set_num_threads(args.threads)
-    device = torch.device(args.device)
+    return torch.device(args.device)
+
+
+def load_samples(args):
+    """The training and held-out samples (held-out may be None), checked against the settings."""
     try:
         everything = samples_io.load(args.samples)
         if args.val:
@@ -154,20 +158,21 @@ def main(argv=None) -> int:
         else:
             train, val = samples_io.split_by_image(everything, args.val_fraction, args.seed)
     except samples_io.SamplesError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        raise TrainingError(str(e)) from e
     if args.train_instances:
         rows = np.sort(np.random.default_rng(args.seed).permutation(train.count)[: args.train_instances])
         train = train.subset(rows)
     for name, s in (("training", train), ("held-out", val)):
         if s is not None and s.pool < args.points:
-            print(f"error: {s.path}: {name} instances hold {s.pool} points, fewer than --points {args.points}", file=sys.stderr)
-            return 2
+            raise TrainingError(f"{s.path}: {name} instances hold {s.pool} points, fewer than --points {args.points}")
     if val is not None and (val.keypoint_obj_ids != train.keypoint_obj_ids or val.keypoints != train.keypoints):
-        print(f"error: {val.path}: its objects or keypoints differ from {train.path}'s", file=sys.stderr)
-        return 2
+        raise TrainingError(f"{val.path}: its objects or keypoints differ from {train.path}'s")
+    return train, val
 
-    config = NetworkConfig(
+
+def network_config(args, train) -> NetworkConfig:
+    """The network's sizes: the data's objects, keypoints and crop, the settings' widths."""
+    return NetworkConfig(
         objects=len(train.keypoint_obj_ids),
         keypoints=train.keypoints,
         crop_size=train.crop_size,
@@ -177,8 +182,24 @@ def main(argv=None) -> int:
         width=args.width,
         global_width=args.global_width,
     )
-    model = PointKeypointVotingNet(config).to(device)
-    parameters = sum(p.numel() for p in model.parameters())
+
+
+def brightness_jitter(args, count: int, generator: torch.Generator):
+    """Per-instance (gain, offset) of the brightness augmentation, or None without it."""
+    if args.jitter <= 0:
+        return None
+    return torch.stack(
+        [
+            1.0 + args.jitter * (2 * torch.rand(count, generator=generator) - 1),
+            args.jitter / 2 * (2 * torch.rand(count, generator=generator) - 1),
+        ],
+        dim=1,
+    )
+
+
+def train_network(args, model, train, val, device):
+    """The training loop: returns the per-epoch log rows, the iterations run, the picks
+    of the fixed subsets (training, held-out) and the seconds taken."""
     optimiser = torch.optim.Adam(model.parameters(), lr=args.lr)
     per_epoch = math.ceil(train.count / args.batch_size)
     total = args.epochs * per_epoch
@@ -192,6 +213,8 @@ def main(argv=None) -> int:
         samples_io.random_picks(val.count, val.pool, args.points, torch.Generator().manual_seed(args.seed + 2)) if val else None
     )
     os.makedirs(args.out, exist_ok=True)
+    parameters = sum(p.numel() for p in model.parameters())
+    config = model.config
     print(
         f"training on {train.count} instances ({train.path}), {val.count if val else 0} held out; "
         f"{config.objects} objects, {config.keypoints} keypoints, crop {config.crop_size}; {parameters} parameters; "
@@ -214,15 +237,7 @@ def main(argv=None) -> int:
                 if args.no_spatial_sampling
                 else samples_io.random_picks(len(rows), train.pool, args.points, generator)
             )
-            jitter = None
-            if args.jitter > 0:
-                jitter = torch.stack(
-                    [
-                        1.0 + args.jitter * (2 * torch.rand(len(rows), generator=generator) - 1),
-                        args.jitter / 2 * (2 * torch.rand(len(rows), generator=generator) - 1),
-                    ],
-                    dim=1,
-                )
+            jitter = brightness_jitter(args, len(rows), generator)
             b = samples_io.batch(train, rows, picks, jitter).to(device)
             loss = smooth_l1_loss(model(*b.inputs()), b.directions)
             optimiser.zero_grad(set_to_none=True)
@@ -253,18 +268,25 @@ def main(argv=None) -> int:
             f"(per object {row['val_angle_per_object_deg']}; {row['seconds']:.0f} s)",
             flush=True,
         )
-    seconds = time.monotonic() - started
+    return log_rows, iteration, (fixed_train, fixed_val), time.monotonic() - started
 
+
+def write_training_log(path: str, log_rows) -> None:
+    """training_log.csv: one row per epoch, floats to 6 significant digits."""
     log = io.StringIO(newline="")
     writer = csv.DictWriter(log, fieldnames=list(log_rows[0]) if log_rows else ["epoch"])
     writer.writeheader()
     for row in log_rows:
         writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-    write_text(os.path.join(args.out, "training_log.csv"), log.getvalue())
+    write_text(path, log.getvalue())
 
+
+def save_and_export(args, model, train, val, fixed_picks):
+    """Writes model.pt and model.onnx (checked against PyTorch); returns the checkpoint and
+    the export's largest difference from PyTorch. Raises ExportError when the check fails."""
     model = model.cpu().eval()
     checkpoint = {
-        "config": config.to_dict(),
+        "config": model.config.to_dict(),
         "state_dict": model.state_dict(),
         "keypoint_obj_ids": train.keypoint_obj_ids,
         "points": args.points,
@@ -272,15 +294,29 @@ def main(argv=None) -> int:
         "seed": args.seed,
     }
     write_atomic(os.path.join(args.out, "model.pt"), lambda tmp: torch.save(checkpoint, tmp))
-
+    fixed_train, fixed_val = fixed_picks
     example_source = val if val is not None else train
     example_rows = torch.arange(min(4, example_source.count))
     example_picks = (fixed_val if val is not None else fixed_train)[example_rows]
     example = samples_io.batch(example_source, example_rows, example_picks).inputs()
+    difference = export(model, os.path.join(args.out, "model.onnx"), example, checkpoint_metadata(checkpoint), args.export_tolerance)
+    return checkpoint, difference
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
     try:
-        difference = export(
-            model, os.path.join(args.out, "model.onnx"), example, checkpoint_metadata(checkpoint), args.export_tolerance
-        )
+        device = configure_torch(args)
+        train, val = load_samples(args)
+    except TrainingError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    config = network_config(args, train)
+    model = PointKeypointVotingNet(config).to(device)
+    log_rows, iterations, fixed_picks, seconds = train_network(args, model, train, val, device)
+    write_training_log(os.path.join(args.out, "training_log.csv"), log_rows)
+    try:
+        _, difference = save_and_export(args, model, train, val, fixed_picks)
     except ExportError as e:
         print(f"error: {e}; model.pt is kept (scripts/export_onnx.py exports it again)", file=sys.stderr)
         return 1
@@ -293,8 +329,8 @@ def main(argv=None) -> int:
         "held_out_instances": val.count if val else 0,
         "settings": {k: v for k, v in vars(args).items() if k not in ("samples", "out", "val")},
         "network": config.to_dict(),
-        "parameters": parameters,
-        "iterations": iteration,
+        "parameters": sum(p.numel() for p in model.parameters()),
+        "iterations": iterations,
         "seconds": round(seconds, 1),
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),

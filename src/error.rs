@@ -32,6 +32,52 @@ pub enum Error {
     /// A setting or argument is not usable (not tied to one file).
     #[error("{0}")]
     Config(String),
+    /// A setting's value is out of range. `setting` is the library's name
+    /// for it ("points", "theta"); the command line shows its flag instead.
+    #[error("{setting} {value} {problem}")]
+    Setting {
+        /// The setting's name.
+        setting: &'static str,
+        /// Its value, as given.
+        value: String,
+        /// What is wrong with it ("must be at least 1").
+        problem: String,
+    },
+    /// Something posebench cannot decide by itself: the setting `setting`
+    /// decides it (the command line names its flag).
+    #[error("{message} (set the {setting}: {remedy})")]
+    NeedsSetting {
+        /// What could not be decided or done.
+        message: String,
+        /// The setting that decides it.
+        setting: &'static str,
+        /// What to set it to, or what setting it does.
+        remedy: String,
+    },
+    /// A journal describes another run than the one asked to continue or
+    /// merge with it.
+    #[error("{}: cannot resume: the run there has {difference}", path.display())]
+    OtherRun {
+        /// The journal.
+        path: PathBuf,
+        /// The first setting that differs, in words.
+        difference: String,
+    },
+    /// A shard of a sharded run has not computed all of its blocks.
+    #[error("{}: shard {shard} is incomplete ({done} of its {owned} blocks)", path.display())]
+    IncompleteShard {
+        /// The shard's journal.
+        path: PathBuf,
+        /// The shard, `I/N`.
+        shard: String,
+        /// Blocks it completed.
+        done: usize,
+        /// Blocks it owns.
+        owned: usize,
+    },
+    /// An invariant of posebench itself failed: a bug, not bad input.
+    #[error("internal error: {0}")]
+    Internal(String),
 }
 
 impl Error {
@@ -40,6 +86,19 @@ impl Error {
         Error::Data {
             path: path.as_ref().to_path_buf(),
             message: message.into(),
+        }
+    }
+
+    /// An out-of-range error for the setting `setting` of value `value`.
+    pub fn setting(
+        setting: &'static str,
+        value: impl std::fmt::Display,
+        problem: impl Into<String>,
+    ) -> Self {
+        Error::Setting {
+            setting,
+            value: value.to_string(),
+            problem: problem.into(),
         }
     }
 

@@ -32,6 +32,7 @@ pub mod protocol;
 pub mod published;
 pub mod render;
 pub mod report;
+pub mod run;
 pub mod stats;
 pub mod synth;
 

@@ -69,7 +69,7 @@ fn the_shipped_model_is_small_and_follows_the_contract() {
         points: n,
         seed: 0,
         voting: VotingSettings::default(),
-        icp: None,
+        refiners: Vec::new(),
         masks: MaskSource::Dataset,
     };
     // A few instances of the lmo-style scene: six objects in one image.

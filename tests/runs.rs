@@ -256,3 +256,34 @@ fn merge_refuses_shards_that_are_not_one_whole_run() {
         "{e}"
     );
 }
+
+#[test]
+fn the_library_run_in_memory_writes_the_files_of_run_eval() {
+    use posebench::backend::{ModelSpec, OracleSettings};
+    use posebench::pipeline::Refiner;
+    use posebench::run::{Backend, MethodConfig, RunConfig, execute};
+
+    let (_tmp, data) = common::generate_synth(&["--images", "3"]);
+    let dir = tempfile::tempdir().unwrap();
+    let cli_dir = dir.path().join("cli");
+    run(oracle_run(&data, &cli_dir).arg("--threads").arg("2"));
+
+    let mut method = MethodConfig::new(ModelSpec::Oracle(OracleSettings {
+        sigma_deg: 5.0,
+        outliers: 0.2,
+        seed: 3,
+    }));
+    method.refiners = vec![Refiner::Icp(Default::default())];
+    method.omit_times = true;
+    let config = RunConfig::new(&data, Backend::Method(Box::new(method)));
+    let results = execute(&config, &posebench::progress::Silent).unwrap();
+    let library_dir = dir.path().join("library");
+    results.write(&library_dir).unwrap();
+    assert!(!library_dir.join(JOURNAL_FILE).exists());
+    assert_same_files(&cli_dir, &library_dir);
+
+    // The journal records the config: it reads back as the same run.
+    let journal = read_journal(&cli_dir.join(JOURNAL_FILE)).unwrap();
+    let recorded = RunConfig::from_fingerprint(&journal.header.settings, &cli_dir).unwrap();
+    assert_eq!(recorded, config);
+}

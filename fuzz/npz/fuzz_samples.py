@@ -11,13 +11,10 @@ hang or an oversized allocation is a finding. Run by `scripts/fuzz.sh npz`:
 import os
 import sys
 import tempfile
-
 import zipfile
 
 import numpy as np
 import torch  # noqa: F401  (imported before instrumenting: only the reader is)
-
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "scripts"))
 
 REPLAY = sys.argv[1:2] == ["--replay"]
 

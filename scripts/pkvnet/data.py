@@ -155,7 +155,18 @@ def load(path: str) -> Samples:
     """Reads a samples file; raises SamplesError naming the file and fault."""
     try:
         data = _read_arrays(path)
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zipfile.LargeZipFile, NotImplementedError, RuntimeError, zlib.error, lzma.LZMAError) as e:
+    except (
+        OSError,
+        ValueError,
+        EOFError,
+        KeyError,
+        zipfile.BadZipFile,
+        zipfile.LargeZipFile,
+        NotImplementedError,
+        RuntimeError,
+        zlib.error,
+        lzma.LZMAError,
+    ) as e:
         raise SamplesError(f"{path}: cannot read the samples file: {e}") from e
     missing = [name for name in REQUIRED if name not in data]
     if missing:
@@ -214,7 +225,9 @@ def batch(samples: Samples, rows: torch.Tensor, picks: torch.Tensor, jitter: tor
     """The instances `rows` with the points `picks` ([len(rows), N] indices
     into each pool). `jitter` ([len(rows), 2]: gain, offset) changes the
     brightness of the crop and the colours alike."""
-    gather3 = lambda t: torch.gather(t[rows], 1, picks.unsqueeze(-1).expand(-1, -1, 3))
+    def gather3(t):
+        return torch.gather(t[rows], 1, picks.unsqueeze(-1).expand(-1, -1, 3))
+
     rgb = samples.rgb[rows].float() / 255.0
     colors = gather3(samples.colors)
     if jitter is not None:

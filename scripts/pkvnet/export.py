@@ -123,7 +123,7 @@ def compare(model: PointKeypointVotingNet, onnx_path: str, inputs: tuple) -> flo
     names = [i.name for i in session.get_inputs()]
     if names != list(INPUTS):
         raise ExportError(f"{onnx_path}: inputs are {names}, the contract needs {list(INPUTS)}")
-    feed = {name: t.numpy() for name, t in zip(INPUTS, inputs)}
+    feed = {name: t.numpy() for name, t in zip(INPUTS, inputs, strict=True)}
     (ours,) = session.run([OUTPUT], feed)
     with torch.no_grad():
         reference = model(*inputs).numpy()

@@ -111,7 +111,7 @@ class ColourEmbedding(nn.Module):
         size = x.shape[-2:]
         pooled = [
             F.interpolate(branch(F.adaptive_avg_pool2d(x, b)), size=size, mode="bilinear", align_corners=False)
-            for b, branch in zip(self.bins, self.pyramid)
+            for b, branch in zip(self.bins, self.pyramid, strict=True)
         ]
         x = self.fuse(torch.cat([x, *pooled], dim=1))
         for stage in self.up:

@@ -32,7 +32,8 @@ pub enum BackendSpec {
 }
 
 /// A [`DirectionModel`] named on the command line.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum ModelSpec {
     /// Ground-truth vectors with noise.
     Oracle(OracleSettings),

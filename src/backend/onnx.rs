@@ -115,7 +115,8 @@ fn project_roots() -> Vec<PathBuf> {
 }
 
 /// `relative` from the current folder when it is a file there, else the
-/// first under the [project roots](project_roots) that is: for files that
+/// first under the project roots that is (the current folder, then each
+/// folder above the executable): for files that
 /// ship with the project, such as the trained model in `data/models/`.
 pub fn find_project_file(relative: &Path) -> Option<PathBuf> {
     if relative.is_file() {
@@ -303,7 +304,7 @@ impl OnnxModel {
         expect_dim("colors", 2, 3, "r, g, b")?;
         expect_dim("rgb", 1, 3, "r, g, b planes")?;
         for name in ["points", "colors", "choose"] {
-            expect_dim(name, 1, points, "the points sampled per instance, --points")?;
+            expect_dim(name, 1, points, "the points sampled per instance")?;
         }
         let output = session
             .outputs()
@@ -353,13 +354,12 @@ impl OnnxModel {
         let mut rgb = Vec::with_capacity(b * 3 * h * w);
         let mut obj_index = Vec::with_capacity(b);
         for o in batch {
-            let crop = o.crop.as_ref().ok_or_else(|| {
-                Error::Config("internal: an instance without its RGB crop".into())
-            })?;
+            let crop = o
+                .crop
+                .as_ref()
+                .ok_or_else(|| Error::Internal("an instance without its RGB crop".into()))?;
             if o.sampled.points.len() != n {
-                return Err(Error::Config(
-                    "internal: instances of a batch differ in N".into(),
-                ));
+                return Err(Error::Internal("instances of a batch differ in N".into()));
             }
             points.extend(
                 o.sampled
@@ -438,7 +438,7 @@ fn show_shape(shape: &[i64]) -> String {
 }
 
 fn poisoned() -> Error {
-    Error::Config("internal: a thread panicked while holding the ONNX sessions".to_string())
+    Error::Internal("a thread panicked while holding the ONNX sessions".to_string())
 }
 
 impl DirectionModel for OnnxModel {

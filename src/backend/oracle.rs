@@ -25,7 +25,8 @@ use crate::math::{Point3, Vector3};
 use crate::observation::{Observation, instance_seed};
 
 /// Settings of the oracle.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct OracleSettings {
     /// Standard deviation of each angular error component (deg).
     pub sigma_deg: f64,

@@ -10,7 +10,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use posebench::backend::onnx::find_project_file;
 use posebench::dataset::DatasetKind;
-use posebench::protocol::Protocol;
+use posebench::report::{RunReport, TableMarkdown};
+use posebench::run::RunConfig;
 use posebench::synth::{SynthConfig, generate};
 
 use super::progress::progress_bar;
@@ -39,7 +40,7 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let dataset = args.out.join("synthetic");
     ensure_dataset(&dataset)?;
-    let backend = match &args.backend {
+    let spec = match &args.backend {
         Some(backend) => {
             println!("backend: {backend}");
             backend.clone()
@@ -59,30 +60,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             format!("onnx:{}", model.display())
         }
     };
+    let backend = args.method.backend(&spec)?;
     for (scene, kind, name) in [
         (1, DatasetKind::Lm, "lm-style scene 000001"),
         (2, DatasetKind::Lmo, "lmo-style scene 000002"),
     ] {
         let out = args.out.join(kind.name());
-        let run_args = run_eval::Args {
-            dataset: dataset.clone(),
-            backend: backend.clone(),
-            out: out.clone(),
-            protocol: Protocol::Bop,
+        let config = RunConfig {
             dataset_kind: Some(kind),
-            seed: 0,
             scenes: vec![scene],
-            method: args.method.clone(),
-            resume: false,
-            shard: None,
+            ..RunConfig::new(&dataset, backend.clone())
         };
         println!("\n## {name}\n");
-        let outcome = run_eval::execute(&run_args)?;
-        run_eval::print_summary(&outcome);
-        let table = out.join("table.md");
-        let text = std::fs::read_to_string(&table)
-            .with_context(|| format!("cannot read {}", table.display()))?;
-        println!("\n{}", table_rows(&text));
+        let results = posebench::run::execute(&config, &progress_bar())?;
+        results
+            .write(&out)
+            .with_context(|| format!("writing the run directory {}", out.display()))?;
+        run_eval::print_summary(&results);
+        let table = TableMarkdown.render(&results.context())?;
+        println!("\n{}", table_rows(&String::from_utf8_lossy(&table)));
         println!("run directory: {}", out.display());
     }
     Ok(())

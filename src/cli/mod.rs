@@ -1,8 +1,16 @@
 //! Command-line definition and dispatch. One file per subcommand.
 //!
-//! Exit codes: 0 success; 2 a usage error or bad input (a missing or
-//! malformed file, an unknown id, an unusable setting). Errors are printed as
-//! one line on stderr, `error: ` followed by the chain of causes.
+//! Exit codes:
+//!
+//! | code | meaning |
+//! |---|---|
+//! | 0 | success |
+//! | 2 | a usage error or bad input (a missing or malformed file, an unknown id, an unusable setting) |
+//! | 3 | an internal error: an invariant of posebench failed (a bug; please report it) |
+//!
+//! Errors are printed as one line on stderr, `error: ` followed by the
+//! chain of causes. The library names its settings in words ("points");
+//! here they become the flags that set them (`--points`).
 
 mod compare_methods;
 mod demo;
@@ -18,6 +26,21 @@ use clap::{Parser, Subcommand};
 
 /// Exit code of a usage error or bad input.
 const EXIT_BAD_INPUT: u8 = 2;
+/// Exit code of an internal error (a bug).
+const EXIT_INTERNAL: u8 = 3;
+
+/// The flag of each setting that library errors name.
+const SETTING_FLAGS: &[(&str, &str)] = &[
+    ("points", "--points"),
+    ("hypotheses", "--hypotheses"),
+    ("theta", "--theta"),
+    ("RANSAC confidence", "--ransac-confidence"),
+    ("batch size", "--batch-size"),
+    ("crop size", "--crop-size"),
+    ("images per scene", "--images"),
+    ("dataset kind", "--dataset-kind"),
+    ("allow mixed", "--allow-mixed"),
+];
 
 /// posebench: trusted, fast evaluation of 6D object pose estimation on
 /// LINEMOD and Occlusion LINEMOD.
@@ -56,10 +79,61 @@ pub fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            let message = format!("{e:#}").replace(['\n', '\r'], " ");
-            eprintln!("error: {message}");
-            ExitCode::from(EXIT_BAD_INPUT)
+            let (message, code) = describe_error(&e);
+            eprintln!("error: {}", message.replace(['\n', '\r'], " "));
+            ExitCode::from(code)
         }
+    }
+}
+
+/// The one-line message of an error (its causes joined by `: `, settings
+/// named by their flags) and its exit code.
+fn describe_error(error: &anyhow::Error) -> (String, u8) {
+    let mut code = EXIT_BAD_INPUT;
+    let causes: Vec<String> = error
+        .chain()
+        .map(|cause| match cause.downcast_ref::<posebench::Error>() {
+            Some(e) => {
+                if matches!(e, posebench::Error::Internal(_)) {
+                    code = EXIT_INTERNAL;
+                }
+                describe_library_error(e)
+            }
+            None => cause.to_string(),
+        })
+        .collect();
+    (causes.join(": "), code)
+}
+
+/// A library error as the command line says it: with flags.
+fn describe_library_error(error: &posebench::Error) -> String {
+    let flag = |setting: &str| {
+        SETTING_FLAGS
+            .iter()
+            .find(|(name, _)| *name == setting)
+            .map_or_else(|| setting.to_string(), |(_, flag)| (*flag).to_string())
+    };
+    match error {
+        posebench::Error::Setting {
+            setting,
+            value,
+            problem,
+        } => format!("{} {value} {problem}", flag(setting)),
+        posebench::Error::NeedsSetting {
+            message,
+            setting,
+            remedy,
+        } => format!("{message} (pass {} {remedy})", flag(setting)),
+        posebench::Error::OtherRun { .. } => {
+            format!("{error}; run without --resume to start over")
+        }
+        posebench::Error::IncompleteShard { .. } => {
+            format!("{error}: finish it with run-eval --resume")
+        }
+        posebench::Error::Internal(_) => {
+            format!("{error} (a bug in posebench: please report it with the command that gave it)")
+        }
+        _ => error.to_string(),
     }
 }
 
@@ -87,5 +161,35 @@ mod tests {
     #[test]
     fn the_command_line_definition_is_consistent() {
         super::Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn library_errors_name_flags_and_internal_ones_exit_3() {
+        let setting = anyhow::Error::new(posebench::Error::setting("theta", 2, "is not a cosine"));
+        assert_eq!(
+            super::describe_error(&setting),
+            (
+                "--theta 2 is not a cosine".to_string(),
+                super::EXIT_BAD_INPUT
+            )
+        );
+        let internal =
+            anyhow::Error::new(posebench::Error::Internal("an outcome is missing".into()))
+                .context("writing x");
+        let (message, code) = super::describe_error(&internal);
+        assert_eq!(code, super::EXIT_INTERNAL);
+        assert!(
+            message.starts_with("writing x: internal error: an outcome is missing"),
+            "{message}"
+        );
+        let kind = anyhow::Error::new(posebench::Error::NeedsSetting {
+            message: "cannot tell".into(),
+            setting: "dataset kind",
+            remedy: "lm or lmo".into(),
+        });
+        assert_eq!(
+            super::describe_error(&kind).0,
+            "cannot tell (pass --dataset-kind lm or lmo)"
+        );
     }
 }

@@ -261,13 +261,17 @@ fn build_table(
     for r in runs {
         let mixed = reference.as_ref().is_some_and(|k| *k != r.settings_key());
         if mixed && !settings.allow_mixed {
-            return Err(Error::Config(format!(
-                "runs {} and {} of the {} table differ in {} (pass --allow-mixed to put them side by side, marked)",
-                runs[0].name,
-                r.name,
-                benchmark.name(),
-                runs[0].difference(r)
-            )));
+            return Err(Error::NeedsSetting {
+                message: format!(
+                    "runs {} and {} of the {} table differ in {}",
+                    runs[0].name,
+                    r.name,
+                    benchmark.name(),
+                    runs[0].difference(r)
+                ),
+                setting: "allow mixed",
+                remedy: "to put them side by side, marked".to_string(),
+            });
         }
         if mixed {
             notes.push(format!(

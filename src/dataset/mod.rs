@@ -435,12 +435,16 @@ pub fn open_dataset_split(root: &Path, kind: Option<DatasetKind>, split: Split) 
     let kind = match kind {
         Some(kind) => kind,
         None => {
-            return Err(Error::Config(format!(
-                "cannot tell the dataset kind from the folder name '{}': pass --dataset-kind lm or lmo",
-                root.file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_default()
-            )));
+            return Err(Error::NeedsSetting {
+                message: format!(
+                    "cannot tell the dataset kind from the folder name '{}'",
+                    root.file_name()
+                        .map(|n| n.to_string_lossy().into_owned())
+                        .unwrap_or_default()
+                ),
+                setting: "dataset kind",
+                remedy: "lm or lmo".to_string(),
+            });
         }
     };
     reader.read(root, kind, split)

@@ -500,8 +500,8 @@ impl<'a> Scoring<'a> {
             });
         }
         if next != evaluated.len() {
-            return Err(Error::Config(format!(
-                "internal: evaluated estimate {next} of {} belongs to no target in order",
+            return Err(Error::Internal(format!(
+                "evaluated estimate {next} of {} belongs to no target in order",
                 evaluated.len()
             )));
         }

@@ -10,6 +10,7 @@
 //! off before the next append); a damaged frame before the last one is an
 //! error.
 
+use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -22,8 +23,11 @@ use crate::error::{Error, Result};
 /// The journal's file name inside a run directory.
 pub const JOURNAL_FILE: &str = "run.journal";
 
-/// Version of the journal format.
-const FORMAT: u32 = 1;
+/// Version of the journal format: 2 records the run's [`RunConfig`] (1 held
+/// the command line's arguments).
+///
+/// [`RunConfig`]: crate::run::RunConfig
+const FORMAT: u32 = 2;
 
 /// Bytes before each payload: its length and its CRC-32.
 const FRAME_HEAD: usize = 8;
@@ -86,9 +90,10 @@ impl JournalHeader {
     }
 }
 
-/// Names the first setting that differs between two settings objects.
+/// Names the first setting that differs between two settings objects
+/// (nested settings by their dotted path, `backend.method.points`).
 fn settings_difference(ours: &str, theirs: &str) -> String {
-    let parse = |s: &str| serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(s);
+    let parse = |s: &str| serde_json::from_str::<serde_json::Value>(s).map(|v| flatten(&v));
     if let (Ok(a), Ok(b)) = (parse(ours), parse(theirs)) {
         for (key, value) in &a {
             let other = b.get(key).unwrap_or(&serde_json::Value::Null);
@@ -101,6 +106,34 @@ fn settings_difference(ours: &str, theirs: &str) -> String {
         }
     }
     "other settings".to_string()
+}
+
+/// The leaves of a JSON value by dotted path.
+fn flatten(value: &serde_json::Value) -> BTreeMap<String, serde_json::Value> {
+    fn walk(
+        prefix: &str,
+        value: &serde_json::Value,
+        out: &mut BTreeMap<String, serde_json::Value>,
+    ) {
+        match value {
+            serde_json::Value::Object(map) if !map.is_empty() => {
+                for (key, v) in map {
+                    let path = if prefix.is_empty() {
+                        key.clone()
+                    } else {
+                        format!("{prefix}.{key}")
+                    };
+                    walk(&path, v, out);
+                }
+            }
+            _ => {
+                out.insert(prefix.to_string(), value.clone());
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk("", value, &mut out);
+    out
 }
 
 /// Blocks completed together, with the seconds they took.
@@ -154,7 +187,7 @@ pub fn parse_journal(path: &Path, bytes: &[u8]) -> Result<JournalContent> {
         return Err(Error::data(
             path,
             format!(
-                "journal format {} (this posebench reads {FORMAT})",
+                "journal format {}, written by another version of posebench (this one reads format {FORMAT} only)",
                 header.format
             ),
         ));
@@ -226,12 +259,10 @@ impl Journal {
     pub fn resume(path: &Path, header: &JournalHeader) -> Result<(Self, Vec<Wave>)> {
         let content = read_journal(path)?;
         if let Some(difference) = header.difference(&content.header) {
-            return Err(Error::data(
-                path,
-                format!(
-                    "cannot resume: the run there has {difference}; run without --resume to start over"
-                ),
-            ));
+            return Err(Error::OtherRun {
+                path: path.to_path_buf(),
+                difference,
+            });
         }
         if content.header.shard != header.shard {
             return Err(Error::data(
@@ -306,6 +337,36 @@ mod tests {
                 evaluated: Vec::new(),
             }],
         }
+    }
+
+    #[test]
+    fn a_journal_of_another_format_is_refused_in_one_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(JOURNAL_FILE);
+        let old = JournalHeader {
+            format: 1,
+            ..header()
+        };
+        Journal::create(&path, &old).unwrap();
+        let e = read_journal(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("run.journal: journal format 1, written by another version of posebench")
+                && e.contains("reads format 2 only")
+                && !e.contains('\n'),
+            "{e}"
+        );
+        let e = Journal::resume(&path, &header()).err().unwrap().to_string();
+        assert!(e.contains("journal format 1"), "{e}");
+    }
+
+    #[test]
+    fn nested_settings_are_named_by_their_path() {
+        let ours = r#"{"seed":0,"backend":{"method":{"points":500,"voting":{"theta":0.9}}}}"#;
+        let theirs = r#"{"seed":0,"backend":{"method":{"points":500,"voting":{"theta":0.8}}}}"#;
+        assert_eq!(
+            settings_difference(ours, theirs),
+            "backend.method.voting.theta 0.8, not 0.9"
+        );
     }
 
     #[test]

@@ -107,13 +107,13 @@ pub fn owned_blocks(block_count: usize, shard: Option<Shard>) -> Vec<usize> {
 }
 
 /// Computes the `owned` blocks that `done` (from a journal) lacks, in waves
-/// of one block per thread, appending each wave to `journal`; returns every
-/// wave, the earlier ones first.
+/// of one block per thread, appending each wave to `journal` (when the run
+/// keeps one); returns every wave, the earlier ones first.
 pub fn run_blocks(
     blocks: &[Vec<ImageId>],
     owned: &[usize],
     done: Vec<Wave>,
-    journal: &mut Journal,
+    mut journal: Option<&mut Journal>,
     work: impl Fn(usize, &[ImageId]) -> Result<BlockRecord> + Sync,
     progress: &dyn Progress,
 ) -> Result<Vec<Wave>> {
@@ -140,7 +140,9 @@ pub fn run_blocks(
             seconds: start.elapsed().as_secs_f64(),
             blocks: records,
         };
-        journal.append(&wave_record)?;
+        if let Some(journal) = journal.as_mut() {
+            journal.append(&wave_record)?;
+        }
         waves.push(wave_record);
         progress.advance(images_of(wave));
     }

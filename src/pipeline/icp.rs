@@ -25,7 +25,8 @@ use crate::metrics::nearest::NearestVertexIndex;
 use crate::metrics::pose_error::{rotation_error_deg, translation_error_mm};
 
 /// Settings of the ICP refinement.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct IcpSettings {
     /// Iteration cap.
     pub max_iterations: usize,

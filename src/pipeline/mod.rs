@@ -72,10 +72,44 @@ pub struct PipelineSettings {
     pub seed: u64,
     /// The voting.
     pub voting: VotingSettings,
-    /// ICP refinement, if any.
-    pub icp: Option<IcpSettings>,
+    /// Refiners applied after the pose fit, in order (none: the fitted pose).
+    pub refiners: Vec<Refiner>,
     /// Where the masks come from.
     pub masks: MaskSource,
+}
+
+/// A refinement stage after the pose fit: it takes the pose and the
+/// instance's observed points and returns a better pose. A refiner that
+/// needs batches (a network) would run, like the direction model, over the
+/// batches that [`Pipeline::solve_images`] forms.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Refiner {
+    /// Point-to-point ICP of the model against the observed points.
+    Icp(IcpSettings),
+}
+
+impl Refiner {
+    /// The refiner in words, for outputs.
+    pub fn describe(&self) -> String {
+        match self {
+            Refiner::Icp(icp) => format!(
+                "icp (point-to-point, at most {} iterations, pairs within {} x diameter, stop below {} deg and {} mm)",
+                icp.max_iterations, icp.max_distance_fraction, icp.tolerance, icp.tolerance
+            ),
+        }
+    }
+
+    /// The refinement of `pose` from the observed `points` of an instance of
+    /// `model`, and the iterations it took.
+    fn refine(&self, pose: Pose, points: &[Point3], model: &RefinementModel) -> (Pose, usize) {
+        match self {
+            Refiner::Icp(icp) => {
+                let refined = refine_icp(pose, points, &model.target, model.diameter, icp);
+                (refined.pose, refined.iterations)
+            }
+        }
+    }
 }
 
 /// A stage of the pipeline, for timings and failures.
@@ -134,7 +168,7 @@ pub struct SolvedInstance {
     pub score: f64,
     /// Each keypoint's vote (`None` where voting failed).
     pub keypoints: Vec<Option<VotedKeypoint>>,
-    /// ICP iterations, when refined.
+    /// Iterations of the refiners, when refined.
     pub icp_iterations: Option<usize>,
 }
 
@@ -207,7 +241,7 @@ impl PipelineRun {
     }
 }
 
-/// An object's model as ICP needs it.
+/// An object's model as the refiners need it.
 struct RefinementModel {
     target: IcpTarget,
     diameter: f64,
@@ -257,7 +291,7 @@ impl<'a> Pipeline<'a> {
         settings: &'a PipelineSettings,
     ) -> Result<Self> {
         if settings.points == 0 {
-            return Err(Error::Config("--points must be at least 1".to_string()));
+            return Err(Error::setting("points", 0, "must be at least 1"));
         }
         if model.keypoint_count() != keypoints.k + 1 {
             return Err(Error::Config(format!(
@@ -276,7 +310,7 @@ impl<'a> Pipeline<'a> {
         }
         let solver = Solver {
             keypoints,
-            models: if settings.icp.is_some() {
+            models: if !settings.refiners.is_empty() {
                 load_refinement_models(dataset, &wanted)?
             } else {
                 BTreeMap::new()
@@ -348,7 +382,7 @@ impl<'a> Pipeline<'a> {
             for (_, sample_seconds) in &image.observations {
                 let (outcome, network) = outcomes
                     .next()
-                    .ok_or_else(|| Error::Config("internal: an outcome is missing".into()))?;
+                    .ok_or_else(|| Error::Internal("an outcome is missing".into()))?;
                 let stages = match outcome {
                     Outcome::Solved(s, stages) => {
                         solved.push(s);
@@ -365,7 +399,7 @@ impl<'a> Pipeline<'a> {
                     .into_iter()
                     .zip(&stages)
                 {
-                    if settings.icp.is_some() || stage != Stage::Refine {
+                    if !settings.refiners.is_empty() || stage != Stage::Refine {
                         push_time(&mut run, stage, *s);
                     }
                 }
@@ -385,7 +419,7 @@ fn push_time(run: &mut PipelineRun, stage: Stage, seconds: f64) {
     run.stage_seconds.entry(stage).or_default().push(seconds);
 }
 
-/// Loads the models of the objects that have targets, for ICP.
+/// Loads the models of the objects that have targets, for the refiners.
 fn load_refinement_models(
     dataset: &Dataset,
     wanted: &BTreeMap<ImageId, Vec<(usize, u32)>>,
@@ -601,12 +635,14 @@ impl Solver<'_> {
             }
         };
         let mut icp_iterations = None;
-        if let Some(icp) = &self.settings.icp {
+        if !self.settings.refiners.is_empty() {
             let t = Instant::now();
             let model = &self.models[&o.obj_id];
-            let refined = refine_icp(pose, &o.sampled.points, &model.target, model.diameter, icp);
-            pose = refined.pose;
-            icp_iterations = Some(refined.iterations);
+            for refiner in &self.settings.refiners {
+                let (refined, iterations) = refiner.refine(pose, &o.sampled.points, model);
+                pose = refined;
+                *icp_iterations.get_or_insert(0) += iterations;
+            }
             stages[2] = t.elapsed().as_secs_f64();
         }
         let total_votes: f64 = weights.iter().sum();

@@ -24,7 +24,8 @@ use rand_chacha::ChaCha8Rng;
 use crate::math::{Matrix3, Point3, Vector3};
 
 /// Settings of the voting.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct VotingSettings {
     /// The most hypotheses drawn per keypoint (the paper's M).
     pub hypotheses: usize,

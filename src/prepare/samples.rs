@@ -20,15 +20,15 @@
 //!
 //! Arrays of the `.npz` (uncompressed, as `np.savez` writes it; C order,
 //! little-endian):
-//! `points` [M,N,3] f32 (m, camera frame), `colors` [M,N,3] f32 (RGB / 255),
-//! `choose` [M,N] i64 (`row * width + column`), `directions` [M,N,K+1,3]
-//! f32, `obj_id` [M] i64, `obj_index` [M] i64 (row of `keypoints`),
-//! `scene_id`, `im_id`, `gt_id` [M] i64, `crop` [M,4] i64 (`x, y, w, h` of
-//! the visible mask's box, px), `R` [M,3,3] f32, `t` [M,3] f32 (m),
-//! `keypoints` [objects,K+1,3] f32 (m, model frame, the centre last),
-//! `keypoint_obj_ids` [objects] i64, `rgb` [M,3,S,S] u8 (the square RGB
+//! `points` `[M,N,3]` f32 (m, camera frame), `colors` `[M,N,3]` f32 (RGB / 255),
+//! `choose` `[M,N]` i64 (`row * width + column`), `directions` `[M,N,K+1,3]`
+//! f32, `obj_id` `[M]` i64, `obj_index` `[M]` i64 (row of `keypoints`),
+//! `scene_id`, `im_id`, `gt_id` `[M]` i64, `crop` `[M,4]` i64 (`x, y, w, h` of
+//! the visible mask's box, px), `R` `[M,3,3]` f32, `t` `[M,3]` f32 (m),
+//! `keypoints` `[objects,K+1,3]` f32 (m, model frame, the centre last),
+//! `keypoint_obj_ids` `[objects]` i64, `rgb` `[M,3,S,S]` u8 (the square RGB
 //! crop around the mask that the ONNX backend gives a network, planar, 0
-//! outside the image) and `crop_choose` [M,N] i64 (each point's cell in
+//! outside the image) and `crop_choose` `[M,N]` i64 (each point's cell in
 //! it, `row * S + column`): the network's `rgb` and `choose` inputs.
 //!
 //! Each image is decoded once (RGB, depth, then its masks) for all of its
@@ -284,8 +284,8 @@ fn put_array<T: Element, W: Write + std::io::Seek>(
         written += 1;
     }
     if written != count {
-        return Err(Error::Config(format!(
-            "internal: array {name} has {written} values for shape {shape:?}"
+        return Err(Error::Internal(format!(
+            "array {name} has {written} values for shape {shape:?}"
         )));
     }
     zip.write_all(&bytes).map_err(|e| Error::write(path, e))
@@ -302,10 +302,10 @@ pub fn write_samples(
     progress: &dyn Progress,
 ) -> Result<SamplesManifest> {
     if settings.points == 0 {
-        return Err(Error::Config("--points must be at least 1".to_string()));
+        return Err(Error::setting("points", 0, "must be at least 1"));
     }
     if settings.crop_size == 0 {
-        return Err(Error::Config("--crop-size must be at least 1".to_string()));
+        return Err(Error::setting("crop size", 0, "must be at least 1"));
     }
     let wanted = dataset.target_instances();
     let symmetries: BTreeMap<u32, Vec<Pose>> = dataset

@@ -39,7 +39,7 @@ pub struct TimingsJson;
 fn pipeline<'a>(run: &'a RunContext) -> Result<&'a PipelineContext<'a>> {
     run.pipeline
         .as_ref()
-        .ok_or_else(|| Error::Config("internal: a pipeline file for a run without pipeline".into()))
+        .ok_or_else(|| Error::Internal("a pipeline file for a run without pipeline".into()))
 }
 
 impl RunReport for PosesCsv {

@@ -261,16 +261,20 @@ impl RunReport for SummaryJson {
                     theta: v.theta,
                     ransac_confidence: v.confidence,
                     vote_refine: v.refine,
-                    refine: match &p.settings.icp {
-                        None => "none".to_string(),
-                        Some(icp) => format!(
-                            "icp (point-to-point, at most {} iterations, pairs within {} x diameter, stop below {} deg and {} mm)",
-                            icp.max_iterations, icp.max_distance_fraction, icp.tolerance, icp.tolerance
-                        ),
+                    refine: if p.settings.refiners.is_empty() {
+                        "none".to_string()
+                    } else {
+                        let described: Vec<String> =
+                            p.settings.refiners.iter().map(|r| r.describe()).collect();
+                        described.join(", then ")
                     },
                     icp_mean_iterations: {
-                        let iterations: Vec<usize> =
-                            p.run.solved.iter().filter_map(|s| s.icp_iterations).collect();
+                        let iterations: Vec<usize> = p
+                            .run
+                            .solved
+                            .iter()
+                            .filter_map(|s| s.icp_iterations)
+                            .collect();
                         (!iterations.is_empty()).then(|| {
                             iterations.iter().sum::<usize>() as f64 / iterations.len() as f64
                         })

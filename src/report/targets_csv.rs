@@ -23,7 +23,7 @@ impl RunReport for TargetsCsv {
         let hits = &run.evaluation.target_hits;
         let first = hits
             .get(&Criterion::Ad)
-            .ok_or_else(|| Error::Config("internal: no ADD(-S) outcomes".into()))?;
+            .ok_or_else(|| Error::Internal("no ADD(-S) outcomes".into()))?;
         let mut out = String::from("scene_id,im_id,obj_id,gt_id");
         for c in Criterion::ALL {
             out.push(',');

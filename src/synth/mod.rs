@@ -380,7 +380,7 @@ fn write_scene(
 /// so an interrupted run leaves no half-written dataset.
 pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Result<SynthSummary> {
     if config.test_images == 0 {
-        return Err(Error::Config("--images must be at least 1".to_string()));
+        return Err(Error::setting("images per scene", 0, "must be at least 1"));
     }
     let staging = crate::output::stage_folder(out)?;
     let root: PathBuf = staging.path().to_path_buf();

@@ -1,0 +1,310 @@
+//! [`RunConfig`]: a validated, serialisable description of a run. It holds
+//! every setting that decides a run's results, and nothing else (where the
+//! run is written, whether it resumes, which shard it computes are not part
+//! of it), so two runs with equal configs and inputs give equal results.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::backend::ModelSpec;
+use crate::backend::onnx::DEFAULT_BATCH;
+use crate::dataset::DatasetKind;
+use crate::error::{Error, Result};
+use crate::pipeline::Refiner;
+use crate::pipeline::voting::{
+    DEFAULT_CONFIDENCE, DEFAULT_HYPOTHESES, DEFAULT_THETA, VotingSettings,
+};
+use crate::prepare::samples::DEFAULT_POINT_COUNT;
+use crate::protocol::Protocol;
+
+/// Everything that decides a run's results.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Dataset folder: BOP (`lm`, `lmo`) or DenseFusion's `Linemod_preprocessed`.
+    pub dataset: PathBuf,
+    /// Evaluation protocol.
+    #[serde(with = "protocol_name")]
+    pub protocol: Protocol,
+    /// Dataset kind (decides the symmetric objects); `None`: inferred from
+    /// the dataset folder.
+    #[serde(with = "kind_name")]
+    pub dataset_kind: Option<DatasetKind>,
+    /// Seed of every random draw: the protocol's vertices, the pipeline's
+    /// point sampling and voting.
+    pub seed: u64,
+    /// Only these scenes; empty: all.
+    pub scenes: Vec<u32>,
+    /// Where the poses come from.
+    pub backend: Backend,
+}
+
+/// Where a run's poses come from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Backend {
+    /// Saved estimates of any method, a BOP results CSV, scored as they are.
+    Poses {
+        /// The results file.
+        file: PathBuf,
+    },
+    /// The paper's method: a direction model through voting, pose fitting
+    /// and refinement.
+    Method(Box<MethodConfig>),
+}
+
+/// The method's settings: its direction model and every stage after it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MethodConfig {
+    /// The direction model.
+    pub model: ModelSpec,
+    /// Points sampled per instance (the paper's N).
+    pub points: usize,
+    /// The voting.
+    pub voting: VotingSettings,
+    /// Refiners applied after the pose fit, in order.
+    pub refiners: Vec<Refiner>,
+    /// Predicted masks, `DIR/{scene_id:06}/{im_id:06}_{obj_id:06}.png`;
+    /// `None`: the dataset's visible masks.
+    pub masks: Option<PathBuf>,
+    /// Keypoints file; `None`: 8 farthest-point keypoints and the centre of
+    /// each `models/` mesh.
+    pub keypoints: Option<PathBuf>,
+    /// Instances per network call.
+    pub batch_size: usize,
+    /// Write -1 (unknown) in the time column of `poses.csv`, so that reruns
+    /// give byte-identical files.
+    pub omit_times: bool,
+}
+
+impl MethodConfig {
+    /// The method's defaults for `model`.
+    pub fn new(model: ModelSpec) -> Self {
+        MethodConfig {
+            model,
+            points: DEFAULT_POINT_COUNT,
+            voting: VotingSettings {
+                hypotheses: DEFAULT_HYPOTHESES,
+                theta: DEFAULT_THETA,
+                confidence: DEFAULT_CONFIDENCE,
+                refine: false,
+            },
+            refiners: Vec::new(),
+            masks: None,
+            keypoints: None,
+            batch_size: DEFAULT_BATCH,
+            omit_times: false,
+        }
+    }
+}
+
+impl RunConfig {
+    /// A run of `backend` on `dataset` under the `bop` protocol, seed 0,
+    /// every scene.
+    pub fn new(dataset: impl Into<PathBuf>, backend: Backend) -> Self {
+        RunConfig {
+            dataset: dataset.into(),
+            protocol: Protocol::Bop,
+            dataset_kind: None,
+            seed: 0,
+            scenes: Vec::new(),
+            backend,
+        }
+    }
+
+    /// Checks every setting that can be checked without reading a file.
+    pub fn validate(&self) -> Result<()> {
+        let Backend::Method(m) = &self.backend else {
+            return Ok(());
+        };
+        let at_least_one = |setting: &'static str, value: usize| {
+            if value == 0 {
+                Err(Error::setting(setting, value, "must be at least 1"))
+            } else {
+                Ok(())
+            }
+        };
+        at_least_one("points", m.points)?;
+        at_least_one("hypotheses", m.voting.hypotheses)?;
+        at_least_one("batch size", m.batch_size)?;
+        if !(-1.0..=1.0).contains(&m.voting.theta) {
+            return Err(Error::setting(
+                "theta",
+                m.voting.theta,
+                "is not a cosine (between -1 and 1)",
+            ));
+        }
+        let confidence = m.voting.confidence;
+        if !(confidence > 0.0 && confidence <= 1.0) {
+            return Err(Error::setting(
+                "RANSAC confidence",
+                confidence,
+                "is not in (0, 1]",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The run's settings as a JSON object: the config, and the SHA-256 of
+    /// the files it reads but the dataset (the results file or network, the
+    /// keypoints) under `input_sha256`, so that a changed input is never
+    /// mixed into a resumed or merged run.
+    pub fn fingerprint(&self) -> Result<String> {
+        let mut value = serde_json::to_value(self)
+            .map_err(|e| Error::Internal(format!("cannot record the run's config: {e}")))?;
+        let mut inputs = serde_json::Map::new();
+        let (backend_file, keypoints) = match &self.backend {
+            Backend::Poses { file } => (Some(file.as_path()), None),
+            Backend::Method(m) => (
+                match &m.model {
+                    ModelSpec::Onnx(path) => Some(path.as_path()),
+                    ModelSpec::Oracle(_) => None,
+                },
+                m.keypoints.as_deref(),
+            ),
+        };
+        for (name, path) in [("backend", backend_file), ("keypoints", keypoints)] {
+            if let Some(path) = path {
+                inputs.insert(name.to_string(), sha256_of(path)?.into());
+            }
+        }
+        value["input_sha256"] = inputs.into();
+        Ok(value.to_string())
+    }
+
+    /// The config recorded in a [`RunConfig::fingerprint`] (`source` names
+    /// the file it comes from in errors).
+    pub fn from_fingerprint(fingerprint: &str, source: &Path) -> Result<Self> {
+        let mut value: serde_json::Value = serde_json::from_str(fingerprint)
+            .map_err(|e| Error::data(source, format!("the run's config is malformed: {e}")))?;
+        if let Some(map) = value.as_object_mut() {
+            map.remove("input_sha256");
+        }
+        serde_json::from_value(value)
+            .map_err(|e| Error::data(source, format!("the run's config is unreadable: {e}")))
+    }
+}
+
+/// The SHA-256 of a file, in hex.
+fn sha256_of(path: &Path) -> Result<String> {
+    use sha2::Digest;
+    use std::io::Read;
+    let mut file = std::fs::File::open(path).map_err(|e| Error::read(path, e))?;
+    let mut hasher = sha2::Sha256::new();
+    let mut buffer = vec![0u8; 1 << 16];
+    loop {
+        let n = file.read(&mut buffer).map_err(|e| Error::read(path, e))?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buffer[..n]);
+    }
+    Ok(hasher
+        .finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect())
+}
+
+/// Serde of a protocol by its name.
+mod protocol_name {
+    use crate::protocol::Protocol;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(p: &Protocol, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(p.name())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Protocol, D::Error> {
+        let name = String::deserialize(d)?;
+        Protocol::parse(&name).ok_or_else(|| serde::de::Error::custom(format!("protocol {name}")))
+    }
+}
+
+/// Serde of an optional dataset kind by its name.
+mod kind_name {
+    use crate::dataset::DatasetKind;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(k: &Option<DatasetKind>, s: S) -> Result<S::Ok, S::Error> {
+        match k {
+            Some(k) => s.serialize_some(k.name()),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<DatasetKind>, D::Error> {
+        Option::<String>::deserialize(d)?
+            .map(|name| {
+                DatasetKind::parse(&name)
+                    .ok_or_else(|| serde::de::Error::custom(format!("dataset kind {name}")))
+            })
+            .transpose()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::OracleSettings;
+
+    fn method_config() -> RunConfig {
+        let mut method = MethodConfig::new(ModelSpec::Oracle(OracleSettings {
+            sigma_deg: 2.0,
+            outliers: 0.1,
+            seed: 3,
+        }));
+        method.refiners.push(Refiner::Icp(Default::default()));
+        RunConfig {
+            dataset_kind: Some(DatasetKind::Lmo),
+            scenes: vec![2],
+            ..RunConfig::new("data/synth", Backend::Method(Box::new(method)))
+        }
+    }
+
+    #[test]
+    fn a_config_survives_its_fingerprint() {
+        let config = method_config();
+        let fingerprint = config.fingerprint().unwrap();
+        assert_eq!(
+            RunConfig::from_fingerprint(&fingerprint, Path::new("j")).unwrap(),
+            config
+        );
+        let poses = RunConfig::new(
+            "d",
+            Backend::Poses {
+                file: "no/such/file.csv".into(),
+            },
+        );
+        let e = poses.fingerprint().unwrap_err().to_string();
+        assert!(e.contains("no/such/file.csv"), "{e}");
+    }
+
+    #[test]
+    fn settings_out_of_range_are_refused_by_name_and_value() {
+        let mut config = method_config();
+        assert!(config.validate().is_ok());
+        if let Backend::Method(m) = &mut config.backend {
+            m.voting.theta = 2.0;
+        }
+        let e = config.validate().unwrap_err();
+        assert_eq!(e.to_string(), "theta 2 is not a cosine (between -1 and 1)");
+        if let Backend::Method(m) = &mut config.backend {
+            m.voting.theta = 0.9;
+            m.points = 0;
+        }
+        assert_eq!(
+            config.validate().unwrap_err().to_string(),
+            "points 0 must be at least 1"
+        );
+    }
+
+    #[test]
+    fn unknown_fields_are_refused() {
+        let mut value = serde_json::to_value(method_config()).unwrap();
+        value["colour"] = 1.into();
+        assert!(serde_json::from_value::<RunConfig>(value).is_err());
+    }
+}

@@ -1,0 +1,485 @@
+//! A run as a library call: a [`RunConfig`] in, the scored results in
+//! memory out ([`execute`]); writing the run directory is a separate step
+//! ([`RunResults::write`]).
+//!
+//! A run cuts the images with targets into blocks ([`crate::job`]), solves
+//! (for the method) and scores each block on its own, and puts the blocks
+//! together. [`execute_journalled`] appends each completed wave of blocks to
+//! a journal in a folder, so that a killed run resumes from what it
+//! finished, and can compute one shard of the blocks; [`merge`] puts the
+//! shards of a run together. Every way gives the same results.
+
+mod config;
+
+pub use config::{Backend, MethodConfig, RunConfig};
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use crate::backend::onnx::OnnxModel;
+use crate::backend::{DirectionModel, ModelSpec, Oracle};
+use crate::dataset::{Dataset, ImageId, ModelSet, open_dataset};
+use crate::error::{Error, Result};
+use crate::estimates::open_bop_results;
+use crate::evaluation::{Evaluation, Scoring};
+use crate::job::journal::{
+    JOURNAL_FILE, Journal, JournalContent, JournalHeader, Wave, read_journal,
+};
+use crate::job::{BlockRecord, Shard, assemble, owned_blocks, plan_blocks, run_blocks};
+use crate::keypoints::{DEFAULT_KEYPOINT_COUNT, KeypointsFile};
+use crate::pipeline::{MaskSource, Pipeline, PipelineRun, PipelineSettings};
+use crate::progress::Progress;
+use crate::protocol::ProtocolSettings;
+use crate::report::{PipelineContext, RunContext, write_run};
+
+/// Target instances per block of a run over saved poses.
+pub const BLOCK_INSTANCES: usize = 64;
+
+/// How [`execute_journalled`] keeps its journal.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Journalling {
+    /// The folder of the journal (`run.journal`), created if missing: the
+    /// run directory.
+    pub dir: PathBuf,
+    /// Continue the journal there (it must be of the same run) instead of
+    /// starting a new one. Without a journal there, the run starts anew.
+    pub resume: bool,
+    /// Compute only this shard of the blocks.
+    pub shard: Option<Shard>,
+}
+
+/// What a run produced, in memory.
+pub struct RunResults {
+    /// The config that made it.
+    pub config: RunConfig,
+    /// The dataset, its scenes filtered.
+    pub dataset: Dataset,
+    /// The scores.
+    pub evaluation: Evaluation,
+    /// The method's pipeline run, if the method made the poses.
+    pub pipeline: Option<PipelineRun>,
+    /// The method's settings and keypoints, if the method made the poses.
+    pub method: Option<MethodSetup>,
+    /// The shard, when the run is one.
+    pub shard: Option<Shard>,
+    /// Worker threads of the run.
+    pub threads: usize,
+}
+
+impl RunResults {
+    /// What the reports of the run directory are rendered from.
+    pub fn context(&self) -> RunContext<'_> {
+        RunContext {
+            evaluation: &self.evaluation,
+            dataset: &self.dataset,
+            backend: describe_backend(&self.config.backend),
+            shard: self.shard,
+            pipeline: match (&self.pipeline, &self.method) {
+                (Some(run), Some(method)) => Some(PipelineContext {
+                    run,
+                    settings: &method.settings,
+                    keypoints_source: method.keypoints_source.clone(),
+                    omit_times: method.omit_times,
+                    threads: self.threads,
+                }),
+                _ => None,
+            },
+        }
+    }
+
+    /// Writes the run directory `out` (created; existing files replaced),
+    /// each file atomically. Returns the paths written.
+    pub fn write(&self, out: &Path) -> Result<Vec<PathBuf>> {
+        write_run(out, &self.context())
+    }
+}
+
+/// The method's settings and keypoints, set up for a dataset.
+pub struct MethodSetup {
+    /// The pipeline's settings.
+    pub settings: PipelineSettings,
+    /// The keypoints.
+    pub keypoints: KeypointsFile,
+    /// Where the keypoints come from, in words.
+    pub keypoints_source: String,
+    /// Write -1 in the time column of `poses.csv`.
+    pub omit_times: bool,
+}
+
+/// The backend as outputs name it (`poses:FILE.csv`, `oracle:...`, `onnx:FILE`).
+pub fn describe_backend(backend: &Backend) -> String {
+    match backend {
+        Backend::Poses { file } => format!("poses:{}", file.display()),
+        Backend::Method(m) => match &m.model {
+            ModelSpec::Oracle(settings) => settings.describe(),
+            ModelSpec::Onnx(path) => format!("onnx:{}", path.display()),
+        },
+    }
+}
+
+/// Runs `config` at once, in memory (no journal).
+pub fn execute(config: &RunConfig, progress: &dyn Progress) -> Result<RunResults> {
+    let prepared = Prepared::new(config)?;
+    let scoring = Scoring::new(&prepared.dataset, &prepared.protocol)?;
+    let blocks = plan_blocks(&scoring, block_instances(config));
+    let owned = owned_blocks(blocks.len(), None);
+    let (waves, estimates_read) = compute(&prepared, &scoring, &blocks, &owned, progress, &|_| {
+        Ok((None, Vec::new()))
+    })?;
+    let scored = score_waves(scoring, &blocks, &owned, waves, estimates_read)?;
+    Ok(prepared.results(scored, None))
+}
+
+/// Runs `config` with a journal in `journalling.dir`: each completed wave
+/// of blocks is appended and synced as the run goes. With `resume`, the
+/// blocks already in the journal are not computed again. On an error, a
+/// journal without a completed block is removed, and so is the folder if
+/// this call created it and it is empty: bad input leaves nothing behind.
+pub fn execute_journalled(
+    config: &RunConfig,
+    journalling: &Journalling,
+    progress: &dyn Progress,
+) -> Result<RunResults> {
+    let dir = &journalling.dir;
+    let dir_existed = dir.exists();
+    let outcome = execute_in(config, journalling, progress);
+    if outcome.is_err() {
+        let journal = dir.join(JOURNAL_FILE);
+        if read_journal(&journal).is_ok_and(|c| c.waves.is_empty()) {
+            let _ = std::fs::remove_file(&journal);
+        }
+        if !dir_existed {
+            // Fails, as it should, unless the folder is empty.
+            let _ = std::fs::remove_dir(dir);
+        }
+    }
+    outcome
+}
+
+/// The work of [`execute_journalled`].
+fn execute_in(
+    config: &RunConfig,
+    journalling: &Journalling,
+    progress: &dyn Progress,
+) -> Result<RunResults> {
+    let dir = &journalling.dir;
+    if dir.is_file() {
+        return Err(Error::data(dir, "is a file, not a folder"));
+    }
+    let prepared = Prepared::new(config)?;
+    let scoring = Scoring::new(&prepared.dataset, &prepared.protocol)?;
+    std::fs::create_dir_all(dir).map_err(|e| Error::write(dir, e))?;
+    let journal_path = dir.join(JOURNAL_FILE);
+    let fingerprint = config.fingerprint()?;
+    let blocks = plan_blocks(&scoring, block_instances(config));
+    let owned = owned_blocks(blocks.len(), journalling.shard);
+    let open = |estimates_read: Option<usize>| {
+        let header = JournalHeader::new(
+            fingerprint.clone(),
+            journalling.shard,
+            blocks.len(),
+            estimates_read,
+        );
+        if journalling.resume && journal_path.is_file() {
+            let (journal, done) = Journal::resume(&journal_path, &header)?;
+            Ok((Some(journal), done))
+        } else {
+            Ok((Some(Journal::create(&journal_path, &header)?), Vec::new()))
+        }
+    };
+    let (waves, estimates_read) = compute(&prepared, &scoring, &blocks, &owned, progress, &open)?;
+    let scored = score_waves(scoring, &blocks, &owned, waves, estimates_read)?;
+    Ok(prepared.results(scored, journalling.shard))
+}
+
+/// Opens the journal of a run (none for a run in memory) given the number
+/// of estimates read (for saved poses), with the waves it already holds.
+type OpenJournal<'a> = dyn Fn(Option<usize>) -> Result<(Option<Journal>, Vec<Wave>)> + 'a;
+
+/// Computes the `owned` blocks of a run that the journal does not hold yet.
+/// Returns every wave and, for saved poses, the estimates read.
+fn compute(
+    prepared: &Prepared,
+    scoring: &Scoring,
+    blocks: &[Vec<ImageId>],
+    owned: &[usize],
+    progress: &dyn Progress,
+    open_journal: &OpenJournal,
+) -> Result<(Vec<Wave>, Option<usize>)> {
+    let run = |estimates_read: Option<usize>,
+               work: &(dyn Fn(usize, &[ImageId]) -> Result<BlockRecord> + Sync)| {
+        let (mut journal, done) = open_journal(estimates_read)?;
+        run_blocks(blocks, owned, done, journal.as_mut(), work, progress)
+    };
+    match (&prepared.config.backend, &prepared.method) {
+        (Backend::Poses { file }, _) => {
+            let candidates = scoring.candidates(open_bop_results(file)?, file)?;
+            let work = |block, images: &[ImageId]| {
+                Ok(BlockRecord {
+                    block,
+                    pipeline: None,
+                    evaluated: scoring.score_images(images, &candidates)?,
+                })
+            };
+            Ok((run(Some(candidates.read), &work)?, Some(candidates.read)))
+        }
+        (Backend::Method(config), Some(method)) => {
+            let model = load_model(&config.model, config.batch_size, method, &prepared.dataset)?;
+            let pipeline = Pipeline::new(
+                &prepared.dataset,
+                model.as_ref(),
+                &method.keypoints,
+                &method.settings,
+            )?;
+            let source = Path::new("poses.csv");
+            let work = |block, images: &[ImageId]| {
+                let run = pipeline.solve_images(images)?;
+                let estimates = run.estimates(method.omit_times);
+                let candidates = scoring.candidates(estimates.into_iter().map(Ok), source)?;
+                Ok(BlockRecord {
+                    block,
+                    evaluated: scoring.score_images(images, &candidates)?,
+                    pipeline: Some(run),
+                })
+            };
+            Ok((run(None, &work)?, None))
+        }
+        (Backend::Method(_), None) => Err(Error::Internal(
+            "a method run without the method's settings".into(),
+        )),
+    }
+}
+
+/// Target instances per block: [`BLOCK_INSTANCES`], and for the method at
+/// least two batches, so that a block's batches are full and run in parallel.
+fn block_instances(config: &RunConfig) -> usize {
+    match &config.backend {
+        Backend::Poses { .. } => BLOCK_INSTANCES,
+        Backend::Method(m) => BLOCK_INSTANCES.max(2 * m.batch_size),
+    }
+}
+
+/// What a run (or a merge) sets up before computing anything.
+struct Prepared {
+    config: RunConfig,
+    dataset: Dataset,
+    protocol: ProtocolSettings,
+    method: Option<MethodSetup>,
+}
+
+impl Prepared {
+    /// Checks `config` and opens its dataset.
+    fn new(config: &RunConfig) -> Result<Self> {
+        config.validate()?;
+        let mut dataset = open_dataset(&config.dataset, config.dataset_kind)?;
+        if !config.scenes.is_empty() {
+            let scenes: BTreeSet<u32> = config.scenes.iter().copied().collect();
+            dataset.retain_scenes(&scenes);
+            if dataset.targets.is_empty() {
+                return Err(Error::data(
+                    &config.dataset,
+                    format!("no targets in scenes {:?}", config.scenes),
+                ));
+            }
+        }
+        let protocol = config.protocol.settings(dataset.kind, config.seed);
+        let method = match &config.backend {
+            Backend::Poses { .. } => None,
+            Backend::Method(m) => Some(method_setup(m, config.seed, &dataset)?),
+        };
+        Ok(Prepared {
+            config: config.clone(),
+            dataset,
+            protocol,
+            method,
+        })
+    }
+}
+
+/// The pipeline's settings and keypoints of a method run.
+fn method_setup(m: &MethodConfig, seed: u64, dataset: &Dataset) -> Result<MethodSetup> {
+    let (keypoints, source) = match &m.keypoints {
+        Some(path) => (KeypointsFile::read(path)?, path.display().to_string()),
+        None => (
+            KeypointsFile::sample(dataset, ModelSet::Full, DEFAULT_KEYPOINT_COUNT)?,
+            format!(
+                "farthest point sampling, K = {DEFAULT_KEYPOINT_COUNT} and the centre, on models/"
+            ),
+        ),
+    };
+    let settings = PipelineSettings {
+        points: m.points,
+        seed,
+        voting: m.voting,
+        refiners: m.refiners.clone(),
+        masks: m
+            .masks
+            .clone()
+            .map_or(MaskSource::Dataset, MaskSource::Predicted),
+    };
+    Ok(MethodSetup {
+        settings,
+        keypoints,
+        keypoints_source: source,
+        omit_times: m.omit_times,
+    })
+}
+
+/// Loads the direction model of a method run.
+fn load_model<'a>(
+    spec: &ModelSpec,
+    batch_size: usize,
+    method: &'a MethodSetup,
+    dataset: &'a Dataset,
+) -> Result<Box<dyn DirectionModel + 'a>> {
+    Ok(match spec {
+        ModelSpec::Oracle(oracle) => {
+            Box::new(Oracle::new(*oracle, &dataset.images, &method.keypoints))
+        }
+        ModelSpec::Onnx(path) => {
+            let model = OnnxModel::load(
+                path,
+                method.keypoints.k + 1,
+                method.settings.points,
+                batch_size,
+            )?;
+            let objects: Vec<u32> = method.keypoints.objects.keys().copied().collect();
+            model.check_objects(&objects)?;
+            Box::new(model)
+        }
+    })
+}
+
+/// Puts the waves of a run (or of every shard) together and scores them.
+fn score_waves(
+    scoring: Scoring,
+    blocks: &[Vec<ImageId>],
+    expected: &[usize],
+    waves: Vec<Wave>,
+    estimates_read: Option<usize>,
+) -> Result<(Evaluation, Option<PipelineRun>)> {
+    let assembled = assemble(blocks, expected, waves)?;
+    let estimates_read = estimates_read.unwrap_or_else(|| {
+        assembled
+            .pipeline
+            .as_ref()
+            .map_or(0, |run| run.solved.len())
+    });
+    let evaluation = scoring.aggregate(&assembled.images, assembled.evaluated, estimates_read)?;
+    Ok((evaluation, assembled.pipeline))
+}
+
+impl Prepared {
+    /// The results of the run this prepared.
+    fn results(
+        self,
+        (evaluation, pipeline): (Evaluation, Option<PipelineRun>),
+        shard: Option<Shard>,
+    ) -> RunResults {
+        RunResults {
+            config: self.config,
+            dataset: self.dataset,
+            evaluation,
+            pipeline,
+            method: self.method,
+            shard,
+            threads: rayon::current_num_threads(),
+        }
+    }
+}
+
+/// Puts the shards of a sharded run together (their run directories, all
+/// N of one run, in any order) into the whole run, which is exactly the run
+/// made at once. The shards must be complete, and the run's inputs
+/// unchanged since they ran.
+pub fn merge(shard_dirs: &[PathBuf]) -> Result<RunResults> {
+    let shards: Vec<(PathBuf, JournalContent)> = shard_dirs
+        .iter()
+        .map(|dir| {
+            let path = dir.join(JOURNAL_FILE);
+            Ok((path.clone(), read_journal(&path)?))
+        })
+        .collect::<Result<_>>()?;
+    let Some((first_path, first)) = shards.first() else {
+        return Err(Error::Config("no shards to merge".into()));
+    };
+    let Some(count) = first.header.shard.map(|s| s.count) else {
+        return Err(Error::data(
+            first_path,
+            "not a shard's journal (the run was not sharded)",
+        ));
+    };
+    let mut seen: BTreeMap<usize, &PathBuf> = BTreeMap::new();
+    for (path, content) in &shards {
+        if let Some(difference) = first.header.difference(&content.header) {
+            return Err(Error::data(
+                path,
+                format!(
+                    "not a shard of the run of {}: it has {difference}",
+                    first_path.display()
+                ),
+            ));
+        }
+        let shard = content
+            .header
+            .shard
+            .filter(|s| s.count == count)
+            .ok_or_else(|| Error::data(path, format!("not one of {count} shards")))?;
+        if let Some(other) = seen.insert(shard.index, path) {
+            return Err(Error::data(
+                path,
+                format!("shard {shard} is given twice (also {})", other.display()),
+            ));
+        }
+        let owned = owned_blocks(content.header.block_count, Some(shard));
+        let done = content.waves.iter().map(|w| w.blocks.len()).sum::<usize>();
+        if done != owned.len() {
+            return Err(Error::IncompleteShard {
+                path: path.clone(),
+                shard: shard.to_string(),
+                done,
+                owned: owned.len(),
+            });
+        }
+    }
+    let missing: Vec<String> = (1..=count)
+        .filter(|i| !seen.contains_key(i))
+        .map(|i| format!("{i}/{count}"))
+        .collect();
+    if !missing.is_empty() {
+        return Err(Error::Config(format!(
+            "shards {} are missing",
+            missing.join(", ")
+        )));
+    }
+
+    let config = RunConfig::from_fingerprint(&first.header.settings, first_path)?;
+    let prepared = Prepared::new(&config)?;
+    let now = JournalHeader {
+        settings: config.fingerprint()?,
+        ..first.header.clone()
+    };
+    if let Some(difference) = first.header.difference(&now) {
+        return Err(Error::data(
+            first_path,
+            format!("the inputs changed since the shards ran: they now have {difference}"),
+        ));
+    }
+    let scoring = Scoring::new(&prepared.dataset, &prepared.protocol)?;
+    let blocks = plan_blocks(&scoring, block_instances(&config));
+    if blocks.len() != first.header.block_count {
+        return Err(Error::data(
+            &config.dataset,
+            format!(
+                "the dataset now has {} blocks of images, the shards {}: has it changed?",
+                blocks.len(),
+                first.header.block_count
+            ),
+        ));
+    }
+    let estimates_read = first.header.estimates_read;
+    let waves = shards.into_iter().flat_map(|(_, c)| c.waves).collect();
+    let all = owned_blocks(blocks.len(), None);
+    let scored = score_waves(scoring, &blocks, &all, waves, estimates_read)?;
+    Ok(prepared.results(scored, None))
+}
