@@ -92,7 +92,7 @@ fn megapose_lmo(c: &mut Criterion) {
                 &dataset,
                 &estimates,
                 &csv,
-                &Protocol::Bop.settings(dataset.kind, 0),
+                &Protocol::BOP.settings(dataset.kind, 0),
                 &Silent,
             )
             .unwrap()

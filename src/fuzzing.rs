@@ -107,7 +107,7 @@ impl FuzzTarget {
                 let dataset = open_dataset(&write_fixture(dir, BOP_FIXTURE)?, FIXTURE_KIND)?;
                 let path = put(dir, "results.csv", data)?;
                 let estimates = read_bop_results(&path)?;
-                let settings = Protocol::Bop.settings(dataset.kind, 0);
+                let settings = Protocol::BOP.settings(dataset.kind, 0);
                 evaluate(&dataset, &estimates, &path, &settings, &Silent).map(drop)
             }
             FuzzTarget::Png => {
@@ -172,7 +172,7 @@ fn write_fixture(dir: &Path, files: &[(&str, &str)]) -> Result<PathBuf> {
 /// every value the reader accepted (poses, cameras, models, symmetries).
 fn score_ground_truth(dataset: &Dataset) -> Result<()> {
     let estimates = ground_truth_estimates(dataset);
-    let settings = Protocol::Bop.settings(dataset.kind, 0);
+    let settings = Protocol::BOP.settings(dataset.kind, 0);
     evaluate(dataset, &estimates, &dataset.root, &settings, &Silent).map(drop)
 }
 
@@ -199,7 +199,7 @@ fn ground_truth_estimates(dataset: &Dataset) -> Vec<Estimate> {
 fn write_fixture_run(dir: &Path) -> Result<PathBuf> {
     let dataset = open_dataset(&write_fixture(dir, BOP_FIXTURE)?, FIXTURE_KIND)?;
     let estimates = ground_truth_estimates(&dataset);
-    let settings = Protocol::Bop.settings(dataset.kind, 0);
+    let settings = Protocol::BOP.settings(dataset.kind, 0);
     let evaluation = evaluate(&dataset, &estimates, &dataset.root, &settings, &Silent)?;
     let run = dir.join("run");
     write_run(

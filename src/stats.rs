@@ -24,15 +24,32 @@ pub fn bootstrap_interval(
     level: f64,
     seed: u64,
 ) -> Option<Interval> {
-    let n = outcomes.len();
+    bootstrap_interval_of(outcomes, resamples, level, seed, |sample| {
+        sample.iter().sum::<f64>() / sample.len() as f64
+    })
+}
+
+/// [`bootstrap_interval`] of any `statistic` of the values (an area under
+/// a curve, say) instead of their mean.
+pub fn bootstrap_interval_of(
+    values: &[f64],
+    resamples: usize,
+    level: f64,
+    seed: u64,
+    statistic: impl Fn(&[f64]) -> f64,
+) -> Option<Interval> {
+    let n = values.len();
     if n == 0 || resamples == 0 {
         return None;
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut sample = vec![0.0; n];
     let mut accuracies: Vec<f64> = (0..resamples)
         .map(|_| {
-            let sum: f64 = (0..n).map(|_| outcomes[rng.random_range(0..n)]).sum();
-            sum / n as f64
+            for s in &mut sample {
+                *s = values[rng.random_range(0..n)];
+            }
+            statistic(&sample)
         })
         .collect();
     accuracies.sort_by(f64::total_cmp);

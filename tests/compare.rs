@@ -2,6 +2,8 @@
 //! paired tests with known answers, protocol safety, other metrics, bad
 //! input, and the HTML page rendered in headless Chromium.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use assert_cmd::Command;
@@ -304,4 +306,104 @@ fn the_html_page_renders_in_headless_chromium_with_its_tables_and_plots() {
     let svgs = dom.matches("<svg").count();
     assert!(svgs >= 2 + 2 + 2, "{svgs} plots");
     assert!(dom.contains("threshold (x diameter)"));
+}
+
+#[test]
+fn areas_under_the_accuracy_curves_are_compared_and_older_runs_lack_them() {
+    use posebench::compare::{RunDirectory, parse_run};
+    use posebench::dataset::open_dataset;
+    use posebench::estimates::read_bop_results;
+    use posebench::evaluation::evaluate;
+    use posebench::protocol::Protocol;
+    use posebench::report::{RunContext, RunReport, SummaryJson, TargetsCsv};
+
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let csv = common::megapose_csv(&shared);
+    let dataset = open_dataset(&shared.join("lmo"), None).unwrap();
+    let settings = Protocol::BOP.settings(dataset.kind, 0);
+    let estimates = read_bop_results(&csv).unwrap();
+    let ev = evaluate(
+        &dataset,
+        &estimates,
+        &csv,
+        &settings,
+        &posebench::progress::Silent,
+    )
+    .unwrap();
+
+    // A results file scored in memory is the run directory it would write.
+    let context = RunContext {
+        evaluation: &ev,
+        dataset: &dataset,
+        backend: format!("poses:{}", csv.display()),
+        shard: None,
+        pipeline: None,
+    };
+    let parsed = parse_run(
+        "M",
+        &csv,
+        &SummaryJson.render(&context).unwrap(),
+        &TargetsCsv.render(&context).unwrap(),
+    )
+    .unwrap();
+    let in_memory = RunDirectory::from_evaluation("M", &csv, &ev, &dataset).unwrap();
+    assert_eq!(format!("{parsed:?}"), format!("{in_memory:?}"));
+
+    let tmp = tempfile::tempdir().unwrap();
+    let out = compare(
+        tmp.path(),
+        &[
+            format!("--run=M={}", csv.display()),
+            format!("--dataset={}", shared.join("lmo").display()),
+            "--metric=auc_adi".to_string(),
+            "--resamples=50".to_string(),
+        ],
+    );
+    let md = std::fs::read_to_string(out.join("occlusion.md")).unwrap();
+    assert!(
+        md.starts_with("# Occlusion LINEMOD: ADD-S AUC score (%)"),
+        "{md}"
+    );
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let table = &report["tables"][1];
+    assert_eq!(table["metric"], "auc_adi");
+    let column = &table["columns"][0];
+    assert_eq!(column["label"], "M");
+    let auc = &ev.scores["auc_adi"];
+    for (id, value) in column["values"].as_object().unwrap() {
+        let id: u32 = id.parse().unwrap();
+        assert_eq!(
+            value.as_f64().unwrap(),
+            100.0 * auc.per_object[&id],
+            "object {id}"
+        );
+    }
+    assert_eq!(column["values"].as_object().unwrap().len(), 8);
+    assert_eq!(
+        column["frame_weighted"].as_f64().unwrap(),
+        100.0 * auc.overall
+    );
+    let interval = &column["intervals_95"]["1"];
+    let ape = 100.0 * auc.per_object[&1];
+    let (low, high) = (interval[0].as_f64().unwrap(), interval[1].as_f64().unwrap());
+    assert!(
+        low <= ape && ape <= high && low < high,
+        "{low} {ape} {high}"
+    );
+
+    // A run directory of an older posebench has no AUC column.
+    let e = compare_fails(
+        &[
+            format!("--run=A={}", fixture("lm-a")),
+            "--metric=auc_ad".to_string(),
+        ],
+        &tmp.path().join("old"),
+    );
+    assert!(
+        e.contains("lm-a/targets.csv") && e.contains("has no column auc_ad"),
+        "{e}"
+    );
 }

@@ -142,8 +142,8 @@ fn both_readers_give_identical_scores_for_the_same_poses() {
         .collect();
     let bop = open_dataset(&shared.join("lmo"), None).unwrap();
     for (protocol, model_folder) in [
-        (Protocol::Bop, "models_eval"),
-        (Protocol::DenseFusion, "models"),
+        (Protocol::BOP, "models_eval"),
+        (Protocol::DENSEFUSION, "models"),
     ] {
         let tmp = tempfile::tempdir().unwrap();
         let lp = open_dataset(&write_tree(&shared, tmp.path(), model_folder), None).unwrap();

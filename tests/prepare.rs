@@ -176,7 +176,7 @@ fn synthetic_dataset_is_read_back_and_its_ground_truth_scores_one_everywhere() {
         assert!(image.files.rgb.is_some() && image.files.depth.is_some());
         assert!(image.files.visible_masks.iter().all(Option::is_some));
     }
-    for protocol in Protocol::ALL {
+    for protocol in Protocol::all() {
         let settings = protocol.settings(dataset.kind, 0);
         let ev = evaluate(
             &dataset,
@@ -328,7 +328,7 @@ fn oracle_vsd(
 fn vsd_agrees_with_a_direct_per_pixel_implementation() {
     let root = synth();
     let dataset = open_dataset(root, None).unwrap();
-    let settings = Protocol::Bop.settings(dataset.kind, 0);
+    let settings = Protocol::BOP.settings(dataset.kind, 0);
     // Three estimates of the lm-style scene, each off by a few degrees and mm.
     let mut estimates = Vec::new();
     for (i, (&image, gt)) in dataset

@@ -5,16 +5,15 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use posebench::compare::{
-    CompareSettings, HtmlReport, JsonReport, Metric, RunDirectory, TABLE_FORMATS, compare,
-    parse_run, read_run,
+    CompareSettings, HtmlReport, JsonReport, Metric, RunDirectory, TABLE_FORMATS, compare, read_run,
 };
 use posebench::dataset::{Dataset, DatasetKind, open_dataset};
 use posebench::estimates::open_bop_results;
+use posebench::evaluation::criteria::criterion_names;
 use posebench::evaluation::{Candidates, evaluate_candidates};
 use posebench::output::write_atomic;
 use posebench::protocol::Protocol;
 use posebench::published::{built_in, parse_published};
-use posebench::report::{RunContext, RunReport, SummaryJson, TargetsCsv};
 
 use super::progress::progress_bar;
 
@@ -37,9 +36,11 @@ pub struct Args {
     /// Output folder: linemod.{md,csv,tex}, occlusion.{md,csv,tex}, report.json, index.html.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// What to compare: ad (ADD(-S)), add, adi (ADD-S), proj (2D
-    /// projection), rete (5 cm 5 deg), ar_mssd, ar_mspd (BOP'19 average
-    /// recalls). The published columns exist for ad only.
+    /// What to compare, a criterion of the runs' targets.csv: ad (ADD(-S)),
+    /// add, adi (ADD-S), proj (2D projection), rete (5 cm 5 deg), ar_mssd,
+    /// ar_mspd (BOP'19 average recalls), auc_adi, auc_ad (areas under the
+    /// ADD-S and ADD(-S) accuracy curves up to 0.1 m). The published
+    /// columns exist for ad only.
     #[arg(long, default_value = "ad", value_parser = parse_metric)]
     metric: Metric,
     /// Put runs scored with different protocols or scenes in one table, marked.
@@ -75,26 +76,16 @@ fn score_results_file(
     let candidates = Candidates::collect(dataset, open_bop_results(path)?, path)?;
     let settings = protocol.settings(dataset.kind, 0);
     let evaluation = evaluate_candidates(dataset, &candidates, &settings, &progress_bar())?;
-    let context = RunContext {
-        evaluation: &evaluation,
-        dataset,
-        backend: format!("poses:{}", path.display()),
-        shard: None,
-        pipeline: None,
-    };
-    Ok(parse_run(
+    Ok(RunDirectory::from_evaluation(
         name,
         path,
-        &SummaryJson.render(&context)?,
-        &TargetsCsv.render(&context)?,
+        &evaluation,
+        dataset,
     )?)
 }
 
 fn parse_metric(s: &str) -> Result<Metric, String> {
-    Metric::all()
-        .into_iter()
-        .find(|m| m.name() == s)
-        .ok_or_else(|| format!("unknown metric '{s}' (ad, add, adi, proj, rete, ar_mssd, ar_mspd)"))
+    Metric::parse(s).ok_or_else(|| format!("unknown metric '{s}' ({})", criterion_names()))
 }
 
 /// Runs `compare-methods`.

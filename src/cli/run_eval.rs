@@ -10,6 +10,7 @@ use posebench::backend::onnx::DEFAULT_BATCH;
 use posebench::backend::{BackendSpec, ModelSpec};
 use posebench::dataset::DatasetKind;
 use posebench::evaluation::Criterion;
+use posebench::evaluation::criteria::AddOrAdds;
 use posebench::job::Shard;
 use posebench::job::journal::JOURNAL_FILE;
 use posebench::pipeline::Refiner;
@@ -110,7 +111,7 @@ pub struct MethodArgs {
 }
 
 pub(super) fn parse_protocol(s: &str) -> Result<Protocol, String> {
-    Protocol::parse(s).ok_or_else(|| format!("unknown protocol '{s}' (bop or densefusion)"))
+    Protocol::parse(s).ok_or_else(|| format!("unknown protocol '{s}' ({})", Protocol::names()))
 }
 
 pub(super) fn parse_kind(s: &str) -> Result<DatasetKind, String> {
@@ -201,7 +202,7 @@ pub(super) fn print_summary(results: &RunResults) {
             run.instance_count() as f64 / run.wall_seconds.max(1e-9)
         );
     }
-    let ad = &evaluation.recall[&Criterion::Ad];
+    let ad = &evaluation.recall[AddOrAdds.name()];
     println!(
         "{} estimates, {} targets ({} missed), protocol {}: ADD(-S) {:.2}% (mean over objects), {:.2}% (over targets); \
          AR_MSSD {:.4}, AR_MSPD {:.4}",

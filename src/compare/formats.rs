@@ -6,7 +6,6 @@ use std::fmt::Write;
 use serde_json::{Value, json};
 
 use super::{ColumnKind, Metric, Table};
-use crate::evaluation::Criterion;
 
 /// A per-table file format.
 pub trait ReportFormat: Sync {
@@ -42,15 +41,7 @@ fn title(table: &Table) -> String {
 
 /// A metric as papers name it.
 pub fn metric_label(m: Metric) -> &'static str {
-    match m {
-        Metric::Hit(Criterion::Ad) => "ADD(-S)",
-        Metric::Hit(Criterion::Add) => "ADD",
-        Metric::Hit(Criterion::Adi) => "ADD-S",
-        Metric::Hit(Criterion::Proj) => "2D projection",
-        Metric::Hit(Criterion::Rete) => "5 cm 5 deg",
-        Metric::ArMssd => "MSSD average recall",
-        Metric::ArMspd => "MSPD average recall",
-    }
+    m.0.label()
 }
 
 fn cell(v: Option<f64>) -> String {
@@ -132,7 +123,7 @@ impl ReportFormat for MarkdownTable {
 
     fn render(&self, table: &Table) -> String {
         let mut out = format!("# {}\n\n", title(table));
-        if table.metric == Metric::Hit(Criterion::Ad) {
+        if table.metric.0.uses_symmetric_objects() {
             out.push_str("Objects marked * are symmetric (ADD-S). ");
         }
         out.push_str("Best per row in bold. A target without an estimate counts as wrong.\n\n");

@@ -22,41 +22,57 @@ use std::collections::BTreeMap;
 
 use crate::dataset::{DatasetKind, linemod_object_name};
 use crate::error::{Error, Result};
-use crate::evaluation::Criterion;
+use crate::evaluation::criteria::{AddOrAdds, Aggregate, CRITERIA, Criterion, criterion};
 use crate::published::{Benchmark, Finding, PublishedColumn, check};
-use crate::stats::{Interval, bootstrap_interval, discordant, mcnemar_exact};
+use crate::stats::{Interval, bootstrap_interval_of, discordant, mcnemar_exact};
 
-/// What a table compares.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Metric {
-    /// Accuracy under a criterion (ADD(-S), ADD, ADD-S, 2D projection, 5 cm 5 deg).
-    Hit(Criterion),
-    /// BOP'19 average recall of MSSD.
-    ArMssd,
-    /// BOP'19 average recall of MSPD.
-    ArMspd,
-}
+/// What a table compares: one of the evaluation's criteria
+/// ([`crate::evaluation::CRITERIA`]).
+#[derive(Clone, Copy)]
+pub struct Metric(pub &'static dyn Criterion);
 
 impl Metric {
-    /// Every metric.
+    /// Every metric, in the criteria's order.
     pub fn all() -> Vec<Metric> {
-        let mut all: Vec<Metric> = Criterion::ALL.into_iter().map(Metric::Hit).collect();
-        all.extend([Metric::ArMssd, Metric::ArMspd]);
-        all
+        CRITERIA.iter().map(|&c| Metric(c)).collect()
     }
 
-    /// The name on the command line (`ad`, ..., `ar_mssd`, `ar_mspd`).
+    /// The metric named `name` (`ad`, `auc_adi`, ...).
+    pub fn parse(name: &str) -> Option<Metric> {
+        criterion(name).map(Metric)
+    }
+
+    /// ADD(-S), the metric of the published columns.
+    pub fn add_or_adds() -> Metric {
+        Metric(&AddOrAdds)
+    }
+
+    /// The name on the command line and in the run's files.
     pub fn name(self) -> &'static str {
-        match self {
-            Metric::Hit(c) => c.name(),
-            Metric::ArMssd => "ar_mssd",
-            Metric::ArMspd => "ar_mspd",
-        }
+        self.0.name()
     }
 
     /// Whether each target is right or wrong (paired tests need that).
     pub fn is_binary(self) -> bool {
-        matches!(self, Metric::Hit(_))
+        self.0.is_binary()
+    }
+
+    /// Whether this is ADD(-S), the metric of the published columns and of
+    /// the accuracy-threshold curve.
+    pub fn is_add_or_adds(self) -> bool {
+        self == Metric::add_or_adds()
+    }
+}
+
+impl PartialEq for Metric {
+    fn eq(&self, other: &Metric) -> bool {
+        self.name() == other.name()
+    }
+}
+
+impl std::fmt::Debug for Metric {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Metric({})", self.name())
     }
 }
 
@@ -244,7 +260,7 @@ fn build_table(
         }
     }
     let mut columns = Vec::new();
-    if settings.metric == Metric::Hit(Criterion::Ad) {
+    if settings.metric.is_add_or_adds() {
         for p in published.iter().filter(|p| p.benchmark == benchmark) {
             columns.push(Column {
                 label: p.label.clone(),
@@ -297,9 +313,10 @@ fn build_table(
     }
     let mut pairs = Vec::new();
     if !settings.metric.is_binary() && runs.len() > 1 {
-        notes.push(
-            "paired tests need right-or-wrong outcomes: none for an average recall".to_string(),
-        );
+        notes.push(format!(
+            "paired tests need right-or-wrong outcomes: none for {}",
+            settings.metric.0.label()
+        ));
     }
     for (i, a) in runs
         .iter()
@@ -344,18 +361,19 @@ fn run_column(
 ) -> Result<Column> {
     let mut values = BTreeMap::new();
     let mut intervals = BTreeMap::new();
-    let (mut hits_all, mut total_all) = (0.0f64, 0usize);
+    let aggregate = settings.metric.0.aggregate();
+    let (mut all, mut sums) = (Vec::new(), 0.0f64);
     for (&id, outcomes) in &r.outcomes {
-        let hits: Vec<f64> = outcomes.iter().map(|o| o.score(settings.metric)).collect();
-        let correct: f64 = hits.iter().sum();
-        hits_all += correct;
-        total_all += hits.len();
-        values.insert(id, 100.0 * correct / hits.len().max(1) as f64);
-        if let Some(i) = bootstrap_interval(
-            &hits,
+        let scores = r.scores(id, outcomes, settings.metric)?;
+        values.insert(id, aggregate.percent(&scores));
+        sums += scores.iter().sum::<f64>();
+        all.extend(scores.iter().copied());
+        if let Some(i) = bootstrap_interval_of(
+            &scores,
             settings.resamples,
             0.95,
             settings.seed ^ u64::from(id).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            |sample| aggregate.score(sample),
         ) {
             intervals.insert(
                 id,
@@ -391,10 +409,14 @@ fn run_column(
             protocol: r.protocol.clone(),
             targets: r.targets.clone(),
             missed: r.missed.clone(),
-            frame_weighted: 100.0 * hits_all / total_all.max(1) as f64,
+            frame_weighted: match aggregate {
+                // As the sum of the objects' sums, not of all values at once.
+                Aggregate::Mean => 100.0 * sums / all.len().max(1) as f64,
+                Aggregate::VocAuc => aggregate.percent(&all),
+            },
             intervals,
             mixed,
-            curve: (settings.metric == Metric::Hit(Criterion::Ad)).then(|| AccuracyCurve {
+            curve: settings.metric.is_add_or_adds().then(|| AccuracyCurve {
                 thresholds: r.ad_curve.thresholds.clone(),
                 per_object: r
                     .ad_curve
@@ -419,8 +441,18 @@ fn paired(a: &RunDirectory, b: &RunDirectory, metric: Metric) -> Option<PairComp
         if oa.len() != ob.len() || oa.iter().zip(ob).any(|(x, y)| x.target != y.target) {
             return None;
         }
-        let ha: Vec<bool> = oa.iter().map(|o| o.score(metric) == 1.0).collect();
-        let hb: Vec<bool> = ob.iter().map(|o| o.score(metric) == 1.0).collect();
+        let ha: Vec<bool> = a
+            .scores(*id, oa, metric)
+            .ok()?
+            .iter()
+            .map(|&s| s == 1.0)
+            .collect();
+        let hb: Vec<bool> = b
+            .scores(*id, ob, metric)
+            .ok()?
+            .iter()
+            .map(|&s| s == 1.0)
+            .collect();
         let (only_first, only_second) = discordant(&ha, &hb);
         per_object.insert(
             *id,

@@ -2,40 +2,36 @@
 //! protocol, the dataset kind, the scenes, the counts) and `targets.csv`
 //! (each target's outcome under every criterion).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 use serde_json::Value;
 
 use super::{AccuracyCurve, Metric};
-use crate::dataset::DatasetKind;
+use crate::dataset::{Dataset, DatasetKind};
 use crate::error::{Error, Result, read_file};
-use crate::evaluation::Criterion;
+use crate::evaluation::criteria::{CRITERIA, Criterion, TargetValue};
+use crate::evaluation::{Evaluation, ad_curve_thresholds};
+use crate::metrics::matching::Recall;
 
-/// One target's outcomes.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// One target's values under every criterion.
+#[derive(Clone, Debug, PartialEq)]
 pub struct TargetOutcome {
     /// `(scene_id, im_id, gt_id)`.
     pub target: (u32, u32, usize),
-    /// Outcome per criterion, in [`Criterion::ALL`] order.
-    pub hits: [bool; 5],
-    /// Share of the MSSD and of the MSPD thresholds matched at.
-    pub ar: [f64; 2],
+    /// The value under each criterion, in [`CRITERIA`] order; `None` for a
+    /// criterion the run's `targets.csv` has no column of (a run of an
+    /// older posebench).
+    pub values: Vec<Option<f64>>,
 }
 
 impl TargetOutcome {
-    /// The target's score under `metric`: 1 or 0 for a criterion, its AR
-    /// share for an average recall.
-    pub fn score(&self, metric: Metric) -> f64 {
-        match metric {
-            Metric::Hit(c) => {
-                let i = Criterion::ALL.iter().position(|&x| x == c).unwrap_or(0);
-                f64::from(u8::from(self.hits[i]))
-            }
-            Metric::ArMssd => self.ar[0],
-            Metric::ArMspd => self.ar[1],
-        }
+    /// The target's value under `metric` (1 or 0 for an outcome, a share,
+    /// an error), if the run has it.
+    pub fn value(&self, metric: Metric) -> Option<f64> {
+        let i = CRITERIA.iter().position(|c| c.name() == metric.name())?;
+        self.values.get(i).copied().flatten()
     }
 }
 
@@ -91,9 +87,28 @@ impl RunDirectory {
         parts.join(" and ")
     }
 
+    /// The values under `metric` of the targets `outcomes` of object `id`,
+    /// or an error naming the run when its `targets.csv` lacks them.
+    pub fn scores(&self, id: u32, outcomes: &[TargetOutcome], metric: Metric) -> Result<Vec<f64>> {
+        outcomes
+            .iter()
+            .map(|o| o.value(metric))
+            .collect::<Option<Vec<f64>>>()
+            .ok_or_else(|| {
+                Error::data(
+                    self.dir.join("targets.csv"),
+                    format!(
+                        "run {} has no column {} (object {id}): it was made by an older posebench; run it again",
+                        self.name,
+                        metric.name()
+                    ),
+                )
+            })
+    }
+
     /// The objects the metric treats as symmetric in this run.
     pub fn symmetric_for(&self, metric: Metric) -> Vec<u32> {
-        if metric != Metric::Hit(Criterion::Ad) {
+        if !metric.0.uses_symmetric_objects() {
             return Vec::new();
         }
         self.protocol_settings["symmetric_object_ids"]
@@ -107,19 +122,38 @@ impl RunDirectory {
     }
 }
 
+/// The ids of a `targets.csv` row.
 #[derive(Deserialize)]
-struct TargetRow {
+struct TargetIds {
     scene_id: u32,
     im_id: u32,
     obj_id: u32,
     gt_id: usize,
-    ad: u8,
-    add: u8,
-    adi: u8,
-    proj: u8,
-    rete: u8,
-    ar_mssd: f64,
-    ar_mspd: f64,
+}
+
+/// A value of a `targets.csv` cell under `criterion`, checked against what
+/// its values may be.
+fn parse_value(criterion: &dyn Criterion, cell: &str) -> std::result::Result<f64, String> {
+    let value: f64 = match cell {
+        "inf" => f64::INFINITY,
+        _ => cell
+            .parse()
+            .map_err(|_| format!("{} '{cell}' is not a number", criterion.name()))?,
+    };
+    let fits = match criterion.target_value() {
+        TargetValue::Outcome => value == 0.0 || value == 1.0,
+        TargetValue::Share => (0.0..=1.0).contains(&value),
+        TargetValue::ErrorMm => value >= 0.0,
+    };
+    if fits {
+        Ok(value)
+    } else {
+        Err(match criterion.target_value() {
+            TargetValue::Outcome => "outcomes must be 0 or 1".to_string(),
+            TargetValue::Share => "AR shares must be between 0 and 1".to_string(),
+            TargetValue::ErrorMm => format!("{} errors must be 0 or more", criterion.name()),
+        })
+    }
 }
 
 fn counts(path: &Path, summary: &Value, key: &str) -> Result<BTreeMap<u32, u64>> {
@@ -138,6 +172,56 @@ fn counts(path: &Path, summary: &Value, key: &str) -> Result<BTreeMap<u32, u64>>
             Ok((id, n))
         })
         .collect()
+}
+
+impl RunDirectory {
+    /// An evaluation made in memory (a results file scored by
+    /// compare-methods) as the run directory it would have written:
+    /// exactly what [`read_run`] would read back from its `summary.json`
+    /// and `targets.csv`. `source` is the results file.
+    pub fn from_evaluation(
+        name: &str,
+        source: &Path,
+        evaluation: &Evaluation,
+        dataset: &Dataset,
+    ) -> Result<RunDirectory> {
+        let protocol_settings = serde_json::to_value(evaluation.settings.summary())
+            .map_err(|e| Error::Internal(format!("cannot state the protocol: {e}")))?;
+        let columns: Vec<Option<&Vec<f64>>> = CRITERIA
+            .iter()
+            .map(|c| evaluation.target_values.get(c.name()))
+            .collect();
+        let mut outcomes: BTreeMap<u32, Vec<TargetOutcome>> = BTreeMap::new();
+        for (i, t) in evaluation.target_list.iter().enumerate() {
+            outcomes.entry(t.obj_id).or_default().push(TargetOutcome {
+                target: (t.image.scene_id, t.image.im_id, t.gt_id),
+                values: columns.iter().map(|c| c.map(|v| v[i])).collect(),
+            });
+        }
+        let scenes: BTreeSet<u32> = dataset.targets.iter().map(|t| t.image.scene_id).collect();
+        Ok(RunDirectory {
+            name: name.to_string(),
+            dir: source.to_path_buf(),
+            kind: dataset.kind,
+            protocol: evaluation.settings.protocol.name().to_string(),
+            protocol_settings,
+            scenes: scenes.into_iter().collect(),
+            targets: evaluation.targets.clone(),
+            missed: evaluation.missed.clone(),
+            outcomes,
+            ad_curve: AccuracyCurve {
+                thresholds: ad_curve_thresholds(),
+                per_object: evaluation
+                    .targets
+                    .keys()
+                    .map(|id| {
+                        let at = |r: &Recall| r.per_object.get(id).copied().unwrap_or(0.0);
+                        (*id, evaluation.ad_curve.iter().map(at).collect())
+                    })
+                    .collect(),
+            },
+        })
+    }
 }
 
 /// Reads the run directory `dir` under the label `name`.
@@ -183,27 +267,45 @@ pub fn parse_run(name: &str, dir: &Path, summary: &[u8], targets: &[u8]) -> Resu
         })
         .unwrap_or_default();
     let mut reader = csv::Reader::from_reader(targets);
+    let header = reader
+        .headers()
+        .map_err(|e| Error::data(&targets_path, format!("line 1: {e}")))?
+        .clone();
+    // The column of each criterion; the first criteria are in every run.
+    let columns: Vec<Option<usize>> = CRITERIA
+        .iter()
+        .map(|c| header.iter().position(|h| h == c.name()))
+        .collect();
+    if let Some(missing) = CRITERIA
+        .iter()
+        .zip(&columns)
+        .find(|(c, column)| column.is_none() && c.is_binary())
+    {
+        return Err(Error::data(
+            &targets_path,
+            format!("line 1: no column {}", missing.0.name()),
+        ));
+    }
     let mut outcomes: BTreeMap<u32, Vec<TargetOutcome>> = BTreeMap::new();
-    for (i, row) in reader.deserialize::<TargetRow>().enumerate() {
-        let row = row.map_err(|e| Error::data(&targets_path, format!("line {}: {e}", i + 2)))?;
-        let flags = [row.ad, row.add, row.adi, row.proj, row.rete];
-        if flags.iter().any(|&f| f > 1) {
-            return Err(Error::data(
-                &targets_path,
-                format!("line {}: outcomes must be 0 or 1", i + 2),
-            ));
-        }
-        let ar = [row.ar_mssd, row.ar_mspd];
-        if ar.iter().any(|a| !(0.0..=1.0).contains(a)) {
-            return Err(Error::data(
-                &targets_path,
-                format!("line {}: AR shares must be between 0 and 1", i + 2),
-            ));
-        }
-        outcomes.entry(row.obj_id).or_default().push(TargetOutcome {
-            target: (row.scene_id, row.im_id, row.gt_id),
-            hits: flags.map(|f| f == 1),
-            ar,
+    for (i, record) in reader.records().enumerate() {
+        let line = i + 2;
+        let record = record.map_err(|e| Error::data(&targets_path, format!("line {line}: {e}")))?;
+        let ids: TargetIds = record
+            .deserialize(Some(&header))
+            .map_err(|e| Error::data(&targets_path, format!("line {line}: {e}")))?;
+        let values = CRITERIA
+            .iter()
+            .zip(&columns)
+            .map(|(c, column)| {
+                column
+                    .map(|at| parse_value(*c, record.get(at).unwrap_or_default()))
+                    .transpose()
+            })
+            .collect::<std::result::Result<Vec<_>, String>>()
+            .map_err(|e| Error::data(&targets_path, format!("line {line}: {e}")))?;
+        outcomes.entry(ids.obj_id).or_default().push(TargetOutcome {
+            target: (ids.scene_id, ids.im_id, ids.gt_id),
+            values,
         });
     }
     let targets = counts(&summary_path, &summary, "per_object_targets")?;

@@ -7,11 +7,11 @@ use serde::Serialize;
 
 use super::{RunContext, RunReport};
 use crate::error::{Error, Result};
-use crate::evaluation::{Criterion, ad_curve_thresholds};
+use crate::evaluation::{CRITERIA, Evaluation, ad_curve_thresholds};
 use crate::metrics::matching::{Recall, bop19_mspd_thresholds, bop19_mssd_thresholds};
 use crate::metrics::vsd::bop19_vsd_taus;
 use crate::pipeline::MaskSource;
-use crate::protocol::{AddsDirection, PointSelection};
+use crate::protocol::ProtocolSummary;
 
 /// The run summary.
 pub struct SummaryJson;
@@ -20,7 +20,7 @@ pub struct SummaryJson;
 struct Summary<'a> {
     tool: String,
     protocol: &'static str,
-    protocol_settings: Settings,
+    protocol_settings: ProtocolSummary,
     dataset: DatasetSummary,
     backend: &'a str,
     /// The shard (`I/N`) of a shard run: its scores are of its targets only.
@@ -32,11 +32,9 @@ struct Summary<'a> {
     missed: u64,
     per_object_targets: &'a BTreeMap<u32, u64>,
     per_object_missed: &'a BTreeMap<u32, u64>,
-    ad: RecallSummary,
-    add: RecallSummary,
-    adi: RecallSummary,
-    proj: RecallSummary,
-    rete: RecallSummary,
+    /// One entry per criterion of [`CRITERIA`] that has its own.
+    #[serde(flatten)]
+    criteria: CriteriaSummary<'a>,
     bop19: Bop19,
     /// ADD(-S) recall against the threshold (fraction of the diameter).
     ad_curve: Curve,
@@ -71,16 +69,6 @@ struct PipelineSummary {
 }
 
 #[derive(Serialize)]
-struct Settings {
-    model_set: &'static str,
-    points: String,
-    adds_direction: &'static str,
-    symmetric_object_ids: Vec<u32>,
-    far_estimates: &'static str,
-    seed: Option<u64>,
-}
-
-#[derive(Serialize)]
 struct DatasetSummary {
     path: String,
     format: &'static str,
@@ -95,22 +83,66 @@ struct DatasetSummary {
 
 #[derive(Serialize)]
 struct RecallSummary {
-    criterion: &'static str,
+    criterion: String,
     per_object: BTreeMap<u32, f64>,
     mean_object: f64,
     overall: f64,
     true_positives: u64,
 }
 
-impl From<&Recall> for RecallSummary {
-    fn from(r: &Recall) -> Self {
+impl RecallSummary {
+    fn of(criterion: String, r: &Recall) -> Self {
         RecallSummary {
-            criterion: "",
+            criterion,
             per_object: r.per_object.clone(),
             mean_object: r.mean_object,
             overall: r.overall,
             true_positives: r.counts.values().map(|c| c.true_positives).sum(),
         }
+    }
+}
+
+/// The score of a criterion that is not a recall.
+#[derive(Serialize)]
+struct ScoreSummary<'a> {
+    criterion: String,
+    per_object: &'a BTreeMap<u32, f64>,
+    mean_object: f64,
+    overall: f64,
+}
+
+/// The entries of the criteria: a recall for a binary criterion, a score
+/// for another.
+struct CriteriaSummary<'a>(&'a Evaluation);
+
+impl Serialize for CriteriaSummary<'_> {
+    fn serialize<S: serde::Serializer>(
+        &self,
+        serializer: S,
+    ) -> std::result::Result<S::Ok, S::Error> {
+        use serde::ser::{Error as _, SerializeMap};
+        let ev = self.0;
+        let mut map = serializer.serialize_map(None)?;
+        for c in CRITERIA.iter().filter(|c| c.in_summary()) {
+            let missing = || S::Error::custom(format!("no score of {}", c.name()));
+            if c.is_binary() {
+                let recall = ev.recall.get(c.name()).ok_or_else(missing)?;
+                map.serialize_entry(
+                    c.name(),
+                    &RecallSummary::of(c.description(&ev.settings), recall),
+                )?;
+            } else {
+                let score = ev.scores.get(c.name()).ok_or_else(missing)?;
+                let summary = ScoreSummary {
+                    criterion: c.description(&ev.settings),
+                    per_object: &score.per_object,
+                    mean_object: score.mean_object,
+                    overall: score.overall,
+                };
+                map.serialize_entry(c.name(), &summary)?;
+            }
+        }
+        map.end()
     }
 }
 
@@ -148,33 +180,10 @@ impl RunReport for SummaryJson {
     fn render(&self, run: &RunContext) -> Result<Vec<u8>> {
         let ev = run.evaluation;
         let s = &ev.settings;
-        let recall = |c: Criterion| RecallSummary {
-            criterion: c.threshold_text(),
-            ..RecallSummary::from(&ev.recall[&c])
-        };
         let summary = Summary {
             tool: format!("posebench {}", env!("CARGO_PKG_VERSION")),
             protocol: s.protocol.name(),
-            protocol_settings: Settings {
-                model_set: s.model_set.folder(),
-                points: match s.points {
-                    PointSelection::AllVertices => "every vertex".to_string(),
-                    PointSelection::SeededRandom { count } => {
-                        format!("{count} seeded random vertices per object")
-                    }
-                },
-                adds_direction: match s.adds_direction {
-                    AddsDirection::GroundTruthToEstimate => "ground truth to estimate",
-                    AddsDirection::EstimateToGroundTruth => "estimate to ground truth",
-                },
-                symmetric_object_ids: s.symmetric_object_ids.iter().copied().collect(),
-                far_estimates: if s.far_estimates_infinite {
-                    "ADD, ADD-S and MSSD are infinite when |t_e - t_g| >= diameter"
-                } else {
-                    "computed"
-                },
-                seed: matches!(s.points, PointSelection::SeededRandom { .. }).then_some(s.seed),
-            },
+            protocol_settings: s.summary(),
             dataset: DatasetSummary {
                 path: run.dataset.root.display().to_string(),
                 format: run.dataset.format,
@@ -199,11 +208,7 @@ impl RunReport for SummaryJson {
             missed: ev.missed_count(),
             per_object_targets: &ev.targets,
             per_object_missed: &ev.missed,
-            ad: recall(Criterion::Ad),
-            add: recall(Criterion::Add),
-            adi: recall(Criterion::Adi),
-            proj: recall(Criterion::Proj),
-            rete: recall(Criterion::Rete),
+            criteria: CriteriaSummary(ev),
             bop19: Bop19 {
                 ar_mssd: ev.ar_mssd,
                 ar_mspd: ev.ar_mspd,

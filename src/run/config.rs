@@ -106,7 +106,7 @@ impl RunConfig {
     pub fn new(dataset: impl Into<PathBuf>, backend: Backend) -> Self {
         RunConfig {
             dataset: dataset.into(),
-            protocol: Protocol::Bop,
+            protocol: Protocol::BOP,
             dataset_kind: None,
             seed: 0,
             scenes: Vec::new(),

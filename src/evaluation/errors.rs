@@ -1,0 +1,98 @@
+//! The errors of one estimate against one ground truth ([`ErrorSet`]): every
+//! per-pair error that a criterion may read, as the BOP toolkit's
+//! `pose_error.py` computes them under the run's protocol.
+
+use serde::{Deserialize, Serialize};
+
+use super::models::EvalModel;
+use crate::dataset::{ImageGt, ImageId};
+use crate::estimates::Estimate;
+use crate::math::Pose;
+use crate::metrics::pose_error;
+use crate::protocol::{AddsDirection, ProtocolSettings};
+
+/// Every error of one estimate against one ground truth.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ErrorSet {
+    /// ADD (mm).
+    pub add: f64,
+    /// ADD-S (mm), in the protocol's direction.
+    pub adds: f64,
+    /// ADD(-S) (mm): ADD-S for the protocol's symmetric objects, else ADD.
+    pub ad: f64,
+    /// MSSD (mm).
+    pub mssd: f64,
+    /// MSPD (px).
+    pub mspd: f64,
+    /// Rotation error (deg).
+    pub re: f64,
+    /// Translation error (mm).
+    pub te: f64,
+    /// 2D projection error (px).
+    pub proj: f64,
+    /// VSD at each BOP'19 tau, when the dataset has depth images.
+    pub vsd: Option<[f64; VSD_TAU_COUNT]>,
+}
+
+/// Number of VSD misalignment tolerances (BOP'19).
+pub const VSD_TAU_COUNT: usize = 10;
+
+/// An evaluated estimate and its errors against each ground truth of its object.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvaluatedEstimate {
+    /// Line of the results file the estimate came from (0 if none).
+    pub line: u64,
+    /// The image.
+    pub image: ImageId,
+    /// Object id.
+    pub obj_id: u32,
+    /// Confidence score.
+    pub score: f64,
+    /// The estimated pose.
+    pub pose: Pose,
+    /// `(gt_id, errors)` for every ground truth of the object, by `gt_id`.
+    pub errors: Vec<(usize, ErrorSet)>,
+}
+
+/// Every error of `est` against the ground-truth pose `gt`.
+pub(super) fn pair_errors(
+    model: &EvalModel,
+    image: &ImageGt,
+    settings: &ProtocolSettings,
+    est: &Estimate,
+    gt: &Pose,
+) -> ErrorSet {
+    let p = &model.points;
+    let te = pose_error::translation_error_mm(&est.pose, gt);
+    // As the toolkit: the spheres overlap only when `te < diameter`.
+    let spheres_overlap = te < model.diameter;
+    let far = settings.far_estimates_infinite && !spheres_overlap;
+    let (add, adds, mssd) = if far {
+        (f64::INFINITY, f64::INFINITY, f64::INFINITY)
+    } else {
+        let adds = match settings.adds_direction {
+            AddsDirection::GroundTruthToEstimate => {
+                pose_error::adds_gt_to_est(p, &model.index, &est.pose, gt)
+            }
+            AddsDirection::EstimateToGroundTruth => {
+                pose_error::adds_est_to_gt(p, &model.index, &est.pose, gt)
+            }
+        };
+        (
+            pose_error::add(p, &est.pose, gt),
+            adds,
+            pose_error::mssd(p, &model.symmetries, &est.pose, gt),
+        )
+    };
+    ErrorSet {
+        add,
+        adds,
+        ad: if model.symmetric { adds } else { add },
+        mssd,
+        mspd: pose_error::mspd(p, &model.symmetries, &image.camera, &est.pose, gt),
+        re: pose_error::rotation_error_deg(&est.pose, gt),
+        te,
+        proj: pose_error::projection_error_px(p, &image.camera, &est.pose, gt),
+        vsd: None,
+    }
+}

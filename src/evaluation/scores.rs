@@ -1,0 +1,394 @@
+//! From the errors of the evaluated estimates to the scores of a run: the
+//! greedy matching of estimates to valid ground truths ([`Scorer`]), each
+//! criterion's value for every target ([`super::criteria`]), the recalls and
+//! average recalls ([`Evaluation`]).
+
+use std::collections::BTreeMap;
+
+use super::criteria::{CRITERIA, MSPD_REFERENCE_WIDTH};
+use super::errors::{ErrorSet, EvaluatedEstimate, VSD_TAU_COUNT};
+use super::models::EvalModel;
+use crate::dataset::{Dataset, ImageGt, ImageId};
+use crate::metrics::matching::{
+    Counts, Recall, average_recall, bop19_mspd_thresholds, bop19_mssd_thresholds, greedy_match,
+};
+use crate::metrics::numpy_mean;
+use crate::metrics::vsd::bop19_vsd_taus;
+use crate::protocol::ProtocolSettings;
+
+/// The result of an evaluation.
+pub struct Evaluation {
+    /// The protocol settings used.
+    pub settings: ProtocolSettings,
+    /// Estimates read.
+    pub estimates_read: usize,
+    /// Evaluated estimates, sorted by image, object and decreasing score.
+    pub evaluated: Vec<EvaluatedEstimate>,
+    /// Valid ground truths (targets) per object.
+    pub targets: BTreeMap<u32, u64>,
+    /// Valid ground truths per object left without any evaluated estimate.
+    pub missed: BTreeMap<u32, u64>,
+    /// Every target (valid ground truth), by image, object and `gt_id`.
+    pub target_list: Vec<TargetRef>,
+    /// Each criterion's value for every target, in `target_list` order, by
+    /// criterion name (every one of [`CRITERIA`]).
+    pub target_values: BTreeMap<&'static str, Vec<f64>>,
+    /// Recall of each binary criterion (right-or-wrong targets), by name.
+    pub recall: BTreeMap<&'static str, Recall>,
+    /// Score of each criterion whose targets are not right or wrong (the
+    /// per-target AR shares, the AUCs), by name.
+    pub scores: BTreeMap<&'static str, Score>,
+    /// ADD(-S) recall at each of [`ad_curve_thresholds`].
+    pub ad_curve: Vec<Recall>,
+    /// MSSD recall at each BOP'19 threshold.
+    pub mssd_recalls: Vec<Recall>,
+    /// MSPD recall at each BOP'19 threshold.
+    pub mspd_recalls: Vec<Recall>,
+    /// Average recall of MSSD (BOP'19).
+    pub ar_mssd: f64,
+    /// Average recall of MSPD (BOP'19).
+    pub ar_mspd: f64,
+    /// VSD recalls, tau-major (`[tau][threshold]`), when the dataset has depth.
+    pub vsd_recalls: Option<Vec<Vec<Recall>>>,
+    /// Average recall of VSD (BOP'19), when the dataset has depth.
+    pub ar_vsd: Option<f64>,
+    /// The models evaluated with.
+    pub models: BTreeMap<u32, EvalModel>,
+}
+
+impl Evaluation {
+    /// The BOP AR: the mean of AR_VSD, AR_MSSD and AR_MSPD (needs depth).
+    pub fn ar_bop(&self) -> Option<f64> {
+        self.ar_vsd
+            .map(|vsd| (vsd + self.ar_mssd + self.ar_mspd) / 3.0)
+    }
+
+    /// Number of targets (valid ground truths).
+    pub fn target_count(&self) -> u64 {
+        self.targets.values().sum()
+    }
+
+    /// Number of targets without an estimate.
+    pub fn missed_count(&self) -> u64 {
+        self.missed.values().sum()
+    }
+}
+
+/// A score of a criterion that is not a recall: per object, the unweighted
+/// mean over objects, and over all targets together.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Score {
+    /// The score of each object that has targets.
+    pub per_object: BTreeMap<u32, f64>,
+    /// Unweighted mean of the per-object scores.
+    pub mean_object: f64,
+    /// The score of all targets together.
+    pub overall: f64,
+}
+
+/// One target: a valid ground truth.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TargetRef {
+    /// The image.
+    pub image: ImageId,
+    /// Object id.
+    pub obj_id: u32,
+    /// The ground truth.
+    pub gt_id: usize,
+}
+
+/// Whether one target (a valid ground truth) was matched by a correct estimate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TargetHit {
+    /// The image.
+    pub image: ImageId,
+    /// Object id.
+    pub obj_id: u32,
+    /// The ground truth.
+    pub gt_id: usize,
+    /// Matched by an estimate below the threshold.
+    pub hit: bool,
+}
+
+/// Thresholds of the ADD(-S) accuracy curve, as fractions of the diameter:
+/// 0 to 0.2 in steps of 0.005.
+pub fn ad_curve_thresholds() -> Vec<f64> {
+    (0..=40).map(|i| f64::from(i) / 200.0).collect()
+}
+
+/// One target's work: its ground truths and its evaluated estimates.
+pub(super) struct TargetGroup {
+    pub(super) image: ImageId,
+    pub(super) obj_id: u32,
+    /// `gt_id`s of the object in the image and whether each is valid.
+    pub(super) gts: Vec<(usize, bool)>,
+    /// Indices into the evaluated list.
+    pub(super) evaluated: std::ops::Range<usize>,
+}
+
+/// Recalls and average recalls of the target groups.
+pub(super) fn score_groups(
+    dataset: &Dataset,
+    settings: &ProtocolSettings,
+    groups: Vec<TargetGroup>,
+    evaluated: Vec<EvaluatedEstimate>,
+    models: BTreeMap<u32, EvalModel>,
+    with_depth: bool,
+    estimates_read: usize,
+) -> Evaluation {
+    let mut targets = BTreeMap::new();
+    let mut missed = BTreeMap::new();
+    for g in &groups {
+        let n_valid = g.gts.iter().filter(|(_, v)| *v).count() as u64;
+        *targets.entry(g.obj_id).or_insert(0) += n_valid;
+        *missed.entry(g.obj_id).or_insert(0) += n_valid.saturating_sub(g.evaluated.len() as u64);
+    }
+
+    let scorer = Scorer {
+        settings,
+        groups: &groups,
+        evaluated: &evaluated,
+        models: &models,
+        dataset,
+    };
+    let target_list = scorer.targets();
+    let mut target_values = BTreeMap::new();
+    let mut recall = BTreeMap::new();
+    let mut scores = BTreeMap::new();
+    for criterion in CRITERIA {
+        let values = criterion.target_values(&scorer);
+        if criterion.is_binary() {
+            recall.insert(criterion.name(), recall_of_outcomes(&target_list, &values));
+        } else {
+            let aggregate = criterion.aggregate();
+            scores.insert(
+                criterion.name(),
+                score_per_object(&target_list, &values, |v| aggregate.score(v)),
+            );
+        }
+        target_values.insert(criterion.name(), values);
+    }
+    let ad_curve = ad_curve_thresholds()
+        .iter()
+        .map(|&th| scorer.recall(&[th], |e, m, _| [e.ad / m.diameter, 0.0]))
+        .collect();
+    let mssd_recalls: Vec<Recall> = bop19_mssd_thresholds()
+        .iter()
+        .map(|&th| scorer.recall(&[th], |e, m, _| [e.mssd / m.diameter, 0.0]))
+        .collect();
+    let mspd_recalls: Vec<Recall> = bop19_mspd_thresholds()
+        .iter()
+        .map(|&th| {
+            scorer.recall(&[th], |e, _, im| {
+                [
+                    MSPD_REFERENCE_WIDTH / f64::from(im.camera.width) * e.mspd,
+                    0.0,
+                ]
+            })
+        })
+        .collect();
+    let vsd_recalls: Option<Vec<Vec<Recall>>> = with_depth.then(|| {
+        (0..VSD_TAU_COUNT)
+            .map(|tau| {
+                bop19_vsd_taus()
+                    .iter()
+                    .map(|&th| scorer.recall(&[th], |e, _, _| [e.vsd.map_or(1.0, |v| v[tau]), 0.0]))
+                    .collect()
+            })
+            .collect()
+    });
+    let ar_vsd = vsd_recalls
+        .as_ref()
+        .map(|r| average_recall(&r.iter().flatten().cloned().collect::<Vec<_>>()));
+    Evaluation {
+        target_list,
+        target_values,
+        recall,
+        scores,
+        ad_curve,
+        settings: settings.clone(),
+        vsd_recalls,
+        ar_vsd,
+        estimates_read,
+        ar_mssd: average_recall(&mssd_recalls),
+        ar_mspd: average_recall(&mspd_recalls),
+        evaluated,
+        targets,
+        missed,
+        mssd_recalls,
+        mspd_recalls,
+        models,
+    }
+}
+
+/// The recall of 0/1 outcomes of `targets`.
+fn recall_of_outcomes(targets: &[TargetRef], outcomes: &[f64]) -> Recall {
+    let mut counts: BTreeMap<u32, Counts> = BTreeMap::new();
+    for (t, &outcome) in targets.iter().zip(outcomes) {
+        let c = counts.entry(t.obj_id).or_default();
+        c.targets += 1;
+        c.true_positives += u64::from(outcome == 1.0);
+    }
+    Recall::from_counts(counts)
+}
+
+/// The score of `values` of `targets` per object, their mean over objects
+/// and over all targets, by `score`.
+fn score_per_object(targets: &[TargetRef], values: &[f64], score: impl Fn(&[f64]) -> f64) -> Score {
+    let mut by_object: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
+    for (t, &v) in targets.iter().zip(values) {
+        by_object.entry(t.obj_id).or_default().push(v);
+    }
+    let per_object: BTreeMap<u32, f64> = by_object
+        .iter()
+        .map(|(&id, values)| (id, score(values)))
+        .collect();
+    let objects: Vec<f64> = per_object.values().copied().collect();
+    Score {
+        mean_object: if objects.is_empty() {
+            0.0
+        } else {
+            numpy_mean(&objects)
+        },
+        overall: score(values),
+        per_object,
+    }
+}
+
+/// The matching of estimates to targets, for the criteria
+/// ([`super::criteria::Criterion::target_values`]): one group of ground
+/// truths and estimates per target object and image.
+pub struct Scorer<'a> {
+    settings: &'a ProtocolSettings,
+    groups: &'a [TargetGroup],
+    evaluated: &'a [EvaluatedEstimate],
+    models: &'a BTreeMap<u32, EvalModel>,
+    dataset: &'a Dataset,
+}
+
+impl Scorer<'_> {
+    /// The protocol the targets are scored under.
+    pub fn protocol(&self) -> &ProtocolSettings {
+        self.settings
+    }
+
+    /// Every target (valid ground truth), in the order of all outcomes.
+    pub fn targets(&self) -> Vec<TargetRef> {
+        self.groups
+            .iter()
+            .flat_map(|g| {
+                g.gts
+                    .iter()
+                    .filter(|(_, v)| *v)
+                    .map(|&(gt_id, _)| TargetRef {
+                        image: g.image,
+                        obj_id: g.obj_id,
+                        gt_id,
+                    })
+            })
+            .collect()
+    }
+
+    /// For each group, the estimates matched to its ground truths by
+    /// [`greedy_match`] under `thresholds` of the normalised `error`: per
+    /// ground truth of the group, the estimate (index into the group's
+    /// estimates) matched to it.
+    fn matches(
+        &self,
+        thresholds: &[f64],
+        error: &impl Fn(&ErrorSet, &EvalModel, &ImageGt) -> [f64; 2],
+    ) -> Vec<Vec<Option<usize>>> {
+        self.groups
+            .iter()
+            .map(|g| {
+                let ests = &self.evaluated[g.evaluated.clone()];
+                let mut matched = vec![None; g.gts.len()];
+                if !ests.is_empty() {
+                    let model = &self.models[&g.obj_id];
+                    let image = &self.dataset.images[&g.image];
+                    let scores: Vec<f64> = ests.iter().map(|e| e.score).collect();
+                    let valid: Vec<bool> = g.gts.iter().map(|&(_, v)| v).collect();
+                    let matches = greedy_match(&scores, &valid, thresholds, |e, k| {
+                        error(&ests[e].errors[k].1, model, image)
+                    });
+                    for (e, k) in matches.iter().enumerate() {
+                        if let Some(k) = *k {
+                            matched[k] = Some(e);
+                        }
+                    }
+                }
+                matched
+            })
+            .collect()
+    }
+
+    /// Whether each target (valid ground truth) is matched by an estimate
+    /// whose normalised error `error` is below `thresholds`.
+    pub fn hits(
+        &self,
+        thresholds: &[f64],
+        error: impl Fn(&ErrorSet, &EvalModel, &ImageGt) -> [f64; 2],
+    ) -> Vec<TargetHit> {
+        let matches = self.matches(thresholds, &error);
+        let mut hits = Vec::new();
+        for (g, matched) in self.groups.iter().zip(matches) {
+            hits.extend(g.gts.iter().zip(matched).filter(|((_, v), _)| *v).map(
+                |(&(gt_id, _), m)| TargetHit {
+                    image: g.image,
+                    obj_id: g.obj_id,
+                    gt_id,
+                    hit: m.is_some(),
+                },
+            ));
+        }
+        hits
+    }
+
+    /// Each target's `error` (an error, not normalised) of the estimate
+    /// matched to it, estimates taken greedily by score with no threshold;
+    /// infinite for a target that none is matched to.
+    pub fn matched_errors(
+        &self,
+        error: impl Fn(&ErrorSet, &EvalModel, &ImageGt) -> f64,
+    ) -> Vec<f64> {
+        let pair = |e: &ErrorSet, m: &EvalModel, im: &ImageGt| [error(e, m, im), 0.0];
+        let matches = self.matches(&[f64::INFINITY], &pair);
+        let mut errors = Vec::new();
+        for (g, matched) in self.groups.iter().zip(matches) {
+            let ests = &self.evaluated[g.evaluated.clone()];
+            let model = &self.models[&g.obj_id];
+            let image = &self.dataset.images[&g.image];
+            errors.extend(
+                g.gts
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, (_, v))| *v)
+                    .map(|(k, _)| {
+                        matched[k]
+                            .map_or(f64::INFINITY, |e| error(&ests[e].errors[k].1, model, image))
+                    }),
+            );
+        }
+        errors
+    }
+
+    /// Recall with `thresholds` of the normalised error `error`.
+    fn recall(
+        &self,
+        thresholds: &[f64],
+        error: impl Fn(&ErrorSet, &EvalModel, &ImageGt) -> [f64; 2],
+    ) -> Recall {
+        recall_of(&self.hits(thresholds, error))
+    }
+}
+
+/// The recall of target outcomes.
+pub fn recall_of(hits: &[TargetHit]) -> Recall {
+    let mut counts: BTreeMap<u32, Counts> = BTreeMap::new();
+    for h in hits {
+        let c = counts.entry(h.obj_id).or_default();
+        c.targets += 1;
+        c.true_positives += u64::from(h.hit);
+    }
+    Recall::from_counts(counts)
+}
