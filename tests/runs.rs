@@ -287,3 +287,71 @@ fn the_library_run_in_memory_writes_the_files_of_run_eval() {
     let recorded = RunConfig::from_fingerprint(&journal.header.settings, &cli_dir).unwrap();
     assert_eq!(recorded, config);
 }
+
+#[test]
+fn refiners_run_in_order_and_are_timed_by_name() {
+    use posebench::backend::{ModelSpec, OracleSettings};
+    use posebench::pipeline::Refiner;
+    use posebench::pipeline::icp::IcpSettings;
+    use posebench::run::{Backend, MethodConfig, RunConfig, execute};
+
+    let (_tmp, data) = common::generate_synth(&["--images", "2"]);
+    let run_with = |refiners: Vec<Refiner>| {
+        let mut method = MethodConfig::new(ModelSpec::Oracle(OracleSettings {
+            sigma_deg: 5.0,
+            outliers: 0.2,
+            seed: 3,
+        }));
+        method.refiners = refiners;
+        let config = RunConfig::new(&data, Backend::Method(Box::new(method)));
+        execute(&config, &posebench::progress::Silent).unwrap()
+    };
+    let short = IcpSettings {
+        max_iterations: 2,
+        ..IcpSettings::default()
+    };
+    let none = run_with(Vec::new());
+    let once = run_with(vec![Refiner::Icp(short)]);
+    let twice = run_with(vec![Refiner::Icp(short), Refiner::Icp(short)]);
+    let four = run_with(vec![Refiner::Icp(IcpSettings {
+        max_iterations: 4,
+        ..short
+    })]);
+    let stages = |r: &posebench::run::RunResults| -> Vec<(String, usize)> {
+        let run = r.pipeline.as_ref().unwrap();
+        run.stage_seconds
+            .iter()
+            .map(|s| (s.stage.clone(), s.seconds.len()))
+            .collect()
+    };
+    let solved = none.pipeline.as_ref().unwrap().solved.len();
+    assert!(solved > 0);
+    assert_eq!(stages(&none).last().unwrap().0, "pose");
+    assert_eq!(stages(&once).last().unwrap(), &("icp".to_string(), solved));
+    // Two refiners of one name share their stage's timings.
+    assert_eq!(
+        stages(&twice).last().unwrap(),
+        &("icp".to_string(), 2 * solved)
+    );
+    // ICP of 2 then 2 more iterations from there is ICP of 4 when neither
+    // stops early; the iterations add up.
+    let poses = |r: &posebench::run::RunResults| -> Vec<_> {
+        r.pipeline
+            .as_ref()
+            .unwrap()
+            .solved
+            .iter()
+            .map(|s| (s.pose, s.icp_iterations))
+            .collect()
+    };
+    let mut same = 0;
+    for ((p2, i2), (p4, i4)) in poses(&twice).into_iter().zip(poses(&four)) {
+        assert!(i2.unwrap() <= 4 && i4.unwrap() <= 4);
+        if i2 == Some(4) && i4 == Some(4) {
+            same += 1;
+            assert!((p2.translation - p4.translation).norm() < 1e-9);
+        }
+    }
+    assert!(same > 0, "no instance ran all its iterations");
+    assert_ne!(poses(&none), poses(&once));
+}

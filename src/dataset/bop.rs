@@ -12,10 +12,10 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use serde::de::DeserializeOwned;
 
+use super::records::{CameraRecord, ModelInfoRecord, PoseRecord, camera_matrix, gt_pose, parse_id};
 use super::{
-    CameraRecord, Dataset, DatasetKind, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId,
-    ModelInfoRecord, ObjectInfo, ObjectModel, PoseRecord, Split, Target, camera_matrix, existing,
-    gt_pose, parse_id, read_provenance,
+    Dataset, DatasetKind, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId, ObjectInfo,
+    ObjectModel, Split, Target, existing, read_provenance,
 };
 use crate::error::{Error, Result, read_file};
 use crate::math::Camera;

@@ -17,10 +17,10 @@ use std::path::Path;
 
 use serde::de::DeserializeOwned;
 
+use super::records::{CameraRecord, ModelInfoRecord, PoseRecord, camera_matrix, gt_pose};
 use super::{
-    CameraRecord, Dataset, DatasetKind, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId,
-    ModelInfoRecord, ObjectInfo, ObjectModel, PoseRecord, Split, Target, camera_matrix, existing,
-    gt_pose,
+    Dataset, DatasetKind, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId, ObjectInfo,
+    ObjectModel, Split, Target, existing,
 };
 use crate::error::{Error, Result, read_text};
 use crate::math::Camera;

@@ -6,14 +6,22 @@
 //!   synthetic data), `models/`, `models_eval/`, `test/<scene>/`.
 //! - [`LinemodPreprocessedReader`]: DenseFusion's `Linemod_preprocessed`.
 //!
-//! [`open_dataset`] detects the layout.
+//! [`open_dataset`] detects the layout. The LINEMOD catalogue (kinds,
+//! symmetric objects, names) is in `catalogue`, the records both layouts
+//! write in `records`, `posebench.json` in `provenance`.
 
 mod bop;
 pub mod bop_write;
+mod catalogue;
 mod linemod_preprocessed;
+mod provenance;
+mod records;
 
 pub use bop::{BopReader, TARGETS_FILE};
+pub use catalogue::{DatasetKind, linemod_object_name};
 pub use linemod_preprocessed::LinemodPreprocessedReader;
+pub(crate) use provenance::read_provenance;
+pub use provenance::{PROVENANCE_FILE, Provenance};
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -23,75 +31,6 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::image_io::{RgbImage, read_depth_png, read_mask_png, read_rgb};
 use crate::math::{Camera, Pose, Vector3};
-
-/// Which LINEMOD variant a dataset is; it decides the symmetric-object list.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum DatasetKind {
-    /// LINEMOD (BOP `lm`, or DenseFusion's `Linemod_preprocessed`).
-    Lm,
-    /// Occlusion LINEMOD (BOP `lmo`).
-    Lmo,
-}
-
-impl DatasetKind {
-    /// The short name (`lm`, `lmo`).
-    pub fn name(self) -> &'static str {
-        match self {
-            DatasetKind::Lm => "lm",
-            DatasetKind::Lmo => "lmo",
-        }
-    }
-
-    /// Parses `lm` or `lmo`.
-    pub fn parse(name: &str) -> Option<Self> {
-        match name.to_ascii_lowercase().as_str() {
-            "lm" => Some(DatasetKind::Lm),
-            "lmo" => Some(DatasetKind::Lmo),
-            _ => None,
-        }
-    }
-
-    /// The BOP toolkit's symmetric objects for this dataset (`lm`: bowl, cup,
-    /// eggbox, glue; `lmo`: eggbox, glue). ADD(-S) uses ADD-S for these.
-    pub fn bop_symmetric_object_ids(self) -> BTreeSet<u32> {
-        match self {
-            DatasetKind::Lm => [3, 7, 10, 11].into(),
-            DatasetKind::Lmo => [10, 11].into(),
-        }
-    }
-
-    /// Infers the kind from a dataset folder's name: `lm`, `lmo`, or
-    /// `Linemod_preprocessed` (LINEMOD), case-insensitive.
-    pub fn infer_from_folder(root: &Path) -> Option<Self> {
-        let name = root.file_name()?.to_str()?.to_ascii_lowercase();
-        match name.as_str() {
-            "linemod_preprocessed" => Some(DatasetKind::Lm),
-            other => DatasetKind::parse(other),
-        }
-    }
-}
-
-/// The name of a LINEMOD object id (1 to 15), as the papers write it.
-pub fn linemod_object_name(obj_id: u32) -> Option<&'static str> {
-    const NAMES: [&str; 15] = [
-        "ape",
-        "benchvise",
-        "bowl",
-        "cam",
-        "can",
-        "cat",
-        "cup",
-        "driller",
-        "duck",
-        "eggbox",
-        "glue",
-        "holepuncher",
-        "iron",
-        "lamp",
-        "phone",
-    ];
-    NAMES.get((obj_id as usize).checked_sub(1)?).copied()
-}
 
 /// A continuous rotational symmetry of a model (BOP `symmetries_continuous`).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -306,40 +245,6 @@ pub struct Target {
     pub inst_count: u32,
 }
 
-/// Name of the file in a dataset folder that says how posebench made or
-/// changed it (synthetic data, rendered depth).
-pub const PROVENANCE_FILE: &str = "posebench.json";
-
-/// How posebench made or changed a dataset (`posebench.json`); every report
-/// on such a dataset repeats it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Provenance {
-    /// The command that wrote the dataset.
-    pub generator: String,
-    /// The dataset kind (`lm` or `lmo`) to assume when the folder name does
-    /// not tell.
-    #[serde(default)]
-    pub kind: Option<String>,
-    /// Where the depth images come from.
-    pub depth: String,
-    /// Display names of the objects.
-    #[serde(default)]
-    pub object_names: BTreeMap<u32, String>,
-    /// What each scene is.
-    #[serde(default)]
-    pub scenes: BTreeMap<String, String>,
-}
-
-/// Reads a dataset folder's `posebench.json`, if it has one.
-pub(crate) fn read_provenance(root: &Path) -> Result<Option<Provenance>> {
-    let path = root.join(PROVENANCE_FILE);
-    if path.is_file() {
-        Ok(Some(bop::read_json(&path)?))
-    } else {
-        Ok(None)
-    }
-}
-
 /// A dataset in memory: everything but the meshes and images.
 #[derive(Clone, Debug)]
 pub struct Dataset {
@@ -448,197 +353,4 @@ pub fn open_dataset_split(root: &Path, kind: Option<DatasetKind>, split: Split) 
         }
     };
     reader.read(root, kind, split)
-}
-
-/// A ground-truth pose entry as both BOP (`scene_gt.json`) and DenseFusion
-/// (`gt.yml`) write it (other keys, such as `obj_bb`, are ignored).
-#[derive(Deserialize)]
-struct PoseRecord {
-    #[serde(rename = "cam_R_m2c")]
-    cam_r_m2c: Vec<f64>,
-    cam_t_m2c: Vec<f64>,
-    obj_id: u32,
-}
-
-/// A camera entry as both BOP (`scene_camera.json`) and DenseFusion
-/// (`info.yml`) write it.
-#[derive(Deserialize)]
-struct CameraRecord {
-    #[serde(rename = "cam_K")]
-    cam_k: Vec<f64>,
-    #[serde(default = "unit_depth_scale")]
-    depth_scale: f64,
-}
-
-fn unit_depth_scale() -> f64 {
-    1.0
-}
-
-/// Models-info entry as both BOP (`.json`) and DenseFusion (`.yml`) write it.
-#[derive(Deserialize)]
-struct ModelInfoRecord {
-    diameter: f64,
-    #[serde(default)]
-    symmetries_discrete: Vec<Vec<f64>>,
-    #[serde(default)]
-    symmetries_continuous: Vec<ContinuousSymmetryRecord>,
-}
-
-#[derive(Deserialize)]
-struct ContinuousSymmetryRecord {
-    axis: Vec<f64>,
-    offset: Vec<f64>,
-}
-
-impl ModelInfoRecord {
-    /// Validates the record of object `key` in `path`.
-    fn into_info(self, path: &Path, key: &str) -> Result<ModelInfo> {
-        if !(self.diameter.is_finite() && self.diameter > 0.0) {
-            return Err(Error::data(
-                path,
-                format!(
-                    "object {key}: diameter {} is not a positive number",
-                    self.diameter
-                ),
-            ));
-        }
-        let mut symmetries_discrete = Vec::new();
-        for (i, m) in self.symmetries_discrete.iter().enumerate() {
-            let m: &[f64; 16] = m.as_slice().try_into().map_err(|_| {
-                Error::data(
-                    path,
-                    format!(
-                        "object {key}: symmetries_discrete[{i}] has {} values, expected 16",
-                        m.len()
-                    ),
-                )
-            })?;
-            let pose = Pose::from_row_major_4x4(m);
-            if let Some(fault) = pose.rotation_fault() {
-                return Err(Error::data(
-                    path,
-                    format!("object {key}: symmetries_discrete[{i}]: {fault}"),
-                ));
-            }
-            symmetries_discrete.push(pose);
-        }
-        let mut symmetries_continuous = Vec::new();
-        for (i, s) in self.symmetries_continuous.iter().enumerate() {
-            let (Ok(axis), Ok(offset)) = (
-                <[f64; 3]>::try_from(s.axis.as_slice()),
-                <[f64; 3]>::try_from(s.offset.as_slice()),
-            ) else {
-                return Err(Error::data(
-                    path,
-                    format!(
-                        "object {key}: symmetries_continuous[{i}] needs 3-value axis and offset"
-                    ),
-                ));
-            };
-            let axis = Vector3::from(axis);
-            let axis_ok = axis.norm().is_finite() && axis.norm() > 0.0;
-            if !axis_ok || !offset.iter().all(|v| v.is_finite()) {
-                return Err(Error::data(
-                    path,
-                    format!("object {key}: symmetries_continuous[{i}] has a zero or NaN axis"),
-                ));
-            }
-            symmetries_continuous.push(ContinuousSymmetry {
-                axis,
-                offset: Vector3::from(offset),
-            });
-        }
-        Ok(ModelInfo {
-            diameter: self.diameter,
-            symmetries_discrete,
-            symmetries_continuous,
-        })
-    }
-}
-
-/// Parses a rotation and translation of a ground-truth record.
-fn gt_pose(path: &Path, what: &str, r: &[f64], t: &[f64]) -> Result<Pose> {
-    let r: &[f64; 9] = r.try_into().map_err(|_| {
-        Error::data(
-            path,
-            format!("{what}: cam_R_m2c has {} values, expected 9", r.len()),
-        )
-    })?;
-    let t: &[f64; 3] = t.try_into().map_err(|_| {
-        Error::data(
-            path,
-            format!("{what}: cam_t_m2c has {} values, expected 3", t.len()),
-        )
-    })?;
-    let pose = Pose::from_row_major(r, t);
-    if let Some(fault) = pose.rotation_fault() {
-        return Err(Error::data(path, format!("{what}: {fault}")));
-    }
-    Ok(pose)
-}
-
-/// Parses a camera matrix record.
-fn camera_matrix(path: &Path, what: &str, k: &[f64]) -> Result<crate::math::Matrix3> {
-    let k: &[f64; 9] = k.try_into().map_err(|_| {
-        Error::data(
-            path,
-            format!("{what}: cam_K has {} values, expected 9", k.len()),
-        )
-    })?;
-    if !k.iter().all(|v| v.is_finite()) || k[0] <= 0.0 || k[4] <= 0.0 {
-        return Err(Error::data(
-            path,
-            format!("{what}: cam_K is not a valid camera matrix"),
-        ));
-    }
-    Ok(Camera::k_from_row_major(k))
-}
-
-/// Parses a decimal id key of a JSON or YAML map.
-fn parse_id(path: &Path, key: &str) -> Result<u32> {
-    key.trim().parse().map_err(|_| {
-        Error::data(
-            path,
-            format!("key '{key}' is not a non-negative integer id"),
-        )
-    })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn kind_is_inferred_from_folder_names() {
-        assert_eq!(
-            DatasetKind::infer_from_folder(Path::new("data/lmo")),
-            Some(DatasetKind::Lmo)
-        );
-        assert_eq!(
-            DatasetKind::infer_from_folder(Path::new("x/LM")),
-            Some(DatasetKind::Lm)
-        );
-        assert_eq!(
-            DatasetKind::infer_from_folder(Path::new("Linemod_preprocessed")),
-            Some(DatasetKind::Lm)
-        );
-        assert_eq!(DatasetKind::infer_from_folder(Path::new("ycbv")), None);
-    }
-
-    #[test]
-    fn symmetric_lists_follow_the_bop_toolkit() {
-        assert_eq!(
-            DatasetKind::Lm.bop_symmetric_object_ids(),
-            [3, 7, 10, 11].into()
-        );
-        assert_eq!(DatasetKind::Lmo.bop_symmetric_object_ids(), [10, 11].into());
-    }
-
-    #[test]
-    fn linemod_names_cover_ids_one_to_fifteen() {
-        assert_eq!(linemod_object_name(1), Some("ape"));
-        assert_eq!(linemod_object_name(15), Some("phone"));
-        assert_eq!(linemod_object_name(0), None);
-        assert_eq!(linemod_object_name(16), None);
-    }
 }

@@ -233,7 +233,7 @@ impl Criterion for Projection {
         "2D projection"
     }
     fn description(&self, _: &ProtocolSettings) -> String {
-        "error < 5 px".to_string()
+        format!("error < {PROJ_THRESHOLD} px")
     }
     fn target_value(&self) -> TargetValue {
         TargetValue::Outcome
@@ -251,7 +251,8 @@ impl Criterion for Rete {
         "5 cm 5 deg"
     }
     fn description(&self, _: &ProtocolSettings) -> String {
-        "rotation error < 5 deg and translation error < 50 mm".to_string()
+        let [rotation, translation] = RETE_THRESHOLDS;
+        format!("rotation error < {rotation} deg and translation error < {translation} mm")
     }
     fn target_value(&self) -> TargetValue {
         TargetValue::Outcome
@@ -293,7 +294,12 @@ impl Criterion for ArMssd {
         "MSSD average recall"
     }
     fn description(&self, _: &ProtocolSettings) -> String {
-        "share of the BOP'19 MSSD thresholds (0.05 to 0.5 x diameter) matched at".to_string()
+        let thresholds = bop19_mssd_thresholds();
+        format!(
+            "share of the BOP'19 MSSD thresholds ({} to {} x diameter) matched at",
+            thresholds[0],
+            thresholds[thresholds.len() - 1]
+        )
     }
     fn target_value(&self) -> TargetValue {
         TargetValue::Share
@@ -314,7 +320,12 @@ impl Criterion for ArMspd {
         "MSPD average recall"
     }
     fn description(&self, _: &ProtocolSettings) -> String {
-        "share of the BOP'19 MSPD thresholds (5 to 50 px at 640 px width) matched at".to_string()
+        let thresholds = bop19_mspd_thresholds();
+        format!(
+            "share of the BOP'19 MSPD thresholds ({} to {} px at {MSPD_REFERENCE_WIDTH} px width) matched at",
+            thresholds[0],
+            thresholds[thresholds.len() - 1]
+        )
     }
     fn target_value(&self) -> TargetValue {
         TargetValue::Share
@@ -327,6 +338,13 @@ impl Criterion for ArMspd {
             MSPD_REFERENCE_WIDTH / width * e.mspd
         })
     }
+}
+
+/// What an AUC of the `error` accuracy curve measures.
+fn auc_description(error: &str) -> String {
+    format!(
+        "area under the {error} accuracy curve, errors 0 to {AUC_MAX_ERROR_M} m (VOC-style, as PoseCNN and PVN3D)"
+    )
 }
 
 /// Each target's error (mm) under `error`, from the estimates matched
@@ -343,8 +361,7 @@ impl Criterion for AucAdds {
         "ADD-S AUC"
     }
     fn description(&self, _: &ProtocolSettings) -> String {
-        "area under the ADD-S accuracy curve, errors 0 to 0.1 m (VOC-style, as PoseCNN and PVN3D)"
-            .to_string()
+        auc_description("ADD-S")
     }
     fn target_value(&self) -> TargetValue {
         TargetValue::ErrorMm
@@ -365,8 +382,7 @@ impl Criterion for AucAddOrAdds {
         "ADD(-S) AUC"
     }
     fn description(&self, _: &ProtocolSettings) -> String {
-        "area under the ADD(-S) accuracy curve, errors 0 to 0.1 m (VOC-style, as PoseCNN and PVN3D)"
-            .to_string()
+        auc_description("ADD(-S)")
     }
     fn target_value(&self) -> TargetValue {
         TargetValue::ErrorMm

@@ -18,9 +18,12 @@
 
 pub mod icp;
 pub mod pose_fit;
+pub mod refine;
 pub mod voting;
 
-use std::collections::BTreeMap;
+pub use refine::Refiner;
+
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -34,10 +37,9 @@ use crate::estimates::Estimate;
 use crate::image_io::read_mask_png;
 use crate::keypoints::KeypointsFile;
 use crate::math::{Point3, Pose, Vector3};
-use crate::mesh::load_mesh;
 use crate::observation::{Observation, RgbCrop, instance_seed, sample_points};
-use icp::{IcpSettings, IcpTarget, refine_icp};
 use pose_fit::fit_pose;
+use refine::{PoseRefiner, RefineInput};
 use voting::{VotedKeypoint, VotingSettings, vote_keypoint};
 
 /// Mixed into the seed so that voting and point sampling draw independent streams.
@@ -78,41 +80,8 @@ pub struct PipelineSettings {
     pub masks: MaskSource,
 }
 
-/// A refinement stage after the pose fit: it takes the pose and the
-/// instance's observed points and returns a better pose. A refiner that
-/// needs batches (a network) would run, like the direction model, over the
-/// batches that [`Pipeline::solve_images`] forms.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Refiner {
-    /// Point-to-point ICP of the model against the observed points.
-    Icp(IcpSettings),
-}
-
-impl Refiner {
-    /// The refiner in words, for outputs.
-    pub fn describe(&self) -> String {
-        match self {
-            Refiner::Icp(icp) => format!(
-                "icp (point-to-point, at most {} iterations, pairs within {} x diameter, stop below {} deg and {} mm)",
-                icp.max_iterations, icp.max_distance_fraction, icp.tolerance, icp.tolerance
-            ),
-        }
-    }
-
-    /// The refinement of `pose` from the observed `points` of an instance of
-    /// `model`, and the iterations it took.
-    fn refine(&self, pose: Pose, points: &[Point3], model: &RefinementModel) -> (Pose, usize) {
-        match self {
-            Refiner::Icp(icp) => {
-                let refined = refine_icp(pose, points, &model.target, model.diameter, icp);
-                (refined.pose, refined.iterations)
-            }
-        }
-    }
-}
-
-/// A stage of the pipeline, for timings and failures.
+/// A fixed stage of the pipeline, for timings and failures (the refiners
+/// after them are timed by their own names).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub enum Stage {
     /// Decoding the RGB, depth and mask images (per image).
@@ -125,21 +94,9 @@ pub enum Stage {
     Voting,
     /// The weighted least-squares pose.
     Pose,
-    /// ICP.
-    Refine,
 }
 
 impl Stage {
-    /// Every stage, in order.
-    pub const ALL: [Stage; 6] = [
-        Stage::Load,
-        Stage::Sample,
-        Stage::Network,
-        Stage::Voting,
-        Stage::Pose,
-        Stage::Refine,
-    ];
-
     /// The stage's name in outputs.
     pub fn name(self) -> &'static str {
         match self {
@@ -148,9 +105,18 @@ impl Stage {
             Stage::Network => "network",
             Stage::Voting => "voting",
             Stage::Pose => "pose",
-            Stage::Refine => "refine",
         }
     }
+}
+
+/// The seconds of one stage, by its name: per image for `load`, per
+/// instance for the others.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StageSeconds {
+    /// The stage's name ([`Stage::name`], or a refiner's).
+    pub stage: String,
+    /// The seconds of each image or instance.
+    pub seconds: Vec<f64>,
 }
 
 /// One solved instance: its pose and how it was found.
@@ -196,8 +162,8 @@ pub struct PipelineRun {
     pub failures: Vec<InstanceFailure>,
     /// Seconds per image spent on each image (load and all its instances).
     pub image_seconds: BTreeMap<ImageId, f64>,
-    /// Seconds per stage: per image for `Load`, per instance for the others.
-    pub stage_seconds: BTreeMap<Stage, Vec<f64>>,
+    /// Seconds of each stage, in the pipeline's order.
+    pub stage_seconds: Vec<StageSeconds>,
     /// Wall time of the whole run (s).
     pub wall_seconds: f64,
 }
@@ -229,8 +195,8 @@ impl PipelineRun {
         self.solved.extend(later.solved);
         self.failures.extend(later.failures);
         self.image_seconds.extend(later.image_seconds);
-        for (stage, seconds) in later.stage_seconds {
-            self.stage_seconds.entry(stage).or_default().extend(seconds);
+        for stage in later.stage_seconds {
+            self.push_seconds(&stage.stage, stage.seconds);
         }
         self.wall_seconds += later.wall_seconds;
     }
@@ -239,18 +205,23 @@ impl PipelineRun {
     pub fn instance_count(&self) -> usize {
         self.solved.len() + self.failures.len()
     }
-}
 
-/// An object's model as the refiners need it.
-struct RefinementModel {
-    target: IcpTarget,
-    diameter: f64,
+    /// Adds `seconds` to the stage named `stage` (a new last stage if it is
+    /// not there yet).
+    fn push_seconds(&mut self, stage: &str, seconds: impl IntoIterator<Item = f64>) {
+        match self.stage_seconds.iter_mut().find(|s| s.stage == stage) {
+            Some(s) => s.seconds.extend(seconds),
+            None => self.stage_seconds.push(StageSeconds {
+                stage: stage.to_string(),
+                seconds: seconds.into_iter().collect(),
+            }),
+        }
+    }
 }
 
 /// Everything one instance needs after the model has run.
 struct Solver<'a> {
     keypoints: &'a KeypointsFile,
-    models: BTreeMap<u32, RefinementModel>,
     settings: &'a PipelineSettings,
 }
 
@@ -262,10 +233,11 @@ struct ObservedImage {
     failures: Vec<InstanceFailure>,
 }
 
-/// The outcome of one instance after the model.
-enum Outcome {
-    Solved(SolvedInstance, [f64; 3]),
-    Failed(InstanceFailure, [f64; 3]),
+/// The outcome of one instance after the model, with the seconds of each
+/// stage it went through (by name, in order).
+struct Outcome {
+    result: std::result::Result<SolvedInstance, InstanceFailure>,
+    seconds: Vec<(&'static str, f64)>,
 }
 
 /// The method's pipeline, set up for one dataset, model and keypoints: any
@@ -277,6 +249,7 @@ pub struct Pipeline<'a> {
     dataset: &'a Dataset,
     model: &'a dyn DirectionModel,
     solver: Solver<'a>,
+    refiners: Vec<Box<dyn PoseRefiner>>,
     object_rows: BTreeMap<u32, usize>,
     wanted: BTreeMap<ImageId, Vec<(usize, u32)>>,
 }
@@ -308,19 +281,20 @@ impl<'a> Pipeline<'a> {
                 )));
             }
         }
-        let solver = Solver {
-            keypoints,
-            models: if !settings.refiners.is_empty() {
-                load_refinement_models(dataset, &wanted)?
-            } else {
-                BTreeMap::new()
-            },
-            settings,
-        };
+        let obj_ids: BTreeSet<u32> = wanted.values().flatten().map(|&(_, o)| o).collect();
+        let refiners = settings
+            .refiners
+            .iter()
+            .map(|r| r.build(dataset, &obj_ids))
+            .collect::<Result<_>>()?;
         Ok(Pipeline {
             dataset,
             model,
-            solver,
+            solver: Solver {
+                keypoints,
+                settings,
+            },
+            refiners,
             object_rows: object_rows(keypoints),
             wanted,
         })
@@ -365,45 +339,37 @@ impl<'a> Pipeline<'a> {
                         batch.len()
                     )));
                 }
-                observations
+                let mut outcomes: Vec<Outcome> = observations
                     .iter()
                     .zip(vectors)
-                    .map(|(o, v)| Ok((self.solver.solve(o, &v)?, network)))
-                    .collect()
+                    .map(|(o, v)| self.solver.solve(o, &v))
+                    .collect::<Result<_>>()?;
+                self.refine(&observations, &mut outcomes)?;
+                Ok(outcomes.into_iter().map(|o| (o, network)).collect())
             })
             .collect::<Result<_>>()?;
         let mut run = PipelineRun::default();
         let mut outcomes = outcomes.into_iter().flatten();
         for image in observed {
             let mut seconds = image.load_seconds;
-            push_time(&mut run, Stage::Load, image.load_seconds);
+            run.push_seconds(Stage::Load.name(), [image.load_seconds]);
             let mut failures = image.failures;
             let mut solved = Vec::new();
             for (_, sample_seconds) in &image.observations {
                 let (outcome, network) = outcomes
                     .next()
                     .ok_or_else(|| Error::Internal("an outcome is missing".into()))?;
-                let stages = match outcome {
-                    Outcome::Solved(s, stages) => {
-                        solved.push(s);
-                        stages
-                    }
-                    Outcome::Failed(f, stages) => {
-                        failures.push(f);
-                        stages
-                    }
-                };
-                push_time(&mut run, Stage::Sample, *sample_seconds);
-                push_time(&mut run, Stage::Network, network);
-                for (stage, s) in [Stage::Voting, Stage::Pose, Stage::Refine]
-                    .into_iter()
-                    .zip(&stages)
-                {
-                    if !settings.refiners.is_empty() || stage != Stage::Refine {
-                        push_time(&mut run, stage, *s);
-                    }
+                match outcome.result {
+                    Ok(s) => solved.push(s),
+                    Err(f) => failures.push(f),
                 }
-                seconds += sample_seconds + network + stages.iter().sum::<f64>();
+                run.push_seconds(Stage::Sample.name(), [*sample_seconds]);
+                run.push_seconds(Stage::Network.name(), [network]);
+                for &(stage, s) in &outcome.seconds {
+                    run.push_seconds(stage, [s]);
+                }
+                seconds +=
+                    sample_seconds + network + outcome.seconds.iter().map(|(_, s)| s).sum::<f64>();
             }
             failures.sort_by_key(|f| f.gt_id);
             run.failures.extend(failures);
@@ -413,34 +379,6 @@ impl<'a> Pipeline<'a> {
         run.wall_seconds = start.elapsed().as_secs_f64();
         Ok(run)
     }
-}
-
-fn push_time(run: &mut PipelineRun, stage: Stage, seconds: f64) {
-    run.stage_seconds.entry(stage).or_default().push(seconds);
-}
-
-/// Loads the models of the objects that have targets, for the refiners.
-fn load_refinement_models(
-    dataset: &Dataset,
-    wanted: &BTreeMap<ImageId, Vec<(usize, u32)>>,
-) -> Result<BTreeMap<u32, RefinementModel>> {
-    let ids: std::collections::BTreeSet<u32> = wanted.values().flatten().map(|&(_, o)| o).collect();
-    ids.par_iter()
-        .map(|&id| {
-            let object = dataset
-                .objects
-                .get(&id)
-                .ok_or_else(|| Error::Config(format!("object {id} has no model in the dataset")))?;
-            let mesh = load_mesh(&object.full.path)?;
-            Ok((
-                id,
-                RefinementModel {
-                    target: IcpTarget::of(&mesh),
-                    diameter: object.full.info.diameter,
-                },
-            ))
-        })
-        .collect()
 }
 
 /// The row of each object in the keypoints (a network's `obj_index`).
@@ -566,8 +504,8 @@ fn observe_image(
 }
 
 impl Solver<'_> {
-    /// Votes, fits and refines one instance. The timings are voting, pose
-    /// and refinement seconds.
+    /// Votes and fits one instance (the refiners come after, over the
+    /// batch).
     fn solve(&self, o: &Observation, vectors: &[[f32; 3]]) -> Result<Outcome> {
         let entry = &self.keypoints.objects[&o.obj_id];
         let k1 = entry.keypoints.len();
@@ -578,7 +516,6 @@ impl Solver<'_> {
                 vectors.len()
             )));
         }
-        let mut stages = [0.0; 3];
         let fail = |stage: Stage, reason: String| InstanceFailure {
             image: o.image,
             obj_id: o.obj_id,
@@ -611,7 +548,7 @@ impl Solver<'_> {
                 }
             }
         }
-        stages[0] = t.elapsed().as_secs_f64();
+        let voting_seconds = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let model_points: Vec<Point3> = entry.keypoints.iter().map(|&k| Point3::from(k)).collect();
         let scene_points: Vec<Point3> = voted
@@ -623,40 +560,74 @@ impl Solver<'_> {
             .map(|v| v.map_or(0.0, |v| f64::from(v.votes)))
             .collect();
         let fitted = fit_pose(&model_points, &scene_points, &weights);
-        stages[1] = t.elapsed().as_secs_f64();
-        let mut pose = match fitted {
+        let seconds = vec![
+            (Stage::Voting.name(), voting_seconds),
+            (Stage::Pose.name(), t.elapsed().as_secs_f64()),
+        ];
+        let pose = match fitted {
             Ok(pose) => pose,
             Err(e) => {
                 reasons.insert(0, e.reason().to_string());
-                return Ok(Outcome::Failed(
-                    fail(Stage::Pose, reasons.join("; ")),
-                    stages,
-                ));
+                return Ok(Outcome {
+                    result: Err(fail(Stage::Pose, reasons.join("; "))),
+                    seconds,
+                });
             }
         };
-        let mut icp_iterations = None;
-        if !self.settings.refiners.is_empty() {
-            let t = Instant::now();
-            let model = &self.models[&o.obj_id];
-            for refiner in &self.settings.refiners {
-                let (refined, iterations) = refiner.refine(pose, &o.sampled.points, model);
-                pose = refined;
-                *icp_iterations.get_or_insert(0) += iterations;
-            }
-            stages[2] = t.elapsed().as_secs_f64();
-        }
         let total_votes: f64 = weights.iter().sum();
-        Ok(Outcome::Solved(
-            SolvedInstance {
+        Ok(Outcome {
+            result: Ok(SolvedInstance {
                 image: o.image,
                 obj_id: o.obj_id,
                 gt_id: o.gt_id,
                 pose,
                 score: total_votes / (n * k1) as f64,
                 keypoints: voted,
-                icp_iterations,
-            },
-            stages,
-        ))
+                icp_iterations: None,
+            }),
+            seconds,
+        })
+    }
+}
+
+impl Pipeline<'_> {
+    /// Applies the refiners in order to the solved instances of a batch
+    /// (`observations[i]` is the observation of `outcomes[i]`), each refiner
+    /// over the whole batch at once.
+    fn refine(&self, observations: &[&Observation], outcomes: &mut [Outcome]) -> Result<()> {
+        for refiner in &self.refiners {
+            let (inputs, solved): (Vec<RefineInput>, Vec<usize>) = outcomes
+                .iter()
+                .enumerate()
+                .filter_map(|(i, o)| {
+                    let pose = o.result.as_ref().ok()?.pose;
+                    Some((
+                        RefineInput {
+                            observation: observations[i],
+                            pose,
+                        },
+                        i,
+                    ))
+                })
+                .unzip();
+            let refined = refiner.refine(&inputs)?;
+            if refined.len() != solved.len() {
+                return Err(Error::Internal(format!(
+                    "refiner {} answered {} instances for {}",
+                    refiner.name(),
+                    refined.len(),
+                    solved.len()
+                )));
+            }
+            for (r, i) in refined.into_iter().zip(solved) {
+                let outcome = &mut outcomes[i];
+                if let Ok(s) = &mut outcome.result {
+                    s.pose = r.pose;
+                    *s.icp_iterations.get_or_insert(0) += r.iterations;
+                }
+                outcome.seconds.push((refiner.name(), r.seconds));
+            }
+        }
+        Ok(())
     }
 }

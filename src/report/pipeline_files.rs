@@ -129,18 +129,18 @@ impl RunReport for FailuresCsv {
 }
 
 #[derive(Serialize)]
-struct Timings {
+struct Timings<'a> {
     threads: usize,
     images: usize,
     instances: usize,
     wall_seconds: f64,
     instances_per_second: f64,
-    stages: Vec<StageTiming>,
+    stages: Vec<StageTiming<'a>>,
 }
 
 #[derive(Serialize)]
-struct StageTiming {
-    stage: &'static str,
+struct StageTiming<'a> {
+    stage: &'a str,
     per: &'static str,
     count: usize,
     median_ms: f64,
@@ -170,16 +170,18 @@ impl RunReport for TimingsJson {
 
     fn render(&self, run: &RunContext) -> Result<Vec<u8>> {
         let p = pipeline(run)?;
-        let all: f64 = p.run.stage_seconds.values().flatten().sum();
-        let stages = Stage::ALL
+        let all: f64 = p.run.stage_seconds.iter().flat_map(|s| &s.seconds).sum();
+        let stages = p
+            .run
+            .stage_seconds
             .iter()
-            .filter_map(|stage| {
-                let mut times = p.run.stage_seconds.get(stage)?.clone();
+            .map(|stage| {
+                let mut times = stage.seconds.clone();
                 times.sort_by(f64::total_cmp);
                 let total: f64 = times.iter().sum();
-                Some(StageTiming {
-                    stage: stage.name(),
-                    per: if *stage == Stage::Load {
+                StageTiming {
+                    stage: &stage.stage,
+                    per: if stage.stage == Stage::Load.name() {
                         "image"
                     } else {
                         "instance"
@@ -189,7 +191,7 @@ impl RunReport for TimingsJson {
                     p95_ms: 1000.0 * quantile(&times, 0.95),
                     total_seconds: total,
                     share: if all > 0.0 { total / all } else { 0.0 },
-                })
+                }
             })
             .collect();
         let instances = p.run.instance_count();
