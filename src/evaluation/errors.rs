@@ -34,6 +34,52 @@ pub struct ErrorSet {
     pub vsd: Option<[f64; VSD_TAU_COUNT]>,
 }
 
+/// A column of the per-pair errors (`errors.csv`): its name, with its unit,
+/// and the error it holds.
+pub struct PairErrorColumn {
+    /// The column's name (`add_mm`).
+    pub name: &'static str,
+    /// The error of a pair.
+    pub value: fn(&ErrorSet) -> f64,
+}
+
+/// The per-pair errors, in the order of `errors.csv` (the ten VSD errors
+/// follow them in a column of their own).
+pub const PAIR_ERRORS: &[PairErrorColumn] = &[
+    PairErrorColumn {
+        name: "add_mm",
+        value: |e| e.add,
+    },
+    PairErrorColumn {
+        name: "adds_mm",
+        value: |e| e.adds,
+    },
+    PairErrorColumn {
+        name: "ad_mm",
+        value: |e| e.ad,
+    },
+    PairErrorColumn {
+        name: "mssd_mm",
+        value: |e| e.mssd,
+    },
+    PairErrorColumn {
+        name: "mspd_px",
+        value: |e| e.mspd,
+    },
+    PairErrorColumn {
+        name: "re_deg",
+        value: |e| e.re,
+    },
+    PairErrorColumn {
+        name: "te_mm",
+        value: |e| e.te,
+    },
+    PairErrorColumn {
+        name: "proj_px",
+        value: |e| e.proj,
+    },
+];
+
 /// Number of VSD misalignment tolerances (BOP'19).
 pub const VSD_TAU_COUNT: usize = 10;
 

@@ -8,6 +8,24 @@
 //! a journal in a folder, so that a killed run resumes from what it
 //! finished, and can compute one shard of the blocks; [`merge`] puts the
 //! shards of a run together. Every way gives the same results.
+//!
+//! ```no_run
+//! use posebench::run::{Backend, RunConfig, execute};
+//!
+//! let config = RunConfig::new(
+//!     "../shared/lmo",
+//!     Backend::Poses {
+//!         file: "poses.csv".into(),
+//!     },
+//! );
+//! let results = execute(&config, &posebench::progress::Silent)?;
+//! println!(
+//!     "ADD(-S) {:.2}%",
+//!     100.0 * results.evaluation.recall["ad"].mean_object
+//! );
+//! results.write("results/run".as_ref())?;
+//! # Ok::<(), posebench::Error>(())
+//! ```
 
 mod config;
 
