@@ -38,8 +38,8 @@ const FRAME_HEAD: usize = 8;
 pub struct JournalHeader {
     /// Version of the journal format.
     pub format: u32,
-    /// The run's settings as a JSON object (the command line's, with the
-    /// fingerprints of its input files).
+    /// The run's config as a JSON object, with the fingerprints of its
+    /// input files (`crate::run::RunConfig::fingerprint`).
     pub settings: String,
     /// The shard this run computes, if it is one.
     pub shard: Option<Shard>,
