@@ -10,7 +10,7 @@ use posebench::backend::onnx::DEFAULT_BATCH;
 use posebench::backend::{BackendSpec, ModelSpec};
 use posebench::dataset::DatasetKind;
 use posebench::evaluation::Criterion;
-use posebench::evaluation::criteria::AddOrAdds;
+use posebench::evaluation::criteria::ADD_OR_ADDS;
 use posebench::job::Shard;
 use posebench::job::journal::JOURNAL_FILE;
 use posebench::pipeline::Refiner;
@@ -202,7 +202,7 @@ pub(super) fn print_summary(results: &RunResults) {
             run.instance_count() as f64 / run.wall_seconds.max(1e-9)
         );
     }
-    let ad = &evaluation.recall[AddOrAdds.name()];
+    let ad = &evaluation.recall[ADD_OR_ADDS.name()];
     println!(
         "{} estimates, {} targets ({} missed), protocol {}: ADD(-S) {:.2}% (mean over objects), {:.2}% (over targets); \
          AR_MSSD {:.4}, AR_MSPD {:.4}",

@@ -22,7 +22,7 @@ use std::collections::BTreeMap;
 
 use crate::dataset::{DatasetKind, linemod_object_name};
 use crate::error::{Error, Result};
-use crate::evaluation::criteria::{AddOrAdds, Aggregate, CRITERIA, Criterion, criterion};
+use crate::evaluation::criteria::{ADD_OR_ADDS, Aggregate, CRITERIA, Criterion, criterion};
 use crate::published::{Benchmark, Finding, PublishedColumn, check};
 use crate::stats::{Interval, bootstrap_interval_of, discordant, mcnemar_exact};
 
@@ -44,7 +44,7 @@ impl Metric {
 
     /// ADD(-S), the metric of the published columns.
     pub fn add_or_adds() -> Metric {
-        Metric(&AddOrAdds)
+        Metric(&ADD_OR_ADDS)
     }
 
     /// The name on the command line and in the run's files.

@@ -13,7 +13,6 @@ use crate::dataset::{Dataset, DatasetKind};
 use crate::error::{Error, Result, read_file};
 use crate::evaluation::criteria::{CRITERIA, Criterion, TargetValue};
 use crate::evaluation::{Evaluation, ad_curve_thresholds};
-use crate::metrics::matching::Recall;
 
 /// One target's values under every criterion.
 #[derive(Clone, Debug, PartialEq)]
@@ -211,14 +210,7 @@ impl RunDirectory {
             outcomes,
             ad_curve: AccuracyCurve {
                 thresholds: ad_curve_thresholds(),
-                per_object: evaluation
-                    .targets
-                    .keys()
-                    .map(|id| {
-                        let at = |r: &Recall| r.per_object.get(id).copied().unwrap_or(0.0);
-                        (*id, evaluation.ad_curve.iter().map(at).collect())
-                    })
-                    .collect(),
+                per_object: evaluation.ad_curve_per_object(),
             },
         })
     }

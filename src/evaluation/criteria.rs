@@ -105,15 +105,15 @@ pub trait Criterion: Sync {
 
 /// Every criterion, in output order.
 pub static CRITERIA: &[&dyn Criterion] = &[
-    &AddOrAdds,
-    &Add,
-    &Adds,
+    &ADD_OR_ADDS,
+    &ADD,
+    &ADDS,
     &Projection,
     &Rete,
     &ArMssd,
     &ArMspd,
-    &AucAdds,
-    &AucAddOrAdds,
+    &AUC_ADDS,
+    &AUC_ADD_OR_ADDS,
 ];
 
 /// The criterion named `name`.
@@ -130,12 +130,38 @@ pub fn criterion_names() -> String {
         .join(", ")
 }
 
+/// A mean point distance below the protocol's fraction of the diameter:
+/// ADD, ADD-S or ADD(-S).
+pub struct PointDistance {
+    name: &'static str,
+    label: &'static str,
+    /// The error (mm) of a pair.
+    error: fn(&ErrorSet) -> f64,
+    /// Whether the error is ADD-S for the protocol's symmetric objects.
+    symmetric: bool,
+}
+
 /// ADD(-S) < 0.1 d: ADD-S for the protocol's symmetric objects, else ADD.
-pub struct AddOrAdds;
+pub static ADD_OR_ADDS: PointDistance = PointDistance {
+    name: "ad",
+    label: "ADD(-S)",
+    error: |e| e.ad,
+    symmetric: true,
+};
 /// ADD < 0.1 d.
-pub struct Add;
+pub static ADD: PointDistance = PointDistance {
+    name: "add",
+    label: "ADD",
+    error: |e| e.add,
+    symmetric: false,
+};
 /// ADD-S < 0.1 d.
-pub struct Adds;
+pub static ADDS: PointDistance = PointDistance {
+    name: "adi",
+    label: "ADD-S",
+    error: |e| e.adds,
+    symmetric: false,
+};
 /// 2D projection error < 5 px.
 pub struct Projection;
 /// Rotation error < 5 deg and translation error < 50 mm.
@@ -144,10 +170,26 @@ pub struct Rete;
 pub struct ArMssd;
 /// BOP'19 average recall of MSPD, per target.
 pub struct ArMspd;
+/// The area under the accuracy curve of a point distance up to 0.1 m.
+pub struct AreaUnderCurve {
+    name: &'static str,
+    label: &'static str,
+    /// The point distance whose errors make the curve.
+    of: &'static PointDistance,
+}
+
 /// Area under the ADD-S accuracy curve up to 0.1 m.
-pub struct AucAdds;
+pub static AUC_ADDS: AreaUnderCurve = AreaUnderCurve {
+    name: "auc_adi",
+    label: "ADD-S AUC",
+    of: &ADDS,
+};
 /// Area under the ADD(-S) accuracy curve up to 0.1 m.
-pub struct AucAddOrAdds;
+pub static AUC_ADD_OR_ADDS: AreaUnderCurve = AreaUnderCurve {
+    name: "auc_ad",
+    label: "ADD(-S) AUC",
+    of: &ADD_OR_ADDS,
+};
 
 /// A 0/1 outcome per target from a normalised error below a threshold.
 fn outcomes(
@@ -162,12 +204,12 @@ fn outcomes(
         .collect()
 }
 
-impl Criterion for AddOrAdds {
+impl Criterion for PointDistance {
     fn name(&self) -> &'static str {
-        "ad"
+        self.name
     }
     fn label(&self) -> &'static str {
-        "ADD(-S)"
+        self.label
     }
     fn description(&self, protocol: &ProtocolSettings) -> String {
         format!("error < {} x diameter", protocol.add_threshold)
@@ -176,52 +218,17 @@ impl Criterion for AddOrAdds {
         TargetValue::Outcome
     }
     fn uses_symmetric_objects(&self) -> bool {
-        true
+        self.symmetric
     }
     fn target_values(&self, scorer: &Scorer) -> Vec<f64> {
-        outcomes(scorer, &[scorer.protocol().add_threshold], |e, d| {
-            [e.ad / d, 0.0]
-        })
-    }
-}
-
-impl Criterion for Add {
-    fn name(&self) -> &'static str {
-        "add"
-    }
-    fn label(&self) -> &'static str {
-        "ADD"
-    }
-    fn description(&self, protocol: &ProtocolSettings) -> String {
-        format!("error < {} x diameter", protocol.add_threshold)
-    }
-    fn target_value(&self) -> TargetValue {
-        TargetValue::Outcome
-    }
-    fn target_values(&self, scorer: &Scorer) -> Vec<f64> {
-        outcomes(scorer, &[scorer.protocol().add_threshold], |e, d| {
-            [e.add / d, 0.0]
-        })
-    }
-}
-
-impl Criterion for Adds {
-    fn name(&self) -> &'static str {
-        "adi"
-    }
-    fn label(&self) -> &'static str {
-        "ADD-S"
-    }
-    fn description(&self, protocol: &ProtocolSettings) -> String {
-        format!("error < {} x diameter", protocol.add_threshold)
-    }
-    fn target_value(&self) -> TargetValue {
-        TargetValue::Outcome
-    }
-    fn target_values(&self, scorer: &Scorer) -> Vec<f64> {
-        outcomes(scorer, &[scorer.protocol().add_threshold], |e, d| {
-            [e.adds / d, 0.0]
-        })
+        let error = self.error;
+        scorer
+            .hits(&[scorer.protocol().add_threshold], |e, model, _| {
+                [error(e) / model.diameter, 0.0]
+            })
+            .iter()
+            .map(|h| f64::from(u8::from(h.hit)))
+            .collect()
     }
 }
 
@@ -340,49 +347,18 @@ impl Criterion for ArMspd {
     }
 }
 
-/// What an AUC of the `error` accuracy curve measures.
-fn auc_description(error: &str) -> String {
-    format!(
-        "area under the {error} accuracy curve, errors 0 to {AUC_MAX_ERROR_M} m (VOC-style, as PoseCNN and PVN3D)"
-    )
-}
-
-/// Each target's error (mm) under `error`, from the estimates matched
-/// greedily by score with no threshold; infinite when none is matched.
-fn matched_errors(scorer: &Scorer, error: fn(&ErrorSet) -> f64) -> Vec<f64> {
-    scorer.matched_errors(|e, _, _| error(e))
-}
-
-impl Criterion for AucAdds {
+impl Criterion for AreaUnderCurve {
     fn name(&self) -> &'static str {
-        "auc_adi"
+        self.name
     }
     fn label(&self) -> &'static str {
-        "ADD-S AUC"
+        self.label
     }
     fn description(&self, _: &ProtocolSettings) -> String {
-        auc_description("ADD-S")
-    }
-    fn target_value(&self) -> TargetValue {
-        TargetValue::ErrorMm
-    }
-    fn aggregate(&self) -> Aggregate {
-        Aggregate::VocAuc
-    }
-    fn target_values(&self, scorer: &Scorer) -> Vec<f64> {
-        matched_errors(scorer, |e| e.adds)
-    }
-}
-
-impl Criterion for AucAddOrAdds {
-    fn name(&self) -> &'static str {
-        "auc_ad"
-    }
-    fn label(&self) -> &'static str {
-        "ADD(-S) AUC"
-    }
-    fn description(&self, _: &ProtocolSettings) -> String {
-        auc_description("ADD(-S)")
+        format!(
+            "area under the {} accuracy curve, errors 0 to {AUC_MAX_ERROR_M} m (VOC-style, as PoseCNN and PVN3D)",
+            self.of.label
+        )
     }
     fn target_value(&self) -> TargetValue {
         TargetValue::ErrorMm
@@ -391,10 +367,13 @@ impl Criterion for AucAddOrAdds {
         Aggregate::VocAuc
     }
     fn uses_symmetric_objects(&self) -> bool {
-        true
+        self.of.symmetric
     }
+    /// Each target's error (mm), from the estimates matched greedily by
+    /// score with no threshold; infinite when none is matched.
     fn target_values(&self, scorer: &Scorer) -> Vec<f64> {
-        matched_errors(scorer, |e| e.ad)
+        let error = self.of.error;
+        scorer.matched_errors(|e, _, _| error(e))
     }
 }
 

@@ -72,6 +72,18 @@ impl Evaluation {
     pub fn missed_count(&self) -> u64 {
         self.missed.values().sum()
     }
+
+    /// The ADD(-S) curve of each object with targets: its recall at each of
+    /// [`ad_curve_thresholds`].
+    pub fn ad_curve_per_object(&self) -> BTreeMap<u32, Vec<f64>> {
+        self.targets
+            .keys()
+            .map(|id| {
+                let at = |r: &Recall| r.per_object.get(id).copied().unwrap_or(0.0);
+                (*id, self.ad_curve.iter().map(at).collect())
+            })
+            .collect()
+    }
 }
 
 /// A score of a criterion that is not a recall: per object, the unweighted

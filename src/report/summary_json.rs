@@ -228,14 +228,7 @@ impl RunReport for SummaryJson {
             },
             ad_curve: Curve {
                 thresholds: ad_curve_thresholds(),
-                per_object: ev
-                    .targets
-                    .keys()
-                    .map(|id| {
-                        let at = |r: &Recall| r.per_object.get(id).copied().unwrap_or(0.0);
-                        (*id, ev.ad_curve.iter().map(at).collect())
-                    })
-                    .collect(),
+                per_object: ev.ad_curve_per_object(),
                 mean_object: ev.ad_curve.iter().map(|r| r.mean_object).collect(),
                 overall: ev.ad_curve.iter().map(|r| r.overall).collect(),
             },

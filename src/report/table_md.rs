@@ -6,7 +6,7 @@ use std::fmt::Write;
 use super::{RunContext, RunReport};
 use crate::error::Result;
 use crate::evaluation::Criterion;
-use crate::evaluation::criteria::AddOrAdds;
+use crate::evaluation::criteria::ADD_OR_ADDS;
 
 /// The per-object ADD(-S) table.
 pub struct TableMarkdown;
@@ -18,7 +18,7 @@ impl RunReport for TableMarkdown {
 
     fn render(&self, run: &RunContext) -> Result<Vec<u8>> {
         let ev = run.evaluation;
-        let recall = &ev.recall[AddOrAdds.name()];
+        let recall = &ev.recall[ADD_OR_ADDS.name()];
         let symmetric: Vec<String> = ev
             .settings
             .symmetric_object_ids
