@@ -316,6 +316,7 @@ fn usage_errors_exit_with_code_two() {
     for (backend, protocol, message) in [
         ("pvnet:m.onnx", "bop", "unknown backend 'pvnet:m.onnx'"),
         ("poses:a.csv", "pvnet", "unknown protocol 'pvnet'"),
+        ("est.csv", "bop", "a results file is poses:est.csv"),
     ] {
         posebench()
             .args([

@@ -407,3 +407,26 @@ fn areas_under_the_accuracy_curves_are_compared_and_older_runs_lack_them() {
         "{e}"
     );
 }
+
+#[test]
+fn a_comparison_without_runs_or_of_a_folder_without_a_run_says_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let e = compare_fails(&[], &tmp.path().join("none"));
+    assert!(
+        e.contains("no runs to compare") && e.contains("--run NAME=DIR"),
+        "{e}"
+    );
+    assert!(!tmp.path().join("none").exists());
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let e = compare_fails(
+        &[format!("--run=X={}", empty.display())],
+        &tmp.path().join("r"),
+    );
+    assert!(
+        e.contains("empty/summary.json: missing")
+            && e.contains("is not a run directory (run-eval --out makes one)"),
+        "{e}"
+    );
+    assert_eq!(e.lines().count(), 1, "{e}");
+}

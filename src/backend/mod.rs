@@ -59,9 +59,19 @@ impl BackendSpec {
             "oracle" => Ok(BackendSpec::Model(ModelSpec::Oracle(
                 OracleSettings::parse(argument)?,
             ))),
-            _ => Err(Error::Config(format!(
-                "unknown backend '{spec}' (available: {AVAILABLE})"
-            ))),
+            _ => {
+                // A bare file: say how to name it.
+                let hint = if spec.ends_with(".csv") {
+                    format!("; a results file is poses:{spec}")
+                } else if spec.ends_with(".onnx") {
+                    format!("; a network is onnx:{spec}")
+                } else {
+                    String::new()
+                };
+                Err(Error::Config(format!(
+                    "unknown backend '{spec}' (available: {AVAILABLE}{hint})"
+                )))
+            }
         }
     }
 
@@ -118,6 +128,8 @@ mod tests {
             ("poses:", "needs a file"),
             ("onnx:", "needs a file"),
             ("pvnet:x", "unknown backend"),
+            ("est.csv", "a results file is poses:est.csv"),
+            ("net.onnx", "a network is onnx:net.onnx"),
             ("oracle:sigma=2", "unknown oracle setting 'sigma'"),
             ("oracle:outliers=1.5", "between 0 and 1"),
         ] {

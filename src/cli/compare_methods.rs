@@ -91,6 +91,10 @@ fn parse_metric(s: &str) -> Result<Metric, String> {
 /// Runs `compare-methods`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.resamples > 0, "--resamples must be at least 1");
+    anyhow::ensure!(
+        !args.runs.is_empty(),
+        "no runs to compare: give at least one --run NAME=DIR (a run directory of run-eval) or NAME=FILE.csv"
+    );
     let published = match &args.published {
         Some(path) => parse_published(path, &posebench::error::read_text(path)?)?,
         None => built_in()?,

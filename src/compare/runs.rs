@@ -220,6 +220,15 @@ impl RunDirectory {
 pub fn read_run(name: &str, dir: &Path) -> Result<RunDirectory> {
     let summary_path = dir.join("summary.json");
     let targets_path = dir.join("targets.csv");
+    if !summary_path.is_file() {
+        return Err(Error::data(
+            &summary_path,
+            format!(
+                "missing: {} is not a run directory (run-eval --out makes one)",
+                dir.display()
+            ),
+        ));
+    }
     let summary = read_file(&summary_path)?;
     let targets = read_file(&targets_path)?;
     parse_run(name, dir, &summary, &targets)
