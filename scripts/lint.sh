@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
-# The checks that come before the tests: Rust formatting, clippy with
-# warnings denied, the documentation with warnings denied, and ruff on the
-# Python code (its environment made first, as the test command makes it).
+# The checks that come before the tests (scripts/test.sh runs them): Rust
+# formatting, clippy with warnings denied, the documentation with warnings
+# denied, and ruff on the Python code (from the project's environment, made
+# by scripts/setup_python.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo fmt --check
 cargo clippy --all-targets -- -D warnings
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --quiet
-bash scripts/setup_python.sh
+if [ ! -x .venv/bin/ruff ]; then
+    echo "lint: .venv/bin/ruff is missing: run bash scripts/setup_python.sh" >&2
+    exit 2
+fi
 .venv/bin/ruff check --config scripts/pyproject.toml scripts fuzz/npz

@@ -74,13 +74,14 @@ impl BackendSpec {
             }
         }
     }
+}
 
-    /// A short description for outputs.
+impl ModelSpec {
+    /// The model as outputs name it (`oracle:...`, `onnx:FILE`).
     pub fn describe(&self) -> String {
         match self {
-            BackendSpec::Poses(path) => format!("poses:{}", path.display()),
-            BackendSpec::Model(ModelSpec::Oracle(settings)) => settings.describe(),
-            BackendSpec::Model(ModelSpec::Onnx(path)) => format!("onnx:{}", path.display()),
+            ModelSpec::Oracle(settings) => settings.describe(),
+            ModelSpec::Onnx(path) => format!("onnx:{}", path.display()),
         }
     }
 }

@@ -22,7 +22,7 @@ use std::collections::BTreeMap;
 
 use crate::dataset::{DatasetKind, linemod_object_name};
 use crate::error::{Error, Result};
-use crate::evaluation::criteria::{ADD_OR_ADDS, Aggregate, CRITERIA, Criterion, criterion};
+use crate::evaluation::criteria::{ADD_OR_ADDS, CRITERIA, Criterion, criterion};
 use crate::published::{Benchmark, Finding, PublishedColumn, check};
 use crate::stats::{Interval, bootstrap_interval_of, discordant, mcnemar_exact};
 
@@ -362,12 +362,10 @@ fn run_column(
     let mut values = BTreeMap::new();
     let mut intervals = BTreeMap::new();
     let aggregate = settings.metric.0.aggregate();
-    let (mut all, mut sums) = (Vec::new(), 0.0f64);
+    let mut per_object = Vec::new();
     for (&id, outcomes) in &r.outcomes {
         let scores = r.scores(id, outcomes, settings.metric)?;
         values.insert(id, aggregate.percent(&scores));
-        sums += scores.iter().sum::<f64>();
-        all.extend(scores.iter().copied());
         if let Some(i) = bootstrap_interval_of(
             &scores,
             settings.resamples,
@@ -383,6 +381,7 @@ fn run_column(
                 },
             );
         }
+        per_object.push(scores);
     }
     let in_rows: Vec<f64> = rows
         .iter()
@@ -409,11 +408,7 @@ fn run_column(
             protocol: r.protocol.clone(),
             targets: r.targets.clone(),
             missed: r.missed.clone(),
-            frame_weighted: match aggregate {
-                // As the sum of the objects' sums, not of all values at once.
-                Aggregate::Mean => 100.0 * sums / all.len().max(1) as f64,
-                Aggregate::VocAuc => aggregate.percent(&all),
-            },
+            frame_weighted: aggregate.percent_of_parts(&per_object),
             intervals,
             mixed,
             curve: settings.metric.is_add_or_adds().then(|| AccuracyCurve {
@@ -441,18 +436,11 @@ fn paired(a: &RunDirectory, b: &RunDirectory, metric: Metric) -> Option<PairComp
         if oa.len() != ob.len() || oa.iter().zip(ob).any(|(x, y)| x.target != y.target) {
             return None;
         }
-        let ha: Vec<bool> = a
-            .scores(*id, oa, metric)
-            .ok()?
-            .iter()
-            .map(|&s| s == 1.0)
-            .collect();
-        let hb: Vec<bool> = b
-            .scores(*id, ob, metric)
-            .ok()?
-            .iter()
-            .map(|&s| s == 1.0)
-            .collect();
+        let hits = |run: &RunDirectory, outcomes| -> Option<Vec<bool>> {
+            let scores = run.scores(*id, outcomes, metric).ok()?;
+            Some(scores.iter().map(|&s| s == 1.0).collect())
+        };
+        let (ha, hb) = (hits(a, oa)?, hits(b, ob)?);
         let (only_first, only_second) = discordant(&ha, &hb);
         per_object.insert(
             *id,

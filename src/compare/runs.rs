@@ -25,15 +25,6 @@ pub struct TargetOutcome {
     pub values: Vec<Option<f64>>,
 }
 
-impl TargetOutcome {
-    /// The target's value under `metric` (1 or 0 for an outcome, a share,
-    /// an error), if the run has it.
-    pub fn value(&self, metric: Metric) -> Option<f64> {
-        let i = CRITERIA.iter().position(|c| c.name() == metric.name())?;
-        self.values.get(i).copied().flatten()
-    }
-}
-
 /// A run directory, read.
 #[derive(Clone, Debug)]
 pub struct RunDirectory {
@@ -86,12 +77,14 @@ impl RunDirectory {
         parts.join(" and ")
     }
 
-    /// The values under `metric` of the targets `outcomes` of object `id`,
+    /// The values (1 or 0 for an outcome, a share, an error) under `metric`
+    /// of the targets `outcomes` of object `id`,
     /// or an error naming the run when its `targets.csv` lacks them.
     pub fn scores(&self, id: u32, outcomes: &[TargetOutcome], metric: Metric) -> Result<Vec<f64>> {
+        let column = CRITERIA.iter().position(|c| c.name() == metric.name());
         outcomes
             .iter()
-            .map(|o| o.value(metric))
+            .map(|o| column.and_then(|i| o.values.get(i).copied().flatten()))
             .collect::<Option<Vec<f64>>>()
             .ok_or_else(|| {
                 Error::data(

@@ -61,6 +61,19 @@ impl Aggregate {
         }
     }
 
+    /// The score in percent of the values of all `parts` together (the
+    /// mean as `100 * (sum of the parts' sums) / n`).
+    pub fn percent_of_parts(self, parts: &[Vec<f64>]) -> f64 {
+        match self {
+            Aggregate::Mean => {
+                let sum: f64 = parts.iter().map(|p| p.iter().sum::<f64>()).sum();
+                let n: usize = parts.iter().map(Vec::len).sum();
+                100.0 * sum / n.max(1) as f64
+            }
+            Aggregate::VocAuc => self.percent(&parts.concat()),
+        }
+    }
+
     /// The score of `values` in percent (the mean as `100 sum / n`).
     pub fn percent(self, values: &[f64]) -> f64 {
         match self {
@@ -110,8 +123,8 @@ pub static CRITERIA: &[&dyn Criterion] = &[
     &ADDS,
     &Projection,
     &Rete,
-    &ArMssd,
-    &ArMspd,
+    &AR_MSSD,
+    &AR_MSPD,
     &AUC_ADDS,
     &AUC_ADD_OR_ADDS,
 ];
@@ -166,10 +179,40 @@ pub static ADDS: PointDistance = PointDistance {
 pub struct Projection;
 /// Rotation error < 5 deg and translation error < 50 mm.
 pub struct Rete;
+/// A BOP'19 average recall, per target: the share of the error's
+/// thresholds at which the target is matched.
+pub struct ThresholdShare {
+    name: &'static str,
+    label: &'static str,
+    /// The error, as BOP names it (`MSSD`).
+    error_name: &'static str,
+    /// The thresholds.
+    thresholds: fn() -> Vec<f64>,
+    /// The thresholds' unit, in words.
+    unit: fn() -> String,
+    /// The error of a pair, normalised as the thresholds are: from the
+    /// pair's errors, the object's diameter (mm) and the image width (px).
+    error: fn(&ErrorSet, f64, f64) -> f64,
+}
+
 /// BOP'19 average recall of MSSD, per target.
-pub struct ArMssd;
+pub static AR_MSSD: ThresholdShare = ThresholdShare {
+    name: "ar_mssd",
+    label: "MSSD average recall",
+    error_name: "MSSD",
+    thresholds: bop19_mssd_thresholds,
+    unit: || "x diameter".to_string(),
+    error: |e, diameter, _| e.mssd / diameter,
+};
 /// BOP'19 average recall of MSPD, per target.
-pub struct ArMspd;
+pub static AR_MSPD: ThresholdShare = ThresholdShare {
+    name: "ar_mspd",
+    label: "MSPD average recall",
+    error_name: "MSPD",
+    thresholds: bop19_mspd_thresholds,
+    unit: || format!("px at {MSPD_REFERENCE_WIDTH} px width"),
+    error: |e, _, width| MSPD_REFERENCE_WIDTH / width * e.mspd,
+};
 /// The area under the accuracy curve of a point distance up to 0.1 m.
 pub struct AreaUnderCurve {
     name: &'static str,
@@ -195,7 +238,7 @@ pub static AUC_ADD_OR_ADDS: AreaUnderCurve = AreaUnderCurve {
 fn outcomes(
     scorer: &Scorer,
     thresholds: &[f64],
-    error: fn(&ErrorSet, f64) -> [f64; 2],
+    error: impl Fn(&ErrorSet, f64) -> [f64; 2],
 ) -> Vec<f64> {
     scorer
         .hits(thresholds, |e, model, _| error(e, model.diameter))
@@ -222,13 +265,9 @@ impl Criterion for PointDistance {
     }
     fn target_values(&self, scorer: &Scorer) -> Vec<f64> {
         let error = self.error;
-        scorer
-            .hits(&[scorer.protocol().add_threshold], |e, model, _| {
-                [error(e) / model.diameter, 0.0]
-            })
-            .iter()
-            .map(|h| f64::from(u8::from(h.hit)))
-            .collect()
+        outcomes(scorer, &[scorer.protocol().add_threshold], |e, diameter| {
+            [error(e) / diameter, 0.0]
+        })
     }
 }
 
@@ -269,43 +308,21 @@ impl Criterion for Rete {
     }
 }
 
-/// Each target's share of `thresholds` at which it is matched.
-fn threshold_shares(
-    scorer: &Scorer,
-    thresholds: &[f64],
-    error: impl Fn(&ErrorSet, f64, f64) -> f64 + Copy,
-) -> Vec<f64> {
-    let per_threshold: Vec<Vec<bool>> = thresholds
-        .iter()
-        .map(|&th| {
-            scorer
-                .hits(&[th], |e, model, image| {
-                    [error(e, model.diameter, f64::from(image.camera.width)), 0.0]
-                })
-                .iter()
-                .map(|h| h.hit)
-                .collect()
-        })
-        .collect();
-    let n = per_threshold.len().max(1) as f64;
-    (0..per_threshold.first().map_or(0, Vec::len))
-        .map(|i| per_threshold.iter().filter(|h| h[i]).count() as f64 / n)
-        .collect()
-}
-
-impl Criterion for ArMssd {
+impl Criterion for ThresholdShare {
     fn name(&self) -> &'static str {
-        "ar_mssd"
+        self.name
     }
     fn label(&self) -> &'static str {
-        "MSSD average recall"
+        self.label
     }
     fn description(&self, _: &ProtocolSettings) -> String {
-        let thresholds = bop19_mssd_thresholds();
+        let thresholds = (self.thresholds)();
         format!(
-            "share of the BOP'19 MSSD thresholds ({} to {} x diameter) matched at",
+            "share of the BOP'19 {} thresholds ({} to {} {}) matched at",
+            self.error_name,
             thresholds[0],
-            thresholds[thresholds.len() - 1]
+            thresholds[thresholds.len() - 1],
+            (self.unit)()
         )
     }
     fn target_value(&self) -> TargetValue {
@@ -315,35 +332,23 @@ impl Criterion for ArMssd {
         false
     }
     fn target_values(&self, scorer: &Scorer) -> Vec<f64> {
-        threshold_shares(scorer, &bop19_mssd_thresholds(), |e, d, _| e.mssd / d)
-    }
-}
-
-impl Criterion for ArMspd {
-    fn name(&self) -> &'static str {
-        "ar_mspd"
-    }
-    fn label(&self) -> &'static str {
-        "MSPD average recall"
-    }
-    fn description(&self, _: &ProtocolSettings) -> String {
-        let thresholds = bop19_mspd_thresholds();
-        format!(
-            "share of the BOP'19 MSPD thresholds ({} to {} px at {MSPD_REFERENCE_WIDTH} px width) matched at",
-            thresholds[0],
-            thresholds[thresholds.len() - 1]
-        )
-    }
-    fn target_value(&self) -> TargetValue {
-        TargetValue::Share
-    }
-    fn in_summary(&self) -> bool {
-        false
-    }
-    fn target_values(&self, scorer: &Scorer) -> Vec<f64> {
-        threshold_shares(scorer, &bop19_mspd_thresholds(), |e, _, width| {
-            MSPD_REFERENCE_WIDTH / width * e.mspd
-        })
+        let error = self.error;
+        let per_threshold: Vec<Vec<bool>> = (self.thresholds)()
+            .iter()
+            .map(|&th| {
+                scorer
+                    .hits(&[th], |e, model, image| {
+                        [error(e, model.diameter, f64::from(image.camera.width)), 0.0]
+                    })
+                    .iter()
+                    .map(|h| h.hit)
+                    .collect()
+            })
+            .collect();
+        let n = per_threshold.len().max(1) as f64;
+        (0..per_threshold.first().map_or(0, Vec::len))
+            .map(|i| per_threshold.iter().filter(|h| h[i]).count() as f64 / n)
+            .collect()
     }
 }
 

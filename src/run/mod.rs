@@ -97,7 +97,7 @@ impl RunResults {
                     run,
                     settings: &method.settings,
                     keypoints_source: method.keypoints_source.clone(),
-                    omit_times: method.omit_times,
+                    omit_times: matches!(&self.config.backend, Backend::Method(m) if m.omit_times),
                     threads: self.threads,
                 }),
                 _ => None,
@@ -120,32 +120,19 @@ pub struct MethodSetup {
     pub keypoints: KeypointsFile,
     /// Where the keypoints come from, in words.
     pub keypoints_source: String,
-    /// Write -1 in the time column of `poses.csv`.
-    pub omit_times: bool,
 }
 
 /// The backend as outputs name it (`poses:FILE.csv`, `oracle:...`, `onnx:FILE`).
 pub fn describe_backend(backend: &Backend) -> String {
     match backend {
         Backend::Poses { file } => format!("poses:{}", file.display()),
-        Backend::Method(m) => match &m.model {
-            ModelSpec::Oracle(settings) => settings.describe(),
-            ModelSpec::Onnx(path) => format!("onnx:{}", path.display()),
-        },
+        Backend::Method(m) => m.model.describe(),
     }
 }
 
 /// Runs `config` at once, in memory (no journal).
 pub fn execute(config: &RunConfig, progress: &dyn Progress) -> Result<RunResults> {
-    let prepared = Prepared::new(config)?;
-    let scoring = Scoring::new(&prepared.dataset, &prepared.protocol)?;
-    let blocks = plan_blocks(&scoring, block_instances(config));
-    let owned = owned_blocks(blocks.len(), None);
-    let (waves, estimates_read) = compute(&prepared, &scoring, &blocks, &owned, progress, &|_| {
-        Ok((None, Vec::new()))
-    })?;
-    let scored = score_waves(scoring, &blocks, &owned, waves, estimates_read)?;
-    Ok(prepared.results(scored, None))
+    run(config, None, progress)
 }
 
 /// Runs `config` with a journal in `journalling.dir`: each completed wave
@@ -160,7 +147,7 @@ pub fn execute_journalled(
 ) -> Result<RunResults> {
     let dir = &journalling.dir;
     let dir_existed = dir.exists();
-    let outcome = execute_in(config, journalling, progress);
+    let outcome = run(config, Some(journalling), progress);
     if outcome.is_err() {
         let journal = dir.join(JOURNAL_FILE);
         if read_journal(&journal).is_ok_and(|c| c.waves.is_empty()) {
@@ -174,40 +161,46 @@ pub fn execute_journalled(
     outcome
 }
 
-/// The work of [`execute_journalled`].
-fn execute_in(
+/// The work of [`execute`] and [`execute_journalled`]: the blocks a run
+/// owns, computed (those not in the journal, when it keeps one), put
+/// together and scored.
+fn run(
     config: &RunConfig,
-    journalling: &Journalling,
+    journalling: Option<&Journalling>,
     progress: &dyn Progress,
 ) -> Result<RunResults> {
-    let dir = &journalling.dir;
-    if dir.is_file() {
-        return Err(Error::data(dir, "is a file, not a folder"));
+    if let Some(j) = journalling
+        && j.dir.is_file()
+    {
+        return Err(Error::data(&j.dir, "is a file, not a folder"));
     }
     let prepared = Prepared::new(config)?;
     let scoring = Scoring::new(&prepared.dataset, &prepared.protocol)?;
-    std::fs::create_dir_all(dir).map_err(|e| Error::write(dir, e))?;
-    let journal_path = dir.join(JOURNAL_FILE);
-    let fingerprint = config.fingerprint()?;
+    let shard = journalling.and_then(|j| j.shard);
     let blocks = plan_blocks(&scoring, block_instances(config));
-    let owned = owned_blocks(blocks.len(), journalling.shard);
+    let owned = owned_blocks(blocks.len(), shard);
+    let journal = match journalling {
+        Some(j) => {
+            std::fs::create_dir_all(&j.dir).map_err(|e| Error::write(&j.dir, e))?;
+            Some((j, j.dir.join(JOURNAL_FILE), config.fingerprint()?))
+        }
+        None => None,
+    };
     let open = |estimates_read: Option<usize>| {
-        let header = JournalHeader::new(
-            fingerprint.clone(),
-            journalling.shard,
-            blocks.len(),
-            estimates_read,
-        );
-        if journalling.resume && journal_path.is_file() {
-            let (journal, done) = Journal::resume(&journal_path, &header)?;
+        let Some((j, path, fingerprint)) = &journal else {
+            return Ok((None, Vec::new()));
+        };
+        let header = JournalHeader::new(fingerprint.clone(), j.shard, blocks.len(), estimates_read);
+        if j.resume && path.is_file() {
+            let (journal, done) = Journal::resume(path, &header)?;
             Ok((Some(journal), done))
         } else {
-            Ok((Some(Journal::create(&journal_path, &header)?), Vec::new()))
+            Ok((Some(Journal::create(path, &header)?), Vec::new()))
         }
     };
     let (waves, estimates_read) = compute(&prepared, &scoring, &blocks, &owned, progress, &open)?;
     let scored = score_waves(scoring, &blocks, &owned, waves, estimates_read)?;
-    Ok(prepared.results(scored, journalling.shard))
+    Ok(prepared.results(scored, shard))
 }
 
 /// Opens the journal of a run (none for a run in memory) given the number
@@ -252,7 +245,7 @@ fn compute(
             let source = Path::new("poses.csv");
             let work = |block, images: &[ImageId]| {
                 let run = pipeline.solve_images(images)?;
-                let estimates = run.estimates(method.omit_times);
+                let estimates = run.estimates(config.omit_times);
                 let candidates = scoring.candidates(estimates.into_iter().map(Ok), source)?;
                 Ok(BlockRecord {
                     block,
@@ -339,7 +332,6 @@ fn method_setup(m: &MethodConfig, seed: u64, dataset: &Dataset) -> Result<Method
         settings,
         keypoints,
         keypoints_source: source,
-        omit_times: m.omit_times,
     })
 }
 
