@@ -5,9 +5,10 @@
 
 use std::collections::BTreeSet;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::dataset::{DatasetKind, ModelSet};
+use crate::dataset::{Dataset, DatasetKind, ModelSet, TargetSet, select_targets};
+use crate::error::Result;
 
 /// An evaluation protocol as data: every rule that decides a score. A new
 /// protocol is a new value in [`PROTOCOLS`].
@@ -31,6 +32,12 @@ pub struct ProtocolRules {
     /// Threshold of ADD, ADD-S and ADD(-S), as a fraction of the diameter
     /// (strictly below it is correct).
     pub add_threshold: f64,
+    /// What a target without an estimate counts as.
+    pub misses: MissRule,
+    /// The targets its reference scores.
+    pub targets: ReferenceTargets,
+    /// Where the diameters come from.
+    pub diameters: Diameters,
 }
 
 /// Which objects a protocol scores as symmetric.
@@ -41,6 +48,70 @@ pub enum SymmetricObjects {
     BopListOfTheDataset,
     /// These ids, whatever the dataset.
     Ids(&'static [u32]),
+}
+
+/// What a target (a valid ground truth) without an estimate counts as.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MissRule {
+    /// Wrong: it stays in the denominator (the BOP toolkit).
+    Count,
+    /// Left out of the denominator, as DenseFusion's `eval_linemod.py`
+    /// skips a "lost detection": a target (image, object) with no estimate
+    /// at all is not scored. The summary keeps the count.
+    LeftOut,
+    /// Scored as the identity pose (R = I, t = 0), as PVN3D's evaluation
+    /// does for an object its segmentation misses.
+    Identity,
+}
+
+impl MissRule {
+    /// The name on the command line (`count`, `left-out`, `identity`).
+    pub fn name(self) -> &'static str {
+        match self {
+            MissRule::Count => "count",
+            MissRule::LeftOut => "left-out",
+            MissRule::Identity => "identity",
+        }
+    }
+
+    /// Parses a name of [`MissRule::name`].
+    pub fn parse(name: &str) -> Option<Self> {
+        [MissRule::Count, MissRule::LeftOut, MissRule::Identity]
+            .into_iter()
+            .find(|r| r.name() == name)
+    }
+
+    /// The rule in words, as every output states it.
+    pub fn describe(self) -> &'static str {
+        match self {
+            MissRule::Count => "a target without an estimate counts as wrong",
+            MissRule::LeftOut => {
+                "a target without an estimate (a lost detection) is left out of the denominator"
+            }
+            MissRule::Identity => "a target without an estimate is scored as the identity pose",
+        }
+    }
+}
+
+/// The targets a protocol's reference scores, by dataset kind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReferenceTargets {
+    /// The BOP'19 targets (`test_targets_bop19.json`).
+    Bop19,
+    /// LINEMOD: the classic test split (`test.txt` of each object);
+    /// Occlusion LINEMOD: every annotated frame (the 1214-frame set).
+    ClassicOrEveryFrame,
+}
+
+/// Where a protocol takes each object's diameter from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Diameters {
+    /// The dataset's models-info file of the model set.
+    ModelsInfo,
+    /// PVNet's own table (`linemod_config.py`), as
+    /// [`crate::protocol::pvnet_diameter_mm`] gives it.
+    Pvnet,
 }
 
 /// The BOP toolkit: every vertex of `models_eval`, ADD-S from ground truth
@@ -55,24 +126,80 @@ pub static BOP: ProtocolRules = ProtocolRules {
     symmetric: SymmetricObjects::BopListOfTheDataset,
     far_estimates_infinite: true,
     add_threshold: 0.1,
+    misses: MissRule::Count,
+    targets: ReferenceTargets::Bop19,
+    diameters: Diameters::ModelsInfo,
 };
 
-/// DenseFusion's `eval_linemod.py`: 500 random vertices (seeded here) of the
-/// full `models/`, ADD-S from estimate to ground truth, symmetric objects
-/// {10, 11}.
+/// DenseFusion's `eval_linemod.py`: 500 vertices of the full `models/`
+/// drawn for every frame (seeded here), ADD-S from estimate to ground
+/// truth, symmetric objects {10, 11}, lost detections left out.
 pub static DENSEFUSION: ProtocolRules = ProtocolRules {
     name: "densefusion",
-    reference: "DenseFusion (j96w/DenseFusion: tools/eval_linemod.py)",
+    reference: "DenseFusion (j96w/DenseFusion: tools/eval_linemod.py, datasets/linemod/dataset.py)",
     model_set: ModelSet::Full,
-    points: PointSelection::SeededRandom { count: 500 },
+    points: PointSelection::DrawnPerFrame { count: 500 },
     adds_direction: AddsDirection::EstimateToGroundTruth,
     symmetric: SymmetricObjects::Ids(&[10, 11]),
     far_estimates_infinite: false,
     add_threshold: 0.1,
+    misses: MissRule::LeftOut,
+    targets: ReferenceTargets::ClassicOrEveryFrame,
+    diameters: Diameters::ModelsInfo,
 };
 
+/// PVN3D's LINEMOD evaluation: 2000 vertices of the full `models/` drawn
+/// once per object (seeded here), ADD-S from ground truth to estimate,
+/// symmetric objects {10, 11}, every error computed, a miss scored as the
+/// identity pose.
+pub static PVN3D: ProtocolRules = ProtocolRules {
+    name: "pvn3d",
+    reference: "PVN3D (ethnhe/PVN3D: pvn3d/lib/utils/basic_utils.py, pvn3d/lib/utils/pvn3d_eval_utils.py)",
+    model_set: ModelSet::Full,
+    points: PointSelection::DrawnPerObject { count: 2000 },
+    adds_direction: AddsDirection::GroundTruthToEstimate,
+    symmetric: SymmetricObjects::Ids(&[10, 11]),
+    far_estimates_infinite: false,
+    add_threshold: 0.1,
+    misses: MissRule::Identity,
+    targets: ReferenceTargets::ClassicOrEveryFrame,
+    diameters: Diameters::ModelsInfo,
+};
+
+/// PVNet's evaluator (clean-pvnet): every vertex, nearest-neighbour ADD-S
+/// from ground truth to estimate for eggbox and glue, PVNet's own
+/// diameters, every error computed.
+pub static PVNET: ProtocolRules = ProtocolRules {
+    name: "pvnet",
+    reference: "PVNet (zju3dv/clean-pvnet: lib/evaluators/linemod/pvnet.py, lib/utils/linemod/linemod_config.py)",
+    model_set: ModelSet::Full,
+    points: PointSelection::AllVertices,
+    adds_direction: AddsDirection::GroundTruthToEstimate,
+    symmetric: SymmetricObjects::Ids(&[10, 11]),
+    far_estimates_infinite: false,
+    add_threshold: 0.1,
+    misses: MissRule::Count,
+    targets: ReferenceTargets::ClassicOrEveryFrame,
+    diameters: Diameters::Pvnet,
+};
+
+/// PVNet's diameters as data: `data/protocols/pvnet_diameters.csv`, from
+/// `zju3dv/clean-pvnet` `lib/utils/linemod/linemod_config.py` (lines 2-18,
+/// in cm).
+pub const PVNET_DIAMETERS_CSV: &str = include_str!("../data/protocols/pvnet_diameters.csv");
+
+/// PVNet's diameter of a LINEMOD object (mm), where its table has one.
+pub fn pvnet_diameter_mm(obj_id: u32) -> Option<f64> {
+    PVNET_DIAMETERS_CSV.lines().skip(1).find_map(|line| {
+        let mut cells = line.split(',');
+        let id: u32 = cells.next()?.parse().ok()?;
+        let cm: f64 = cells.nth(1)?.parse().ok()?;
+        (id == obj_id).then_some(10.0 * cm)
+    })
+}
+
 /// Every protocol.
-pub static PROTOCOLS: &[&ProtocolRules] = &[&BOP, &DENSEFUSION];
+pub static PROTOCOLS: &[&ProtocolRules] = &[&BOP, &DENSEFUSION, &PVN3D, &PVNET];
 
 /// A named evaluation protocol: a handle to its [`ProtocolRules`].
 #[derive(Clone, Copy)]
@@ -103,9 +230,17 @@ impl std::fmt::Debug for Protocol {
 pub enum PointSelection {
     /// Every vertex.
     AllVertices,
-    /// A seeded random subset of this many vertices per object (all of them
-    /// when the model has fewer), drawn once per object.
-    SeededRandom {
+    /// A seeded random subset of this many vertices (all of them when the
+    /// model has fewer), drawn once per object.
+    DrawnPerObject {
+        /// Number of vertices.
+        count: usize,
+    },
+    /// A seeded random subset of this many vertices drawn anew for every
+    /// frame and object, seeded by the frame number and the object (so a
+    /// frame draws the same vertices in the BOP and the
+    /// `Linemod_preprocessed` layouts, where LINEMOD's scene is its object).
+    DrawnPerFrame {
         /// Number of vertices.
         count: usize,
     },
@@ -140,11 +275,23 @@ pub struct ProtocolSettings {
     pub add_threshold: f64,
     /// Seed of the random point selection.
     pub seed: u64,
+    /// What a target without an estimate counts as.
+    pub misses: MissRule,
+    /// The target set scored (the protocol's reference set until a run
+    /// selects the one its dataset gives).
+    pub targets: TargetSet,
+    /// Why the target set is not the protocol's reference set, when it is not.
+    pub targets_note: Option<String>,
+    /// Where the diameters come from.
+    pub diameters: Diameters,
 }
 
-/// The settings of a protocol as every output states them, in words.
+/// The settings of a protocol as every output states them, in words: every
+/// rule that decides a score.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ProtocolSummary {
+    /// Where the rules come from.
+    pub reference: &'static str,
     /// The model folder (`models` or `models_eval`).
     pub model_set: &'static str,
     /// Which vertices.
@@ -155,6 +302,22 @@ pub struct ProtocolSummary {
     pub symmetric_object_ids: Vec<u32>,
     /// The far-estimate rule.
     pub far_estimates: &'static str,
+    /// The ADD threshold, as a fraction of the diameter (correct strictly
+    /// below it).
+    pub add_threshold: f64,
+    /// The diameters.
+    pub diameters: &'static str,
+    /// The miss rule's name (`count`, `left-out`, `identity`).
+    pub misses: &'static str,
+    /// The miss rule in words.
+    pub misses_rule: &'static str,
+    /// The target set's name (`bop19`, `classic`, `all`, `file NAME`).
+    pub targets: String,
+    /// The target set in words.
+    pub targets_description: String,
+    /// Why the target set is not the protocol's reference set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub targets_note: Option<String>,
     /// Seed of the vertex draw, when vertices are drawn.
     pub seed: Option<u64>,
 }
@@ -163,11 +326,15 @@ impl ProtocolSettings {
     /// The settings in words, as `summary.json` states them.
     pub fn summary(&self) -> ProtocolSummary {
         ProtocolSummary {
+            reference: self.protocol.rules().reference,
             model_set: self.model_set.folder(),
             points: match self.points {
                 PointSelection::AllVertices => "every vertex".to_string(),
-                PointSelection::SeededRandom { count } => {
+                PointSelection::DrawnPerObject { count } => {
                     format!("{count} seeded random vertices per object")
+                }
+                PointSelection::DrawnPerFrame { count } => {
+                    format!("{count} seeded random vertices per frame and object")
                 }
             },
             adds_direction: match self.adds_direction {
@@ -180,8 +347,67 @@ impl ProtocolSettings {
             } else {
                 "computed"
             },
-            seed: matches!(self.points, PointSelection::SeededRandom { .. }).then_some(self.seed),
+            add_threshold: self.add_threshold,
+            diameters: match self.diameters {
+                Diameters::ModelsInfo => "models info of the model set",
+                Diameters::Pvnet => "PVNet's linemod_config.py",
+            },
+            misses: self.misses.name(),
+            misses_rule: self.misses.describe(),
+            targets: self.targets.name(),
+            targets_description: self.targets.describe(),
+            targets_note: self.targets_note.clone(),
+            seed: self.points.is_drawn().then_some(self.seed),
         }
+    }
+
+    /// The diameter (mm) of object `obj_id` under these settings, from the
+    /// models info's `info_diameter` unless the protocol has its own.
+    pub fn diameter(&self, obj_id: u32, info_diameter: f64) -> f64 {
+        match self.diameters {
+            Diameters::ModelsInfo => info_diameter,
+            Diameters::Pvnet => pvnet_diameter_mm(obj_id).unwrap_or(info_diameter),
+        }
+    }
+}
+
+impl ProtocolSettings {
+    /// Puts the target set `requested` (or, with `None`, the protocol's
+    /// reference set) in `dataset` and records it. Where the dataset's
+    /// layout lacks the reference set, its own set is scored and
+    /// [`ProtocolSettings::targets_note`] says why; a requested set it
+    /// lacks is an error.
+    pub fn select_targets(
+        &mut self,
+        dataset: &mut Dataset,
+        requested: Option<&TargetSet>,
+    ) -> Result<()> {
+        match requested {
+            Some(set) => select_targets(dataset, set)?,
+            None => {
+                let reference = self.targets.clone();
+                if select_targets(dataset, &reference).is_err() {
+                    self.targets_note = Some(format!(
+                        "{} scores the {} ({}), which this {} dataset lacks: it scores its {} ({})",
+                        self.protocol.name(),
+                        reference.describe(),
+                        reference.name(),
+                        dataset.format,
+                        dataset.target_set.describe(),
+                        dataset.target_set.name()
+                    ));
+                }
+            }
+        }
+        self.targets = dataset.target_set.clone();
+        Ok(())
+    }
+}
+
+impl PointSelection {
+    /// Whether vertices are drawn at random (and the seed matters).
+    pub fn is_drawn(self) -> bool {
+        !matches!(self, PointSelection::AllVertices)
     }
 }
 
@@ -223,6 +449,15 @@ impl Protocol {
             .join(", ")
     }
 
+    /// The target set this protocol's reference scores on a dataset of `kind`.
+    pub fn reference_targets(self, kind: DatasetKind) -> TargetSet {
+        match (self.0.targets, kind) {
+            (ReferenceTargets::Bop19, _) => TargetSet::Bop19,
+            (ReferenceTargets::ClassicOrEveryFrame, DatasetKind::Lm) => TargetSet::Classic,
+            (ReferenceTargets::ClassicOrEveryFrame, DatasetKind::Lmo) => TargetSet::All,
+        }
+    }
+
     /// The settings of this protocol on a dataset of `kind`.
     pub fn settings(self, kind: DatasetKind, seed: u64) -> ProtocolSettings {
         let rules = self.0;
@@ -238,6 +473,10 @@ impl Protocol {
             far_estimates_infinite: rules.far_estimates_infinite,
             add_threshold: rules.add_threshold,
             seed,
+            misses: rules.misses,
+            targets: self.reference_targets(kind),
+            targets_note: None,
+            diameters: rules.diameters,
         }
     }
 }

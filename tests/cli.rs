@@ -90,13 +90,17 @@ fn outputs_are_byte_identical_at_any_thread_count() {
     let tmp = tempfile::tempdir().unwrap();
     let csv = common::megapose_csv(&shared);
     let lmo = shared.join("lmo");
-    for protocol in ["bop", "densefusion"] {
+    for protocol in ["bop", "densefusion", "pvn3d", "pvnet"] {
         let local = ["--protocol", protocol, "--seed", "0"];
         let one = tmp.path().join(format!("{protocol}-1"));
         let two = tmp.path().join(format!("{protocol}-2"));
         run_eval_with(&lmo, &csv, &one, &["--threads", "1"], &local).success();
         run_eval_with(&lmo, &csv, &two, &["--threads", "2"], &local).success();
-        for file in ["errors.csv", "summary.json", "table.md"] {
+        let mut files = vec!["errors.csv", "summary.json", "table.md"];
+        if ["densefusion", "pvn3d"].contains(&protocol) {
+            files.push("vertex_draws.csv");
+        }
+        for file in files {
             assert_eq!(
                 std::fs::read(one.join(file)).unwrap(),
                 std::fs::read(two.join(file)).unwrap(),
@@ -107,7 +111,7 @@ fn outputs_are_byte_identical_at_any_thread_count() {
         assert!(summary.contains(&format!("\"protocol\": \"{protocol}\"")));
     }
     let summary = std::fs::read_to_string(tmp.path().join("densefusion-1/summary.json")).unwrap();
-    assert!(summary.contains("500 seeded random vertices per object"));
+    assert!(summary.contains("500 seeded random vertices per frame and object"));
 }
 
 /// A one-object copy of the LM-O data (ape) under `tmp/lmo`, and its estimates.
@@ -315,7 +319,7 @@ fn usage_errors_exit_with_code_two() {
         .code(2);
     for (backend, protocol, message) in [
         ("pvnet:m.onnx", "bop", "unknown backend 'pvnet:m.onnx'"),
-        ("poses:a.csv", "pvnet", "unknown protocol 'pvnet'"),
+        ("poses:a.csv", "pvnet3d", "unknown protocol 'pvnet3d'"),
         ("est.csv", "bop", "a results file is poses:est.csv"),
     ] {
         posebench()

@@ -9,6 +9,7 @@ use anyhow::Context;
 use posebench::backend::onnx::DEFAULT_BATCH;
 use posebench::backend::{BackendSpec, ModelSpec};
 use posebench::dataset::DatasetKind;
+use posebench::dataset::TargetSet;
 use posebench::evaluation::Criterion;
 use posebench::evaluation::criteria::ADD_OR_ADDS;
 use posebench::job::Shard;
@@ -18,7 +19,7 @@ use posebench::pipeline::voting::{
     DEFAULT_CONFIDENCE, DEFAULT_HYPOTHESES, DEFAULT_THETA, VotingSettings,
 };
 use posebench::prepare::samples::DEFAULT_POINT_COUNT;
-use posebench::protocol::Protocol;
+use posebench::protocol::{MissRule, Protocol};
 use posebench::run::{Backend, Journalling, MethodConfig, RunConfig, RunResults};
 
 use super::progress::progress_bar;
@@ -40,11 +41,24 @@ pub struct Args {
     /// Output run directory (created; existing files are replaced).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Evaluation protocol: `bop` (models_eval, every vertex, ADD-S ground
-    /// truth to estimate) or `densefusion` (models, 500 seeded vertices,
-    /// ADD-S estimate to ground truth, symmetric {10, 11}).
+    /// Evaluation protocol, each its reference's rules (README, "Protocols"):
+    /// `bop` (the BOP toolkit), `densefusion` (500 vertices drawn per frame,
+    /// ADD-S estimate to ground truth, lost detections left out), `pvn3d`
+    /// (2000 vertices drawn per object, a miss scored as the identity pose)
+    /// or `pvnet` (every vertex, PVNet's diameters).
     #[arg(long, default_value = "bop", value_parser = parse_protocol)]
     pub protocol: Protocol,
+    /// Targets: `bop19` (test_targets_bop19.json), `classic` (the LINEMOD
+    /// test split of Linemod_preprocessed's test.txt), `all` (every
+    /// annotated frame) or a BOP targets FILE. Default: the protocol's
+    /// reference set (bop: bop19; the others: classic on lm, all on lmo).
+    #[arg(long, value_name = "SET", value_parser = parse_targets)]
+    pub targets: Option<TargetSet>,
+    /// What a target without an estimate counts as: `count` (wrong),
+    /// `left-out` (out of the denominator, DenseFusion) or `identity`
+    /// (scored as the identity pose, PVN3D). Default: the protocol's rule.
+    #[arg(long, value_name = "RULE", value_parser = parse_misses)]
+    pub misses: Option<MissRule>,
     /// Dataset kind (`lm` or `lmo`); decides the symmetric objects. Default:
     /// inferred from the dataset folder's name.
     #[arg(long, value_parser = parse_kind)]
@@ -114,6 +128,18 @@ pub(super) fn parse_protocol(s: &str) -> Result<Protocol, String> {
     Protocol::parse(s).ok_or_else(|| format!("unknown protocol '{s}' ({})", Protocol::names()))
 }
 
+pub(super) fn parse_targets(s: &str) -> Result<TargetSet, String> {
+    if s.is_empty() {
+        return Err("empty target set (bop19, classic, all or a targets FILE)".to_string());
+    }
+    Ok(TargetSet::parse(s))
+}
+
+pub(super) fn parse_misses(s: &str) -> Result<MissRule, String> {
+    MissRule::parse(s)
+        .ok_or_else(|| format!("unknown miss rule '{s}' (count, left-out or identity)"))
+}
+
 pub(super) fn parse_kind(s: &str) -> Result<DatasetKind, String> {
     DatasetKind::parse(s).ok_or_else(|| format!("unknown dataset kind '{s}' (lm or lmo)"))
 }
@@ -152,6 +178,8 @@ impl Args {
             dataset_kind: self.dataset_kind,
             seed: self.seed,
             scenes: self.scenes.clone(),
+            targets: self.targets.clone(),
+            misses: self.misses,
             backend,
         })
     }
@@ -203,13 +231,21 @@ pub(super) fn print_summary(results: &RunResults) {
         );
     }
     let ad = &evaluation.recall[ADD_OR_ADDS.name()];
+    let settings = &evaluation.settings;
+    let left_out: u64 = evaluation.left_out.values().sum();
     println!(
-        "{} estimates, {} targets ({} missed), protocol {}: ADD(-S) {:.2}% (mean over objects), {:.2}% (over targets); \
+        "{} estimates, {} targets ({} missed{}), protocol {}, {}: ADD(-S) {:.2}% (mean over objects), {:.2}% (over targets); \
          AR_MSSD {:.4}, AR_MSPD {:.4}",
         evaluation.estimates_read,
         evaluation.target_count(),
         evaluation.missed_count(),
-        evaluation.settings.protocol.name(),
+        if left_out > 0 {
+            format!(", {left_out} of them left out of the denominator")
+        } else {
+            String::new()
+        },
+        settings.protocol.name(),
+        settings.targets.describe(),
         100.0 * ad.mean_object,
         100.0 * ad.overall,
         evaluation.ar_mssd,
@@ -217,6 +253,9 @@ pub(super) fn print_summary(results: &RunResults) {
     );
     if let (Some(vsd), Some(ar)) = (evaluation.ar_vsd, evaluation.ar_bop()) {
         println!("AR_VSD {vsd:.4}, BOP AR (mean of VSD, MSSD, MSPD) {ar:.4}");
+    }
+    if let Some(note) = &settings.targets_note {
+        println!("note: {note}");
     }
     if let Some(provenance) = &results.dataset.provenance {
         println!("dataset depth: {}", provenance.depth);

@@ -13,6 +13,7 @@ use serde::Deserialize;
 use serde::de::DeserializeOwned;
 
 use super::records::{CameraRecord, ModelInfoRecord, PoseRecord, camera_matrix, gt_pose, parse_id};
+use super::targets::{TargetRecord, TargetSet, targets_from_records};
 use super::{
     Dataset, DatasetKind, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId, ObjectInfo,
     ObjectModel, Split, Target, existing, read_provenance,
@@ -35,14 +36,6 @@ struct GtInfoRecord {
 struct ImageSizeRecord {
     width: u32,
     height: u32,
-}
-
-#[derive(Deserialize)]
-struct TargetRecord {
-    scene_id: u32,
-    im_id: u32,
-    obj_id: u32,
-    inst_count: u32,
 }
 
 /// Reads and deserializes a JSON file, naming the file, line and column in errors.
@@ -133,6 +126,10 @@ impl DatasetReader for BopReader {
             objects,
             images,
             targets,
+            target_set: match split {
+                Split::Test => TargetSet::Bop19,
+                Split::Train => TargetSet::Training,
+            },
             split,
             provenance,
         })
@@ -161,54 +158,7 @@ fn read_test_targets(
             images,
         )?;
     }
-    let mut targets = Vec::with_capacity(target_records.len());
-    for (i, t) in target_records.iter().enumerate() {
-        let image = ImageId {
-            scene_id: t.scene_id,
-            im_id: t.im_id,
-        };
-        let what = format!(
-            "target {i} (scene {}, image {}, object {})",
-            t.scene_id, t.im_id, t.obj_id
-        );
-        if !images.contains_key(&image) {
-            return Err(Error::data(
-                &targets_path,
-                format!("{what}: the scene's scene_gt.json has no such image"),
-            ));
-        }
-        if !objects.contains_key(&t.obj_id) {
-            return Err(Error::data(
-                &targets_path,
-                format!("{what}: models_info.json has no such object"),
-            ));
-        }
-        if t.inst_count == 0 {
-            return Err(Error::data(
-                &targets_path,
-                format!("{what}: inst_count is 0"),
-            ));
-        }
-        targets.push(Target {
-            image,
-            obj_id: t.obj_id,
-            inst_count: t.inst_count,
-        });
-    }
-    targets.sort();
-    if let Some(w) = targets
-        .windows(2)
-        .find(|w| w[0].image == w[1].image && w[0].obj_id == w[1].obj_id)
-    {
-        return Err(Error::data(
-            &targets_path,
-            format!(
-                "scene {} image {} object {} is listed twice",
-                w[0].image.scene_id, w[0].image.im_id, w[0].obj_id
-            ),
-        ));
-    }
-    Ok(targets)
+    targets_from_records(&targets_path, &target_records, images, objects, false)
 }
 
 /// Reads every scene of `train/`; every instance that is at least 10 %

@@ -20,7 +20,7 @@ use serde::de::DeserializeOwned;
 use super::records::{CameraRecord, ModelInfoRecord, PoseRecord, camera_matrix, gt_pose};
 use super::{
     Dataset, DatasetKind, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId, ObjectInfo,
-    ObjectModel, Split, Target, existing,
+    ObjectModel, Split, Target, TargetSet, existing, parse_split_list,
 };
 use crate::error::{Error, Result, read_text};
 use crate::math::Camera;
@@ -96,6 +96,10 @@ impl DatasetReader for LinemodPreprocessedReader {
             objects,
             images,
             targets,
+            target_set: match split {
+                Split::Test => TargetSet::Classic,
+                Split::Train => TargetSet::Training,
+            },
             split,
             provenance: None,
         })
@@ -111,19 +115,7 @@ fn read_object_folder(
     targets: &mut Vec<Target>,
 ) -> Result<()> {
     let test_path = dir.join(format!("{}.txt", split.name()));
-    let frames = read_text(&test_path)?
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(n, l)| {
-            l.trim().parse::<u32>().map_err(|_| {
-                Error::data(
-                    &test_path,
-                    format!("line {}: '{}' is not a frame number", n + 1, l.trim()),
-                )
-            })
-        })
-        .collect::<Result<Vec<u32>>>()?;
+    let frames = parse_split_list(&test_path, &read_text(&test_path)?)?;
     let gt_path = dir.join("gt.yml");
     let gt: BTreeMap<u32, Vec<PoseRecord>> = read_yaml(&gt_path)?;
     let info_path = dir.join("info.yml");

@@ -16,12 +16,14 @@ mod catalogue;
 mod linemod_preprocessed;
 mod provenance;
 mod records;
+mod targets;
 
 pub use bop::{BopReader, TARGETS_FILE};
 pub use catalogue::{DatasetKind, linemod_object_name};
 pub use linemod_preprocessed::LinemodPreprocessedReader;
 pub(crate) use provenance::read_provenance;
 pub use provenance::{PROVENANCE_FILE, Provenance};
+pub use targets::{TargetSet, parse_split_list, parse_targets_file, select_targets};
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -260,6 +262,8 @@ pub struct Dataset {
     pub images: BTreeMap<ImageId, ImageGt>,
     /// Evaluation targets, sorted.
     pub targets: Vec<Target>,
+    /// Which set `targets` is.
+    pub target_set: TargetSet,
     /// The split read.
     pub split: Split,
     /// How posebench made or changed the dataset, when it did.

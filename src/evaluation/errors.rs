@@ -7,7 +7,8 @@ use serde::{Deserialize, Serialize};
 use super::models::EvalModel;
 use crate::dataset::{ImageGt, ImageId};
 use crate::estimates::Estimate;
-use crate::math::Pose;
+use crate::math::{Point3, Pose};
+use crate::metrics::nearest::NearestVertexIndex;
 use crate::metrics::pose_error;
 use crate::protocol::{AddsDirection, ProtocolSettings};
 
@@ -98,17 +99,29 @@ pub struct EvaluatedEstimate {
     pub pose: Pose,
     /// `(gt_id, errors)` for every ground truth of the object, by `gt_id`.
     pub errors: Vec<(usize, ErrorSet)>,
+    /// Not an estimate of the results: the identity pose that a protocol
+    /// scores in place of a missing one ([`crate::protocol::MissRule::Identity`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub substitute: bool,
 }
 
-/// Every error of `est` against the ground-truth pose `gt`.
+/// The model points a pair is scored with, and their nearest-vertex index.
+pub(super) struct ScoredPoints<'a> {
+    pub(super) points: &'a [Point3],
+    pub(super) index: &'a NearestVertexIndex,
+}
+
+/// Every error of `est` against the ground-truth pose `gt`, on `points` of
+/// `model`.
 pub(super) fn pair_errors(
     model: &EvalModel,
+    points: &ScoredPoints,
     image: &ImageGt,
     settings: &ProtocolSettings,
     est: &Estimate,
     gt: &Pose,
 ) -> ErrorSet {
-    let p = &model.points;
+    let p = points.points;
     let te = pose_error::translation_error_mm(&est.pose, gt);
     // As the toolkit: the spheres overlap only when `te < diameter`.
     let spheres_overlap = te < model.diameter;
@@ -118,10 +131,10 @@ pub(super) fn pair_errors(
     } else {
         let adds = match settings.adds_direction {
             AddsDirection::GroundTruthToEstimate => {
-                pose_error::adds_gt_to_est(p, &model.index, &est.pose, gt)
+                pose_error::adds_gt_to_est(p, points.index, &est.pose, gt)
             }
             AddsDirection::EstimateToGroundTruth => {
-                pose_error::adds_est_to_gt(p, &model.index, &est.pose, gt)
+                pose_error::adds_est_to_gt(p, points.index, &est.pose, gt)
             }
         };
         (

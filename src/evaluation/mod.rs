@@ -25,7 +25,9 @@ pub use candidates::Candidates;
 pub use criteria::{CRITERIA, Criterion, criterion};
 pub use errors::{ErrorSet, EvaluatedEstimate, VSD_TAU_COUNT};
 pub use models::{EvalModel, load_eval_models};
-pub use scores::{Evaluation, Score, TargetHit, TargetRef, ad_curve_thresholds, recall_of};
+pub use scores::{
+    Evaluation, Score, TargetHit, TargetRef, VertexDraw, ad_curve_thresholds, recall_of,
+};
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -35,15 +37,16 @@ use rayon::prelude::*;
 use crate::dataset::{Dataset, ImageGt, ImageId, Target};
 use crate::error::{Error, Result};
 use crate::estimates::Estimate;
+use crate::math::Pose;
 use crate::metrics::vsd::{
     VSD_DELTA_MM, bop19_vsd_taus, depth_to_distance, sphere_projections_overlap, vsd,
 };
 use crate::progress::Progress;
-use crate::protocol::ProtocolSettings;
+use crate::protocol::{MissRule, PointSelection, ProtocolSettings};
 use crate::render::render_depth;
 use candidates::inst_counts;
-use errors::pair_errors;
-use scores::{TargetGroup, score_groups};
+use errors::{ScoredPoints, pair_errors};
+use scores::{Scored, TargetGroup, score_groups};
 
 /// Images scored between two progress reports of [`evaluate_candidates`].
 const PROGRESS_IMAGES: usize = 64;
@@ -135,7 +138,43 @@ impl<'a> Scoring<'a> {
         let mut evaluated = Vec::new();
         for target in self.targets_by_image.get(&id).into_iter().flatten() {
             let model = &self.models[&target.obj_id];
-            for est in candidates.of_target(id, target.obj_id) {
+            let kept = candidates.of_target(id, target.obj_id);
+            let substitutes = match self.settings.misses {
+                MissRule::Identity => (target.inst_count as usize).saturating_sub(kept.len()),
+                MissRule::Count | MissRule::LeftOut => 0,
+            };
+            if kept.is_empty() && substitutes == 0 {
+                continue;
+            }
+            let frame = match self.settings.points {
+                PointSelection::DrawnPerFrame { count } => {
+                    Some(model.frame_points(count, self.settings.seed, id.im_id, target.obj_id))
+                }
+                PointSelection::AllVertices | PointSelection::DrawnPerObject { .. } => None,
+            };
+            let points = match &frame {
+                Some(f) => ScoredPoints {
+                    points: &f.points,
+                    index: &f.index,
+                },
+                None => ScoredPoints {
+                    points: &model.points,
+                    index: &model.index,
+                },
+            };
+            let identity = Estimate {
+                image: id,
+                obj_id: target.obj_id,
+                score: f64::MIN,
+                pose: Pose::identity(),
+                time: -1.0,
+                line: 0,
+            };
+            let scored = kept
+                .iter()
+                .map(|e| (e, false))
+                .chain(std::iter::repeat_n((&identity, true), substitutes));
+            for (est, substitute) in scored {
                 let errors = image
                     .instances
                     .iter()
@@ -144,7 +183,7 @@ impl<'a> Scoring<'a> {
                     .map(|(gt_id, g)| {
                         (
                             gt_id,
-                            pair_errors(model, image, &self.settings, est, &g.pose),
+                            pair_errors(model, &points, image, &self.settings, est, &g.pose),
                         )
                     })
                     .collect();
@@ -155,6 +194,7 @@ impl<'a> Scoring<'a> {
                     score: est.score,
                     pose: est.pose,
                     errors,
+                    substitute,
                 });
             }
         }
@@ -185,7 +225,14 @@ impl<'a> Scoring<'a> {
             for (gt_id, errors) in &mut ev.errors {
                 let gt_pose = image.instances[*gt_id].pose;
                 let mut vsd_errors = [1.0; VSD_TAU_COUNT];
-                if sphere_projections_overlap(radius, &est_pose.translation, &gt_pose.translation) {
+                // A substitute identity pose sits at the camera centre: wrong.
+                if !ev.substitute
+                    && sphere_projections_overlap(
+                        radius,
+                        &est_pose.translation,
+                        &gt_pose.translation,
+                    )
+                {
                     let g = gt_dist.entry(*gt_id).or_insert_with(|| {
                         depth_to_distance(
                             &render_depth(camera, &model.mesh, &gt_pose).depth,
@@ -223,9 +270,10 @@ impl<'a> Scoring<'a> {
     ) -> Result<Evaluation> {
         let dataset = self.dataset;
         let mut groups = Vec::new();
+        let mut left_out: BTreeMap<u32, u64> = BTreeMap::new();
         let mut next = 0;
         for target in dataset.targets.iter().filter(|t| images.contains(&t.image)) {
-            let gts = dataset.images[&target.image]
+            let mut gts: Vec<(usize, bool)> = dataset.images[&target.image]
                 .instances
                 .iter()
                 .enumerate()
@@ -237,6 +285,13 @@ impl<'a> Scoring<'a> {
                 && (evaluated[next].image, evaluated[next].obj_id) == (target.image, target.obj_id)
             {
                 next += 1;
+            }
+            if self.settings.misses == MissRule::LeftOut && start == next {
+                let lost = gts.iter().filter(|(_, valid)| *valid).count() as u64;
+                *left_out.entry(target.obj_id).or_default() += lost;
+                for gt in &mut gts {
+                    gt.1 = false;
+                }
             }
             groups.push(TargetGroup {
                 image: target.image,
@@ -251,15 +306,50 @@ impl<'a> Scoring<'a> {
                 evaluated.len()
             )));
         }
+        let vertex_draws = self.vertex_draws(&groups);
         Ok(score_groups(
             dataset,
             &self.settings,
-            groups,
-            evaluated,
+            Scored {
+                groups,
+                evaluated,
+                left_out,
+                vertex_draws,
+            },
             self.models,
             self.with_depth,
             estimates_read,
         ))
+    }
+
+    /// The vertices each object, or each scored frame and object, was
+    /// scored with, when the protocol draws them.
+    fn vertex_draws(&self, groups: &[TargetGroup]) -> Vec<VertexDraw> {
+        match self.settings.points {
+            PointSelection::AllVertices => Vec::new(),
+            PointSelection::DrawnPerObject { .. } => self
+                .models
+                .iter()
+                .filter_map(|(&obj_id, m)| {
+                    m.drawn.as_ref().map(|v| VertexDraw {
+                        image: None,
+                        obj_id,
+                        vertices: v.clone(),
+                    })
+                })
+                .collect(),
+            PointSelection::DrawnPerFrame { count } => groups
+                .iter()
+                .filter(|g| !g.evaluated.is_empty())
+                .map(|g| VertexDraw {
+                    image: Some(g.image),
+                    obj_id: g.obj_id,
+                    vertices: self.models[&g.obj_id]
+                        .frame_points(count, self.settings.seed, g.image.im_id, g.obj_id)
+                        .indices,
+                })
+                .collect(),
+        }
     }
 }
 

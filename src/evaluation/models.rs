@@ -21,14 +21,20 @@ pub struct EvalModel {
     pub path: PathBuf,
     /// The model set actually used.
     pub model_set: ModelSet,
-    /// Diameter (mm) from the models-info file of that set.
+    /// Diameter (mm): from the models-info file of that set, or the
+    /// protocol's own table.
     pub diameter: f64,
     /// Vertices of the mesh.
     pub vertex_count: usize,
-    /// The points the metrics use (model frame).
+    /// The points the metrics use (model frame); for a protocol that draws
+    /// vertices per frame, every vertex (each frame draws its own,
+    /// [`EvalModel::frame_points`]).
     pub points: Vec<Point3>,
     /// Nearest-vertex index over `points`.
     pub index: NearestVertexIndex,
+    /// The indices (into the mesh's vertices) of the points drawn once for
+    /// the object, when the protocol draws them so.
+    pub drawn: Option<Vec<usize>>,
     /// Symmetry transformations (identity first) for MSSD and MSPD.
     pub symmetries: Vec<Pose>,
     /// Whether ADD(-S) uses ADD-S for this object.
@@ -51,16 +57,28 @@ pub fn load_eval_models(
             })?;
             let (model, model_set) = object.model(settings.model_set);
             let mesh = load_mesh(&model.path)?;
-            let points = select_points(&mesh.vertices, settings, obj_id);
+            let drawn = match settings.points {
+                PointSelection::DrawnPerObject { count } => Some(draw_vertices(
+                    mesh.vertices.len(),
+                    count,
+                    object_seed(settings.seed, obj_id),
+                )),
+                PointSelection::AllVertices | PointSelection::DrawnPerFrame { .. } => None,
+            };
+            let points: Vec<Point3> = match &drawn {
+                Some(indices) => indices.iter().map(|&i| mesh.vertices[i]).collect(),
+                None => mesh.vertices.clone(),
+            };
             Ok((
                 obj_id,
                 EvalModel {
                     path: model.path.clone(),
                     model_set,
-                    diameter: model.info.diameter,
+                    diameter: settings.diameter(obj_id, model.info.diameter),
                     vertex_count: mesh.vertices.len(),
                     index: NearestVertexIndex::new(&points),
                     points,
+                    drawn,
                     symmetries: symmetry_transformations(&model.info, BOP_MAX_SYM_DISC_STEP),
                     symmetric: settings.symmetric_object_ids.contains(&obj_id),
                     mesh,
@@ -70,20 +88,44 @@ pub fn load_eval_models(
         .collect()
 }
 
-/// The protocol's points of one object. A random selection depends only on
-/// the seed and the object id, so every reader and thread count sees the
-/// same points.
-fn select_points(vertices: &[Point3], settings: &ProtocolSettings, obj_id: u32) -> Vec<Point3> {
-    match settings.points {
-        PointSelection::AllVertices => vertices.to_vec(),
-        PointSelection::SeededRandom { count } => {
-            let seed = settings.seed ^ (u64::from(obj_id)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            let mut chosen =
-                rand::seq::index::sample(&mut rng, vertices.len(), count.min(vertices.len()))
-                    .into_vec();
-            chosen.sort_unstable();
-            chosen.into_iter().map(|i| vertices[i]).collect()
+/// The seed of an object's draw.
+fn object_seed(seed: u64, obj_id: u32) -> u64 {
+    seed ^ u64::from(obj_id).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+}
+
+/// `count` distinct indices below `n` (all of them when `n <= count`),
+/// drawn with `seed`, in increasing order.
+fn draw_vertices(n: usize, count: usize, seed: u64) -> Vec<usize> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut chosen = rand::seq::index::sample(&mut rng, n, count.min(n)).into_vec();
+    chosen.sort_unstable();
+    chosen
+}
+
+/// The points one frame scores an object with, under a protocol that draws
+/// them per frame.
+pub struct FramePoints {
+    /// Indices into the mesh's vertices, increasing.
+    pub indices: Vec<usize>,
+    /// The points (model frame).
+    pub points: Vec<Point3>,
+    /// Nearest-vertex index over `points`.
+    pub index: NearestVertexIndex,
+}
+
+impl EvalModel {
+    /// The vertices drawn for frame `im_id` when the protocol draws `count`
+    /// per frame: they depend only on the seed, the frame number and the
+    /// object, so every reader, layout and thread count sees the same.
+    pub fn frame_points(&self, count: usize, seed: u64, im_id: u32, obj_id: u32) -> FramePoints {
+        let frame_seed =
+            object_seed(seed, obj_id) ^ (u64::from(im_id) + 1).wrapping_mul(0xD1B5_4A32_D192_ED03);
+        let indices = draw_vertices(self.points.len(), count, frame_seed);
+        let points: Vec<Point3> = indices.iter().map(|&i| self.points[i]).collect();
+        FramePoints {
+            index: NearestVertexIndex::new(&points),
+            indices,
+            points,
         }
     }
 }

@@ -26,8 +26,15 @@ pub struct Evaluation {
     pub evaluated: Vec<EvaluatedEstimate>,
     /// Valid ground truths (targets) per object.
     pub targets: BTreeMap<u32, u64>,
-    /// Valid ground truths per object left without any evaluated estimate.
+    /// Valid ground truths per object left without any estimate (counted
+    /// as wrong, left out, or scored as the identity pose, as the
+    /// protocol's miss rule says).
     pub missed: BTreeMap<u32, u64>,
+    /// Of `missed`, those left out of the denominator (not in `targets`)
+    /// under [`crate::protocol::MissRule::LeftOut`].
+    pub left_out: BTreeMap<u32, u64>,
+    /// The vertices drawn for the metrics, when the protocol draws them.
+    pub vertex_draws: Vec<VertexDraw>,
     /// Every target (valid ground truth), by image, object and `gt_id`.
     pub target_list: Vec<TargetRef>,
     /// Each criterion's value for every target, in `target_list` order, by
@@ -86,6 +93,17 @@ impl Evaluation {
     }
 }
 
+/// The vertices one object (or one frame of it) was scored with.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct VertexDraw {
+    /// The frame, for a draw per frame; `None` for a draw per object.
+    pub image: Option<ImageId>,
+    /// Object id.
+    pub obj_id: u32,
+    /// Indices into the model's vertices (file order), increasing.
+    pub vertices: Vec<usize>,
+}
+
 /// A score of a criterion that is not a recall: per object, the unweighted
 /// mean over objects, and over all targets together.
 #[derive(Clone, Debug, PartialEq)]
@@ -138,22 +156,46 @@ pub(super) struct TargetGroup {
     pub(super) evaluated: std::ops::Range<usize>,
 }
 
+/// The scoring of a set of images, before the criteria.
+pub(super) struct Scored {
+    /// One group per target.
+    pub(super) groups: Vec<TargetGroup>,
+    /// The evaluated estimates, in group order.
+    pub(super) evaluated: Vec<EvaluatedEstimate>,
+    /// Valid ground truths per object left out of the denominator.
+    pub(super) left_out: BTreeMap<u32, u64>,
+    /// The vertices drawn.
+    pub(super) vertex_draws: Vec<VertexDraw>,
+}
+
 /// Recalls and average recalls of the target groups.
 pub(super) fn score_groups(
     dataset: &Dataset,
     settings: &ProtocolSettings,
-    groups: Vec<TargetGroup>,
-    evaluated: Vec<EvaluatedEstimate>,
+    scored: Scored,
     models: BTreeMap<u32, EvalModel>,
     with_depth: bool,
     estimates_read: usize,
 ) -> Evaluation {
+    let Scored {
+        groups,
+        evaluated,
+        left_out,
+        vertex_draws,
+    } = scored;
     let mut targets = BTreeMap::new();
     let mut missed = BTreeMap::new();
     for g in &groups {
         let n_valid = g.gts.iter().filter(|(_, v)| *v).count() as u64;
+        let real = evaluated[g.evaluated.clone()]
+            .iter()
+            .filter(|e| !e.substitute)
+            .count() as u64;
         *targets.entry(g.obj_id).or_insert(0) += n_valid;
-        *missed.entry(g.obj_id).or_insert(0) += n_valid.saturating_sub(g.evaluated.len() as u64);
+        *missed.entry(g.obj_id).or_insert(0) += n_valid.saturating_sub(real);
+    }
+    for (&obj_id, &n) in &left_out {
+        *missed.entry(obj_id).or_insert(0) += n;
     }
 
     let scorer = Scorer {
@@ -227,6 +269,8 @@ pub(super) fn score_groups(
         evaluated,
         targets,
         missed,
+        left_out,
+        vertex_draws,
         mssd_recalls,
         mspd_recalls,
         models,

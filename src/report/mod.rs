@@ -9,12 +9,14 @@ mod pipeline_files;
 mod summary_json;
 mod table_md;
 mod targets_csv;
+mod vertex_draws_csv;
 
 pub use errors_csv::ErrorsCsv;
 pub use pipeline_files::{FailuresCsv, KeypointsCsv, PipelineContext, PosesCsv, TimingsJson};
 pub use summary_json::SummaryJson;
 pub use table_md::TableMarkdown;
 pub use targets_csv::TargetsCsv;
+pub use vertex_draws_csv::VertexDrawsCsv;
 
 use std::path::{Path, PathBuf};
 
@@ -59,6 +61,7 @@ pub const RUN_REPORTS: &[&dyn RunReport] = &[
     &KeypointsCsv,
     &FailuresCsv,
     &TimingsJson,
+    &VertexDrawsCsv,
 ];
 
 /// Renders every report, then writes them into `out_dir` (created if

@@ -32,6 +32,10 @@ struct Summary<'a> {
     missed: u64,
     per_object_targets: &'a BTreeMap<u32, u64>,
     per_object_missed: &'a BTreeMap<u32, u64>,
+    /// Of the missed, those left out of the denominator (the `left-out`
+    /// miss rule); `targets` does not count them.
+    left_out: u64,
+    per_object_left_out: &'a BTreeMap<u32, u64>,
     /// One entry per criterion of [`CRITERIA`] that has its own.
     #[serde(flatten)]
     criteria: CriteriaSummary<'a>,
@@ -208,6 +212,8 @@ impl RunReport for SummaryJson {
             missed: ev.missed_count(),
             per_object_targets: &ev.targets,
             per_object_missed: &ev.missed,
+            left_out: ev.left_out.values().sum(),
+            per_object_left_out: &ev.left_out,
             criteria: CriteriaSummary(ev),
             bop19: Bop19 {
                 ar_mssd: ev.ar_mssd,

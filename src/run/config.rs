@@ -9,14 +9,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::backend::ModelSpec;
 use crate::backend::onnx::DEFAULT_BATCH;
-use crate::dataset::DatasetKind;
+use crate::dataset::{DatasetKind, TargetSet};
 use crate::error::{Error, Result};
 use crate::pipeline::Refiner;
 use crate::pipeline::voting::{
     DEFAULT_CONFIDENCE, DEFAULT_HYPOTHESES, DEFAULT_THETA, VotingSettings,
 };
 use crate::prepare::samples::DEFAULT_POINT_COUNT;
-use crate::protocol::Protocol;
+use crate::protocol::{MissRule, Protocol};
 
 /// Everything that decides a run's results.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -36,6 +36,13 @@ pub struct RunConfig {
     pub seed: u64,
     /// Only these scenes; empty: all.
     pub scenes: Vec<u32>,
+    /// The target set; `None`: the protocol's reference set (the dataset's
+    /// own where its layout lacks that one, with a note).
+    #[serde(default)]
+    pub targets: Option<TargetSet>,
+    /// What a target without an estimate counts as; `None`: the protocol's rule.
+    #[serde(default)]
+    pub misses: Option<MissRule>,
     /// Where the poses come from.
     pub backend: Backend,
 }
@@ -102,7 +109,7 @@ impl MethodConfig {
 
 impl RunConfig {
     /// A run of `backend` on `dataset` under the `bop` protocol, seed 0,
-    /// every scene.
+    /// every scene, the protocol's targets and miss rule.
     pub fn new(dataset: impl Into<PathBuf>, backend: Backend) -> Self {
         RunConfig {
             dataset: dataset.into(),
@@ -110,6 +117,8 @@ impl RunConfig {
             dataset_kind: None,
             seed: 0,
             scenes: Vec::new(),
+            targets: None,
+            misses: None,
             backend,
         }
     }

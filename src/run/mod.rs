@@ -283,6 +283,11 @@ impl Prepared {
     fn new(config: &RunConfig) -> Result<Self> {
         config.validate()?;
         let mut dataset = open_dataset(&config.dataset, config.dataset_kind)?;
+        let mut protocol = config.protocol.settings(dataset.kind, config.seed);
+        if let Some(rule) = config.misses {
+            protocol.misses = rule;
+        }
+        protocol.select_targets(&mut dataset, config.targets.as_ref())?;
         if !config.scenes.is_empty() {
             let scenes: BTreeSet<u32> = config.scenes.iter().copied().collect();
             dataset.retain_scenes(&scenes);
@@ -293,7 +298,6 @@ impl Prepared {
                 ));
             }
         }
-        let protocol = config.protocol.settings(dataset.kind, config.seed);
         let method = match &config.backend {
             Backend::Poses { .. } => None,
             Backend::Method(m) => Some(method_setup(m, config.seed, &dataset)?),
