@@ -84,6 +84,24 @@ pub fn read_mask_png(path: &Path, size: Option<(u32, u32)>) -> Result<Vec<bool>>
         .collect())
 }
 
+/// Reads a segmentation label of DenseFusion's `segnet_results`: an 8-bit
+/// grey PNG whose pixels equal to 255 are the object (as DenseFusion's
+/// `datasets/linemod/dataset.py` reads it in `eval` mode, line 104).
+pub fn read_segnet_label(path: &Path, size: Option<(u32, u32)>) -> Result<Vec<bool>> {
+    match decode(path, size)? {
+        DynamicImage::ImageLuma8(grey) => {
+            Ok(grey.into_raw().into_iter().map(|v| v == 255).collect())
+        }
+        other => Err(Error::data(
+            path,
+            format!(
+                "a segnet label must be an 8-bit grey PNG (255 = the object), not {:?}",
+                other.color()
+            ),
+        )),
+    }
+}
+
 /// Reads an RGB image (PNG or any format the `image` crate decodes).
 pub fn read_rgb(path: &Path, size: Option<(u32, u32)>) -> Result<RgbImage> {
     let image = decode(path, size)?;

@@ -13,6 +13,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use crate::error::{Error, Result};
+use crate::protocol::PROTOCOLS;
 
 /// The published ADD(-S) table shipped with posebench.
 pub const BUILT_IN_ADDS: &str = include_str!("../data/published/adds.csv");
@@ -75,6 +76,14 @@ pub struct PublishedColumn {
     pub values: BTreeMap<u32, f64>,
     /// The mean as the source states it.
     pub stated_mean: Option<f64>,
+    /// The protocol the numbers were scored under (a name of
+    /// [`crate::protocol::PROTOCOLS`]), `None` where the source does not say.
+    pub protocol: Option<String>,
+    /// The target set (`bop19`, `classic`, `all`), `None` where the source
+    /// does not say.
+    pub targets: Option<String>,
+    /// What the protocol and target set rest on, or why they are unknown.
+    pub protocol_basis: String,
 }
 
 impl PublishedColumn {
@@ -187,6 +196,28 @@ struct Row {
     obj_id: Option<u32>,
     object: String,
     value: f64,
+    protocol: String,
+    targets: String,
+    protocol_basis: String,
+}
+
+/// The target sets a published column may name.
+const PUBLISHED_TARGET_SETS: &[&str] = &["bop19", "classic", "all"];
+
+/// `None` for `unknown`, else the name, checked against `known`.
+fn known_or_unknown(
+    what: &str,
+    text: &str,
+    known: &[&str],
+) -> std::result::Result<Option<String>, String> {
+    match text {
+        "unknown" => Ok(None),
+        name if known.contains(&name) => Ok(Some(name.to_string())),
+        other => Err(format!(
+            "{what} '{other}' is not unknown or one of {}",
+            known.join(", ")
+        )),
+    }
 }
 
 /// Parses a published-results CSV (`name` names it in errors).
@@ -202,6 +233,16 @@ pub fn parse_published(name: &Path, text: &str) -> Result<Vec<PublishedColumn>> 
         if !(0.0..=100.0).contains(&row.value) {
             return Err(fail(format!("value {} is not a percentage", row.value)));
         }
+        let protocols: Vec<&str> = PROTOCOLS.iter().map(|p| p.name).collect();
+        let protocol = known_or_unknown("protocol", &row.protocol, &protocols).map_err(fail)?;
+        let targets =
+            known_or_unknown("targets", &row.targets, PUBLISHED_TARGET_SETS).map_err(fail)?;
+        if row.protocol_basis.trim().is_empty() {
+            return Err(fail(
+                "protocol_basis is empty: say what the protocol rests on, or why it is unknown"
+                    .to_string(),
+            ));
+        }
         let position = columns.iter().position(|c| {
             c.benchmark == benchmark && c.method == row.method && c.source == row.source
         });
@@ -215,10 +256,21 @@ pub fn parse_published(name: &Path, text: &str) -> Result<Vec<PublishedColumn>> 
                     source: row.source.clone(),
                     values: BTreeMap::new(),
                     stated_mean: None,
+                    protocol: protocol.clone(),
+                    targets: targets.clone(),
+                    protocol_basis: row.protocol_basis.clone(),
                 });
                 columns.last_mut().expect("just pushed")
             }
         };
+        if (&column.protocol, &column.targets, &column.protocol_basis)
+            != (&protocol, &targets, &row.protocol_basis)
+        {
+            return Err(fail(format!(
+                "{} ({}): protocol, targets and protocol_basis differ from the column's first row",
+                row.method, row.source
+            )));
+        }
         match (row.object.as_str(), row.obj_id) {
             ("mean", None) => {
                 if column.stated_mean.replace(row.value).is_some() {
@@ -307,19 +359,35 @@ mod tests {
 
     #[test]
     fn malformed_rows_name_the_line() {
-        let head = "table,method,label,source,obj_id,object,value\n";
+        let head =
+            "table,method,label,source,obj_id,object,value,protocol,targets,protocol_basis\n";
         let err = |body: &str| {
             parse_published(Path::new("p.csv"), &format!("{head}{body}"))
                 .unwrap_err()
                 .to_string()
         };
-        assert!(err("lm,A,A,s,1,ape,50\n").contains("line 2: table 'lm'"));
-        assert!(err("linemod,A,A,s,3,bowl,50\n").contains("object 3 is not in the linemod table"));
-        assert!(err("linemod,A,A,s,1,ape,150\n").contains("not a percentage"));
-        assert!(err("linemod,A,A,s,1,ape,x\n").contains("line 2"));
+        let p = ",bop,bop19,b";
+        assert!(err(&format!("lm,A,A,s,1,ape,50{p}\n")).contains("line 2: table 'lm'"));
         assert!(
-            err("linemod,A,A,s,1,ape,5\nlinemod,A,A,s,1,ape,6\n")
-                .contains("line 3: object 1 twice")
+            err(&format!("linemod,A,A,s,3,bowl,50{p}\n"))
+                .contains("object 3 is not in the linemod table")
+        );
+        assert!(err(&format!("linemod,A,A,s,1,ape,150{p}\n")).contains("not a percentage"));
+        assert!(err(&format!("linemod,A,A,s,1,ape,x{p}\n")).contains("line 2"));
+        assert!(
+            err(&format!(
+                "linemod,A,A,s,1,ape,5{p}\nlinemod,A,A,s,1,ape,6{p}\n"
+            ))
+            .contains("line 3: object 1 twice")
+        );
+        assert!(err("linemod,A,A,s,1,ape,5,bopp,bop19,b\n").contains("line 2: protocol 'bopp'"));
+        assert!(err("linemod,A,A,s,1,ape,5,bop,split,b\n").contains("targets 'split'"));
+        assert!(err("linemod,A,A,s,1,ape,5,bop,bop19, \n").contains("protocol_basis is empty"));
+        assert!(
+            err(&format!(
+                "linemod,A,A,s,1,ape,5{p}\nlinemod,A,A,s,2,benchvise,6,pvnet,bop19,b\n"
+            ))
+            .contains("line 3: A (s): protocol, targets")
         );
     }
 }

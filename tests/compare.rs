@@ -96,6 +96,156 @@ fn every_format_matches_its_snapshot() {
     }
 }
 
+/// Compares `actual` with the snapshot `dir/file` (UPDATE_SNAPSHOTS=1 writes it).
+fn assert_snapshot(dir: &str, file: &str, got: &str) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(dir).join(file);
+    if std::env::var("UPDATE_SNAPSHOTS").is_ok_and(|v| v == "1") {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, got).unwrap();
+        return;
+    }
+    let expected = std::fs::read_to_string(&path).unwrap_or_else(|_| {
+        panic!(
+            "{} is missing (UPDATE_SNAPSHOTS=1 writes it)",
+            path.display()
+        )
+    });
+    assert!(got == expected, "{file} differs from {}", path.display());
+}
+
+#[test]
+fn a_run_under_the_columns_protocol_leaves_it_unmarked_in_every_format() {
+    // A pvnet run on every annotated frame beside table III: the PVNet
+    // column (pvnet, every frame) is like for like, the others are not.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = compare(
+        tmp.path(),
+        &[
+            format!("--run=P={}", fixture("lmo-pvnet")),
+            "--resamples=200".to_string(),
+            "--seed=1".to_string(),
+        ],
+    );
+    for file in [
+        "occlusion.md",
+        "occlusion.csv",
+        "occlusion.tex",
+        "report.json",
+        "index.html",
+    ] {
+        let got = std::fs::read_to_string(out.join(file)).unwrap();
+        assert_snapshot("tests/snapshots/compare-protocols", file, &got);
+    }
+    let md = std::fs::read_to_string(out.join("occlusion.md")).unwrap();
+    assert!(
+        md.contains("| PoseCNN ‡ | Pix2Pose ‡ | PVNet | DPOD ‡ | Paper ‡ | P |"),
+        "{md}"
+    );
+    assert!(!md.contains("- PVNet (cells marked ‡)"), "{md}");
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let occlusion = &json["tables"][1];
+    assert_eq!(occlusion["mixes_protocols"], true);
+    let pvnet = occlusion["columns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["label"] == "PVNet")
+        .unwrap();
+    assert_eq!(pvnet["like_for_like"], true);
+}
+
+#[test]
+fn strict_protocol_refuses_a_table_that_is_not_like_for_like() {
+    let tmp = tempfile::tempdir().unwrap();
+    let stderr = compare_fails(
+        &[
+            format!("--run=O={}", fixture("lmo-a")),
+            "--strict-protocol".to_string(),
+        ],
+        &tmp.path().join("refused"),
+    );
+    assert!(
+        stderr.contains("the occlusion table is not like for like: run O: bop, BOP'19 targets; PoseCNN column: protocol unknown"),
+        "{stderr}"
+    );
+    assert!(!tmp.path().join("refused").exists());
+}
+
+#[test]
+fn a_bop_run_beside_table_iii_is_marked_and_rescored_under_pvnet_it_is_not() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("megapose");
+    posebench()
+        .args(["run-eval", "--dataset"])
+        .arg(shared.join("lmo"))
+        .arg(format!(
+            "--backend=poses:{}",
+            common::megapose_csv(&shared).display()
+        ))
+        .arg("--out")
+        .arg(&run)
+        .assert()
+        .success();
+    let marked = compare(
+        &tmp.path().join("bop"),
+        &[
+            format!("--run=M={}", run.display()),
+            "--resamples=20".to_string(),
+        ],
+    );
+    let md = std::fs::read_to_string(marked.join("occlusion.md")).unwrap();
+    assert!(
+        md.contains("| PoseCNN ‡ | Pix2Pose ‡ | PVNet ‡ | DPOD ‡ | Paper ‡ | M |"),
+        "{md}"
+    );
+    assert!(md.contains("| 15.8 ‡ |"), "{md}");
+    assert!(
+        md.contains("- PVNet (cells marked ‡): run M: bop, BOP'19 targets; PVNet column: pvnet, every annotated frame"),
+        "{md}"
+    );
+    assert!(
+        md.contains("Mixes protocols: cells marked ‡ (published columns)"),
+        "{md}"
+    );
+    for (file, needle) in [
+        ("occlusion.csv", "Caption,\"Mixes protocols"),
+        (
+            "occlusion.tex",
+            "\\caption{Occlusion LINEMOD: ADD(-S) accuracy (\\%). Mixes protocols",
+        ),
+        (
+            "report.json",
+            "\"unlike\": \"run M: bop, BOP'19 targets; PVNet column",
+        ),
+        ("index.html", "Mixes protocols: cells marked"),
+    ] {
+        let text = std::fs::read_to_string(marked.join(file)).unwrap();
+        assert!(text.contains(needle), "{file}: {needle}");
+    }
+
+    let rescored = compare(
+        &tmp.path().join("pvnet"),
+        &[
+            format!("--run=M={}", run.display()),
+            "--rescore".to_string(),
+            "--protocol=pvnet".to_string(),
+            "--resamples=20".to_string(),
+        ],
+    );
+    let md = std::fs::read_to_string(rescored.join("occlusion.md")).unwrap();
+    assert!(
+        md.contains("| PoseCNN ‡ | Pix2Pose ‡ | PVNet | DPOD ‡ | Paper ‡ | M |"),
+        "{md}"
+    );
+    assert!(md.contains("| 15.8 |"), "{md}");
+    assert!(!md.contains("- PVNet (cells marked ‡)"), "{md}");
+    assert!(md.contains("pvnet, every annotated frame"), "{md}");
+}
+
 #[test]
 fn tables_hold_the_published_columns_the_runs_and_known_paired_tests() {
     let tmp = tempfile::tempdir().unwrap();
@@ -112,16 +262,18 @@ fn tables_hold_the_published_columns_the_runs_and_known_paired_tests() {
         .collect();
     assert_eq!(
         labels,
+        // Every published LINEMOD column differs from the bop runs on BOP'19
+        // targets, so each is marked (‡).
         [
-            "BB8",
-            "Pix2Pose",
-            "PVNet",
-            "PoseCNN",
-            "DenseFusion",
-            "DPOD",
-            "Paper",
-            "DenseFusion (own table)",
-            "PVN3D",
+            "BB8 ‡",
+            "Pix2Pose ‡",
+            "PVNet ‡",
+            "PoseCNN ‡",
+            "DenseFusion ‡",
+            "DPOD ‡",
+            "Paper ‡",
+            "DenseFusion (own table) ‡",
+            "PVN3D ‡",
             "A",
             "B"
         ]
@@ -152,7 +304,7 @@ fn tables_hold_the_published_columns_the_runs_and_known_paired_tests() {
     assert!(linemod_md.contains("| eggbox* |"));
     assert!(linemod_md.contains("**100.0**"));
     let tex = std::fs::read_to_string(out.join("linemod.tex")).unwrap();
-    assert!(tex.contains("\\toprule") && tex.contains("\\textbf{99.4}"));
+    assert!(tex.contains("\\toprule") && tex.contains("\\textbf{99.4 \\textdaggerdbl{}}"));
 }
 
 #[test]
@@ -301,7 +453,7 @@ fn the_html_page_renders_in_headless_chromium_with_its_tables_and_plots() {
     assert!(dom.contains("<h2>Occlusion LINEMOD: ADD(-S) accuracy (%)</h2>"));
     assert!(dom.matches("<table>").count() >= 5, "tables");
     assert!(dom.contains("<td>holepuncher</td>"));
-    assert!(dom.contains("<b>99.4</b>"));
+    assert!(dom.contains("<b>99.4 ‡</b>"));
     // Two bar charts and one threshold plot per object with a run.
     let svgs = dom.matches("<svg").count();
     assert!(svgs >= 2 + 2 + 2, "{svgs} plots");

@@ -7,12 +7,13 @@ use anyhow::Context;
 use posebench::compare::{
     CompareSettings, HtmlReport, JsonReport, Metric, RunDirectory, TABLE_FORMATS, compare, read_run,
 };
+use posebench::dataset::TargetSet;
 use posebench::dataset::{Dataset, DatasetKind, open_dataset};
 use posebench::estimates::open_bop_results;
 use posebench::evaluation::criteria::criterion_names;
 use posebench::evaluation::{Candidates, evaluate_candidates};
 use posebench::output::write_atomic;
-use posebench::protocol::Protocol;
+use posebench::protocol::{MissRule, Protocol};
 use posebench::published::{built_in, parse_published};
 
 use super::progress::progress_bar;
@@ -30,9 +31,28 @@ pub struct Args {
     /// Dataset kind of --dataset (default: from its name or posebench.json).
     #[arg(long, value_parser = super::run_eval::parse_kind)]
     dataset_kind: Option<DatasetKind>,
-    /// Protocol for scoring results CSVs (`bop` or `densefusion`).
+    /// Protocol for scoring results CSVs, and every run with --rescore
+    /// (`bop`, `densefusion`, `pvn3d` or `pvnet`).
     #[arg(long, default_value = "bop", value_parser = super::run_eval::parse_protocol)]
     protocol: Protocol,
+    /// Targets for scoring results CSVs and --rescore: `bop19`, `classic`,
+    /// `all` or a BOP targets FILE. Default: the protocol's reference set.
+    #[arg(long, value_name = "SET", value_parser = super::run_eval::parse_targets)]
+    targets: Option<TargetSet>,
+    /// Miss rule for scoring results CSVs and --rescore (`count`,
+    /// `left-out`, `identity`). Default: the protocol's.
+    #[arg(long, value_name = "RULE", value_parser = super::run_eval::parse_misses)]
+    misses: Option<MissRule>,
+    /// Score every run directory's poses again under --protocol (and
+    /// --targets, --misses), on --dataset or the dataset its summary.json
+    /// names, so that runs made under other rules are compared like for
+    /// like without computing their poses again.
+    #[arg(long)]
+    rescore: bool,
+    /// Refuse a table in which a column was scored under another protocol
+    /// or target set than its first run (a published column included).
+    #[arg(long)]
+    strict_protocol: bool,
     /// Output folder: linemod.{md,csv,tex}, occlusion.{md,csv,tex}, report.json, index.html.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
@@ -66,22 +86,64 @@ fn parse_run_arg(s: &str) -> Result<(String, PathBuf), String> {
     }
 }
 
-/// Scores a BOP results CSV on `dataset` and reads it as a run.
+/// How results files and re-scored runs are scored.
+struct Scoring<'a> {
+    protocol: Protocol,
+    targets: Option<&'a TargetSet>,
+    misses: Option<MissRule>,
+}
+
+/// Scores a BOP results CSV on `dataset` (its targets set as `scoring`
+/// asks) and reads it as a run.
 fn score_results_file(
     name: &str,
     path: &Path,
     dataset: &Dataset,
-    protocol: Protocol,
+    scoring: &Scoring,
 ) -> anyhow::Result<RunDirectory> {
-    let candidates = Candidates::collect(dataset, open_bop_results(path)?, path)?;
-    let settings = protocol.settings(dataset.kind, 0);
-    let evaluation = evaluate_candidates(dataset, &candidates, &settings, &progress_bar())?;
+    let mut dataset = dataset.clone();
+    let mut settings = scoring.protocol.settings(dataset.kind, 0);
+    if let Some(rule) = scoring.misses {
+        settings.misses = rule;
+    }
+    settings.select_targets(&mut dataset, scoring.targets)?;
+    let candidates = Candidates::collect(&dataset, open_bop_results(path)?, path)?;
+    let evaluation = evaluate_candidates(&dataset, &candidates, &settings, &progress_bar())?;
     Ok(RunDirectory::from_evaluation(
         name,
         path,
         &evaluation,
-        dataset,
+        &dataset,
     )?)
+}
+
+/// The poses of run directory `dir` and the dataset it was scored on, from
+/// its `summary.json`: `poses.csv` of a method run, the results file of a
+/// `poses:` run.
+fn run_inputs(dir: &Path) -> anyhow::Result<(PathBuf, PathBuf, Option<DatasetKind>)> {
+    let summary_path = dir.join("summary.json");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&posebench::error::read_file(&summary_path)?)
+            .with_context(|| format!("{}: malformed JSON", summary_path.display()))?;
+    let backend = summary["backend"].as_str().unwrap_or_default();
+    let poses = match backend.strip_prefix("poses:") {
+        Some(file) => PathBuf::from(file),
+        None => dir.join("poses.csv"),
+    };
+    anyhow::ensure!(
+        poses.is_file(),
+        "{}: --rescore needs the run's poses, {}, which is missing",
+        dir.display(),
+        poses.display()
+    );
+    let dataset = summary["dataset"]["path"]
+        .as_str()
+        .map(PathBuf::from)
+        .with_context(|| format!("{}: no dataset.path", summary_path.display()))?;
+    let kind = summary["dataset"]["kind"]
+        .as_str()
+        .and_then(DatasetKind::parse);
+    Ok((poses, dataset, kind))
 }
 
 fn parse_metric(s: &str) -> Result<Metric, String> {
@@ -98,6 +160,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let published = match &args.published {
         Some(path) => parse_published(path, &posebench::error::read_text(path)?)?,
         None => built_in()?,
+    };
+    let scoring = Scoring {
+        protocol: args.protocol,
+        targets: args.targets.as_ref(),
+        misses: args.misses,
     };
     let mut runs = Vec::new();
     let mut dataset = None;
@@ -117,7 +184,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 dataset = Some(open_dataset(root, args.dataset_kind)?);
             }
             let dataset = dataset.as_ref().context("the dataset was just opened")?;
-            runs.push(score_results_file(name, path, dataset, args.protocol)?);
+            runs.push(score_results_file(name, path, dataset, &scoring)?);
+        } else if args.rescore {
+            let (poses, root, kind) = run_inputs(path)?;
+            let root = args.dataset.clone().unwrap_or(root);
+            let dataset = open_dataset(&root, args.dataset_kind.or(kind))
+                .with_context(|| format!("--rescore of {name}: its dataset"))?;
+            runs.push(score_results_file(name, &poses, &dataset, &scoring)?);
         } else {
             runs.push(read_run(name, path)?);
         }
@@ -127,6 +200,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         resamples: args.resamples,
         seed: args.seed,
         allow_mixed: args.allow_mixed,
+        strict_protocol: args.strict_protocol,
     };
     let tables = compare(&published, &runs, &settings)?;
     let mut files = Vec::new();

@@ -39,6 +39,26 @@ fn title(table: &Table) -> String {
     format!("{bench}: {} {what} (%)", metric_label(table.metric))
 }
 
+/// The table's caption after its title: whether every column was scored
+/// under the first run's rules, and what marks the ones that were not.
+pub fn caption(table: &Table) -> String {
+    let Some(reference) = &table.reference else {
+        return "Published columns only: no run to compare their protocols with.".to_string();
+    };
+    let marked = match (table.unlike_published, table.mixed_runs) {
+        (false, false) => {
+            return format!("Like for like: every column was scored under {reference}.");
+        }
+        (true, false) => "cells marked ‡ (published columns)",
+        (false, true) => "runs marked †",
+        (true, true) => "cells marked ‡ (published columns) and runs marked †",
+    };
+    format!(
+        "Mixes protocols: {marked} were scored under other rules or targets than the first run \
+         ({reference}); the notes name each difference."
+    )
+}
+
 /// A metric as papers name it.
 pub fn metric_label(m: Metric) -> &'static str {
     m.0.label()
@@ -50,8 +70,30 @@ fn cell(v: Option<f64>) -> String {
 
 /// `(label, cells, bold flags)` of the object rows, the mean row, the
 /// frame-weighted row and the miss row.
-fn grid(table: &Table) -> Vec<(String, Vec<String>, Vec<bool>)> {
+fn grid(table: &Table, mark_cells: bool) -> Vec<(String, Vec<String>, Vec<bool>)> {
     let is_best = |v: Option<f64>, best: Option<f64>| matches!((v, best), (Some(v), Some(b)) if format!("{v:.1}") == format!("{b:.1}"));
+    // A published cell scored under other rules than the first run: ‡.
+    let marks: Vec<bool> = table
+        .columns
+        .iter()
+        .map(|c| {
+            mark_cells
+                && matches!(
+                    &c.kind,
+                    ColumnKind::Published {
+                        unlike: Some(_),
+                        ..
+                    }
+                )
+        })
+        .collect();
+    let marked = |text: String, mark: &bool| {
+        if *mark && text != "–" {
+            format!("{text} ‡")
+        } else {
+            text
+        }
+    };
     let mut rows = Vec::new();
     for &id in &table.rows {
         let best = table.best(id);
@@ -62,14 +104,23 @@ fn grid(table: &Table) -> Vec<(String, Vec<String>, Vec<bool>)> {
             .collect();
         rows.push((
             table.object_label(id),
-            values.iter().map(|&v| cell(v)).collect(),
+            values
+                .iter()
+                .zip(&marks)
+                .map(|(&v, m)| marked(cell(v), m))
+                .collect(),
             values.iter().map(|&v| is_best(v, best)).collect(),
         ));
     }
     let best = table.best_mean();
     rows.push((
         "Mean over objects".to_string(),
-        table.columns.iter().map(|c| cell(c.mean)).collect(),
+        table
+            .columns
+            .iter()
+            .zip(&marks)
+            .map(|(c, m)| marked(cell(c.mean), m))
+            .collect(),
         table
             .columns
             .iter()
@@ -122,15 +173,15 @@ impl ReportFormat for MarkdownTable {
     }
 
     fn render(&self, table: &Table) -> String {
-        let mut out = format!("# {}\n\n", title(table));
+        let mut out = format!("# {}\n\n{}\n\n", title(table), caption(table));
         if table.metric.0.uses_symmetric_objects() {
             out.push_str("Objects marked * are symmetric (ADD-S). ");
         }
-        out.push_str("Best per row in bold. A target without an estimate counts as wrong.\n\n");
+        out.push_str("Best per row in bold. Each run's miss rule is its protocol's (Sources).\n\n");
         let heads: Vec<&str> = table.columns.iter().map(|c| c.label.as_str()).collect();
         let _ = writeln!(out, "| Object | {} |", heads.join(" | "));
         let _ = writeln!(out, "|:--|{}", "--:|".repeat(heads.len()));
-        for (label, cells, bold) in grid(table) {
+        for (label, cells, bold) in grid(table, true) {
             let cells: Vec<String> = cells
                 .iter()
                 .zip(bold)
@@ -196,7 +247,9 @@ impl ReportFormat for MarkdownTable {
         let _ = writeln!(out, "\n## Sources\n");
         for c in &table.columns {
             let source = match &c.kind {
-                ColumnKind::Published { source } => source.clone(),
+                ColumnKind::Published {
+                    source, protocol, ..
+                } => format!("{source}; {protocol}"),
                 ColumnKind::Run { dir, protocol, .. } => format!("{dir}, protocol {protocol}"),
             };
             let _ = writeln!(out, "- {}: {source}", c.label);
@@ -256,7 +309,7 @@ impl ReportFormat for CsvTable {
             out.push_str(&csv_field(&c.label));
         }
         out.push('\n');
-        for (label, cells, _) in grid(table) {
+        for (label, cells, _) in grid(table, false) {
             out.push_str(&csv_field(&label));
             for c in cells {
                 out.push(',');
@@ -264,6 +317,18 @@ impl ReportFormat for CsvTable {
             }
             out.push('\n');
         }
+        out.push_str("Protocol and targets");
+        for c in &table.columns {
+            let rules = match &c.kind {
+                ColumnKind::Published { protocol, .. } | ColumnKind::Run { protocol, .. } => {
+                    protocol
+                }
+            };
+            out.push(',');
+            out.push_str(&csv_field(rules));
+        }
+        out.push('\n');
+        let _ = writeln!(out, "Caption,{}", csv_field(&caption(table)));
         out
     }
 }
@@ -282,6 +347,7 @@ pub fn latex_escape(s: &str) -> String {
             '^' => out.push_str("\\textasciicircum{}"),
             '–' => out.push_str("--"),
             '†' => out.push_str("\\textdagger{}"),
+            '‡' => out.push_str("\\textdaggerdbl{}"),
             _ => out.push(ch),
         }
     }
@@ -297,7 +363,12 @@ impl ReportFormat for LatexTable {
         let n = table.columns.len();
         let mut out =
             String::from("% Needs \\usepackage{booktabs}.\n\\begin{table}\n\\centering\n");
-        let _ = writeln!(out, "\\caption{{{}}}", latex_escape(&title(table)));
+        let _ = writeln!(
+            out,
+            "\\caption{{{}. {}}}",
+            latex_escape(&title(table)),
+            latex_escape(&caption(table))
+        );
         let _ = writeln!(out, "\\begin{{tabular}}{{l{}}}\n\\toprule", "r".repeat(n));
         let heads: Vec<String> = table
             .columns
@@ -305,7 +376,7 @@ impl ReportFormat for LatexTable {
             .map(|c| latex_escape(&c.label))
             .collect();
         let _ = writeln!(out, "Object & {} \\\\\n\\midrule", heads.join(" & "));
-        let rows = grid(table);
+        let rows = grid(table, true);
         let objects = table.rows.len();
         for (i, (label, cells, bold)) in rows.into_iter().enumerate() {
             if i == objects {
@@ -345,9 +416,16 @@ impl JsonReport {
                             "mean": c.mean,
                         });
                         match &c.kind {
-                            ColumnKind::Published { source } => {
+                            ColumnKind::Published {
+                                source,
+                                protocol,
+                                unlike,
+                            } => {
                                 v["kind"] = json!("published");
                                 v["source"] = json!(source);
+                                v["protocol"] = json!(protocol);
+                                v["like_for_like"] = json!(unlike.is_none());
+                                v["unlike"] = json!(unlike);
                             }
                             ColumnKind::Run {
                                 dir,
@@ -383,6 +461,8 @@ impl JsonReport {
                     .collect();
                 json!({
                     "benchmark": t.benchmark.name(),
+                    "caption": caption(t),
+                    "mixes_protocols": t.unlike_published || t.mixed_runs,
                     "metric": t.metric.name(),
                     "rows": t.rows,
                     "symmetric": t.symmetric,

@@ -20,7 +20,7 @@ pub use runs::{RunDirectory, parse_run, read_run};
 
 use std::collections::BTreeMap;
 
-use crate::dataset::{DatasetKind, linemod_object_name};
+use crate::dataset::{DatasetKind, TargetSet, linemod_object_name};
 use crate::error::{Error, Result};
 use crate::evaluation::criteria::{ADD_OR_ADDS, CRITERIA, Criterion, criterion};
 use crate::published::{Benchmark, Finding, PublishedColumn, check};
@@ -97,6 +97,9 @@ pub struct CompareSettings {
     pub seed: u64,
     /// Put runs of different protocols or scenes in one table, marked.
     pub allow_mixed: bool,
+    /// Refuse a table in which any column was scored under other rules
+    /// than its first run (a published column included).
+    pub strict_protocol: bool,
 }
 
 /// Where a column comes from.
@@ -106,13 +109,18 @@ pub enum ColumnKind {
     Published {
         /// The source.
         source: String,
+        /// The protocol and targets it was scored under, in words.
+        protocol: String,
+        /// Why its cells are not like for like with the table's first run,
+        /// when they are not (cells marked ‡).
+        unlike: Option<String>,
     },
     /// A run directory of this project.
     Run {
         /// Where the outcomes come from, in words (a run directory, or a
         /// results file scored by compare-methods).
         dir: String,
-        /// Protocol and scenes, for the reader.
+        /// Protocol and targets, in words.
         protocol: String,
         /// Targets per object.
         targets: BTreeMap<u32, u64>,
@@ -186,6 +194,14 @@ pub struct Table {
     pub pairs: Vec<PairComparison>,
     /// Notes (mixed settings, runs on other targets).
     pub notes: Vec<String>,
+    /// Whether some published columns were scored under other rules or
+    /// targets than the first run (their cells marked ‡).
+    pub unlike_published: bool,
+    /// Whether some runs were scored under other settings than the first
+    /// (marked †).
+    pub mixed_runs: bool,
+    /// The protocol and targets of the first run, in words (`None` without runs).
+    pub reference: Option<String>,
 }
 
 impl Table {
@@ -260,22 +276,59 @@ fn build_table(
         }
     }
     let mut columns = Vec::new();
+    let mut notes = Vec::new();
+    let reference = runs.first();
     if settings.metric.is_add_or_adds() {
         for p in published.iter().filter(|p| p.benchmark == benchmark) {
+            let unlike = reference.and_then(|r| unlike_published(r, p));
+            if let Some(why) = &unlike {
+                if settings.strict_protocol {
+                    return Err(Error::NeedsSetting {
+                        message: format!(
+                            "the {} table is not like for like: {why}",
+                            benchmark.name()
+                        ),
+                        setting: "strict protocol",
+                        remedy: "without it, the table marks such cells (‡)".to_string(),
+                    });
+                }
+                notes.push(format!("{} (cells marked ‡): {why}", p.label));
+            }
             columns.push(Column {
-                label: p.label.clone(),
+                label: if unlike.is_some() {
+                    format!("{} ‡", p.label)
+                } else {
+                    p.label.clone()
+                },
                 values: p.values.clone(),
                 mean: p.stated_mean,
                 kind: ColumnKind::Published {
                     source: p.source.clone(),
+                    protocol: published_rules(p),
+                    unlike,
                 },
             });
         }
     }
-    let mut notes = Vec::new();
-    let reference = runs.first().map(|r| r.settings_key());
+    let reference_key = reference.map(|r| r.settings_key());
     for r in runs {
-        let mixed = reference.as_ref().is_some_and(|k| *k != r.settings_key());
+        let mixed = reference_key
+            .as_ref()
+            .is_some_and(|k| *k != r.settings_key());
+        if mixed && settings.strict_protocol {
+            return Err(Error::NeedsSetting {
+                message: format!(
+                    "the {} table is not like for like: runs {} and {} differ in {}",
+                    benchmark.name(),
+                    runs[0].name,
+                    r.name,
+                    runs[0].difference(r)
+                ),
+                setting: "strict protocol",
+                remedy: "without it (and with --allow-mixed), the table marks such runs (†)"
+                    .to_string(),
+            });
+        }
         if mixed && !settings.allow_mixed {
             return Err(Error::NeedsSetting {
                 message: format!(
@@ -337,11 +390,26 @@ fn build_table(
         .first()
         .map(|r| r.symmetric_for(settings.metric))
         .unwrap_or_else(|| vec![10, 11]);
+    let unlike_published = columns.iter().any(|c| {
+        matches!(
+            &c.kind,
+            ColumnKind::Published {
+                unlike: Some(_),
+                ..
+            }
+        )
+    });
+    let mixed_runs = columns
+        .iter()
+        .any(|c| matches!(&c.kind, ColumnKind::Run { mixed: true, .. }));
     Ok(Table {
         benchmark,
         metric: settings.metric,
         rows,
         symmetric,
+        unlike_published,
+        mixed_runs,
+        reference: reference.map(|r| run_rules(r)),
         columns,
         findings: findings
             .iter()
@@ -351,6 +419,46 @@ fn build_table(
         pairs,
         notes,
     })
+}
+
+/// A run's protocol and targets in words (`bop, BOP'19 targets`).
+fn run_rules(r: &RunDirectory) -> String {
+    format!("{}, {}", r.protocol, r.target_set_description())
+}
+
+/// A published column's protocol and targets in words, `unknown` where
+/// its source does not say.
+fn published_rules(p: &PublishedColumn) -> String {
+    let targets = match p.targets.as_deref().map(TargetSet::parse) {
+        Some(set) => set.describe(),
+        None => "targets unknown".to_string(),
+    };
+    format!(
+        "{}, {targets}",
+        p.protocol.as_deref().unwrap_or("protocol unknown")
+    )
+}
+
+/// Why published column `p` is not like for like with run `r`, or `None`
+/// when it was scored under the run's protocol on the run's target set.
+fn unlike_published(r: &RunDirectory, p: &PublishedColumn) -> Option<String> {
+    let same_protocol = p.protocol.as_deref() == Some(r.protocol.as_str());
+    let same_targets = p.targets.is_some() && p.targets.as_deref() == r.target_set();
+    if same_protocol && same_targets {
+        return None;
+    }
+    let unknown = if p.protocol.is_none() || p.targets.is_none() {
+        format!(" ({})", p.protocol_basis)
+    } else {
+        String::new()
+    };
+    Some(format!(
+        "run {}: {}; {} column: {}{unknown}",
+        r.name,
+        run_rules(r),
+        p.label,
+        published_rules(p)
+    ))
 }
 
 fn run_column(
@@ -405,7 +513,7 @@ fn run_column(
             } else {
                 format!("run directory {}", r.dir.display())
             },
-            protocol: r.protocol.clone(),
+            protocol: run_rules(r),
             targets: r.targets.clone(),
             missed: r.missed.clone(),
             frame_weighted: aggregate.percent_of_parts(&per_object),

@@ -51,6 +51,19 @@ pub struct RunDirectory {
 }
 
 impl RunDirectory {
+    /// The target set the run scored (`bop19`, `classic`, `all`, `file
+    /// NAME`), `None` for a run of a posebench that did not record it.
+    pub fn target_set(&self) -> Option<&str> {
+        self.protocol_settings["targets"].as_str()
+    }
+
+    /// The target set in words, for notes.
+    pub fn target_set_description(&self) -> &str {
+        self.protocol_settings["targets_description"]
+            .as_str()
+            .unwrap_or("targets not recorded (a run of an older posebench)")
+    }
+
     /// What must agree between runs of one table.
     pub fn settings_key(&self) -> (String, String, Vec<u32>) {
         (
@@ -68,8 +81,16 @@ impl RunDirectory {
                 "protocol ({} vs {})",
                 self.protocol, other.protocol
             ));
+        } else if self.target_set() != other.target_set() {
+            parts.push(format!(
+                "targets ({} vs {})",
+                self.target_set_description(),
+                other.target_set_description()
+            ));
         } else if self.protocol_settings != other.protocol_settings {
-            parts.push("protocol settings (models, points or symmetric objects)".to_string());
+            parts.push(
+                "protocol settings (models, points, symmetric objects or miss rule)".to_string(),
+            );
         }
         if self.scenes != other.scenes {
             parts.push(format!("scenes ({:?} vs {:?})", self.scenes, other.scenes));

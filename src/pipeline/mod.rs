@@ -34,7 +34,7 @@ use crate::backend::DirectionModel;
 use crate::dataset::{Dataset, ImageGt, ImageId};
 use crate::error::{Error, Result};
 use crate::estimates::Estimate;
-use crate::image_io::read_mask_png;
+use crate::image_io::{read_mask_png, read_segnet_label};
 use crate::keypoints::KeypointsFile;
 use crate::math::{Point3, Pose, Vector3};
 use crate::observation::{Observation, RgbCrop, instance_seed, sample_points};
@@ -55,13 +55,54 @@ pub enum MaskSource {
     /// detection. One mask per object and image, so an object with several
     /// target instances in an image gets one estimate.
     Predicted(PathBuf),
+    /// DenseFusion's predicted segmentations (`segnet_results`):
+    /// `DIR/{obj_id:02}_label/{im_id:04}_label.png`, 8-bit grey, 255 = the
+    /// object; a missing file is a missed detection.
+    Segnet(PathBuf),
 }
 
 impl MaskSource {
+    /// Predicted masks in `dir`: DenseFusion's `segnet_results` layout when
+    /// `dir` holds an `NN_label` folder, else posebench's own.
+    pub fn predicted(dir: PathBuf) -> Self {
+        let segnet = std::fs::read_dir(&dir).is_ok_and(|entries| {
+            entries.flatten().any(|e| {
+                let name = e.file_name();
+                let name = name.to_string_lossy();
+                e.path().is_dir()
+                    && name.len() == 8
+                    && name.ends_with("_label")
+                    && name[..2].bytes().all(|b| b.is_ascii_digit())
+            })
+        });
+        if segnet {
+            MaskSource::Segnet(dir)
+        } else {
+            MaskSource::Predicted(dir)
+        }
+    }
+
     /// The predicted mask file of an object in an image.
     pub fn predicted_path(dir: &Path, image: ImageId, obj_id: u32) -> PathBuf {
         dir.join(format!("{:06}", image.scene_id))
             .join(format!("{:06}_{obj_id:06}.png", image.im_id))
+    }
+
+    /// The `segnet_results` label of an object in an image.
+    pub fn segnet_path(dir: &Path, image: ImageId, obj_id: u32) -> PathBuf {
+        dir.join(format!("{obj_id:02}_label"))
+            .join(format!("{:04}_label.png", image.im_id))
+    }
+
+    /// The source in words, as `summary.json` states it.
+    pub fn describe(&self) -> String {
+        match self {
+            MaskSource::Dataset => "dataset visible masks".to_string(),
+            MaskSource::Predicted(dir) => format!("predicted: {}", dir.display()),
+            MaskSource::Segnet(dir) => {
+                format!("predicted, DenseFusion's segnet_results: {}", dir.display())
+            }
+        }
     }
 }
 
@@ -447,13 +488,22 @@ fn observe_image(
             MaskSource::Dataset => masks.push((gt_id, obj_id, image.read_visible_mask(id, gt_id)?)),
             // One predicted mask per object and image: it serves the
             // object's first target instance only.
-            MaskSource::Predicted(_) if masks.iter().any(|m: &(usize, u32, _)| m.1 == obj_id) => {}
+            MaskSource::Predicted(_) | MaskSource::Segnet(_)
+                if masks.iter().any(|m: &(usize, u32, _)| m.1 == obj_id) => {}
             MaskSource::Predicted(dir) => {
                 let path = MaskSource::predicted_path(dir, id, obj_id);
                 if path.is_file() {
                     masks.push((gt_id, obj_id, read_mask_png(&path, Some(image.size()))?));
                 } else {
                     failures.push(fail(format!("no predicted mask {}", path.display())));
+                }
+            }
+            MaskSource::Segnet(dir) => {
+                let path = MaskSource::segnet_path(dir, id, obj_id);
+                if path.is_file() {
+                    masks.push((gt_id, obj_id, read_segnet_label(&path, Some(image.size()))?));
+                } else {
+                    failures.push(fail(format!("no segnet label {}", path.display())));
                 }
             }
         }

@@ -10,7 +10,6 @@ use crate::error::{Error, Result};
 use crate::evaluation::{CRITERIA, Evaluation, ad_curve_thresholds};
 use crate::metrics::matching::{Recall, bop19_mspd_thresholds, bop19_mssd_thresholds};
 use crate::metrics::vsd::bop19_vsd_taus;
-use crate::pipeline::MaskSource;
 use crate::protocol::ProtocolSummary;
 
 /// The run summary.
@@ -283,10 +282,7 @@ impl RunReport for SummaryJson {
                             iterations.iter().sum::<usize>() as f64 / iterations.len() as f64
                         })
                     },
-                    masks: match &p.settings.masks {
-                        MaskSource::Dataset => "dataset visible masks".to_string(),
-                        MaskSource::Predicted(dir) => format!("predicted: {}", dir.display()),
-                    },
+                    masks: p.settings.masks.describe(),
                     keypoints: p.keypoints_source.clone(),
                     instances: p.run.instance_count(),
                     solved: p.run.solved.len(),

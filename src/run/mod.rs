@@ -330,7 +330,7 @@ fn method_setup(m: &MethodConfig, seed: u64, dataset: &Dataset) -> Result<Method
         masks: m
             .masks
             .clone()
-            .map_or(MaskSource::Dataset, MaskSource::Predicted),
+            .map_or(MaskSource::Dataset, MaskSource::predicted),
     };
     Ok(MethodSetup {
         settings,
