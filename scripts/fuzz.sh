@@ -4,7 +4,8 @@
 #   bash scripts/fuzz.sh [SECONDS] [TARGET...]
 #
 # Targets (default: all): ply obj bop_json linemod_yaml results_csv png
-# keypoints_json run_files journal (cargo fuzz / libFuzzer, `fuzz/`) and npz (the
+# keypoints_json run_files journal targets segnet_label published (cargo fuzz /
+# libFuzzer, `fuzz/`) and npz (the
 # training script's samples loader, with atheris).
 #
 # Seeds come from fuzz/corpus/TARGET (read only); what the fuzzer learns goes
@@ -22,7 +23,7 @@ seconds="${1:-600}"
 shift || true
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
-    targets=(ply obj bop_json linemod_yaml results_csv png keypoints_json run_files journal npz)
+    targets=(ply obj bop_json linemod_yaml results_csv png keypoints_json run_files journal targets segnet_label published npz)
 fi
 
 command -v cargo-fuzz > /dev/null || cargo install cargo-fuzz --locked

@@ -14,12 +14,14 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::compare::read_run;
-use crate::dataset::{Dataset, DatasetKind, open_dataset};
+use crate::compare::{CompareSettings, Metric, TABLE_FORMATS, compare, read_run};
+use crate::dataset::{
+    Dataset, DatasetKind, TargetSet, open_dataset, parse_split_list, select_targets,
+};
 use crate::error::{Error, Result, read_text};
 use crate::estimates::{Estimate, read_bop_results};
 use crate::evaluation::evaluate;
-use crate::image_io::{read_depth_png, read_mask_png, read_rgb};
+use crate::image_io::{read_depth_png, read_mask_png, read_rgb, read_segnet_label};
 use crate::job::journal::{JOURNAL_FILE, Journal, read_journal};
 use crate::keypoints::KeypointsFile;
 use crate::mesh::load_mesh;
@@ -52,11 +54,20 @@ pub enum FuzzTarget {
     /// A run's journal (`run-eval --resume`, `merge`), read and then opened
     /// to resume.
     Journal,
+    /// A target set: a BOP targets file (`--targets FILE`) put in place of
+    /// the small dataset's targets, or a split list (`test.txt`) of the small
+    /// `Linemod_preprocessed`; either scored under every protocol.
+    Targets,
+    /// A segmentation label of DenseFusion's `segnet_results` (`--masks`).
+    SegnetLabel,
+    /// A published-results CSV, put beside a run in both comparison tables
+    /// (the protocol marks included).
+    Published,
 }
 
 impl FuzzTarget {
     /// Every target.
-    pub const ALL: [FuzzTarget; 9] = [
+    pub const ALL: [FuzzTarget; 12] = [
         FuzzTarget::Ply,
         FuzzTarget::Obj,
         FuzzTarget::BopJson,
@@ -66,6 +77,9 @@ impl FuzzTarget {
         FuzzTarget::KeypointsJson,
         FuzzTarget::RunFiles,
         FuzzTarget::Journal,
+        FuzzTarget::Targets,
+        FuzzTarget::SegnetLabel,
+        FuzzTarget::Published,
     ];
 
     /// The target's name: its binary in `fuzz/` and its corpus folder.
@@ -80,6 +94,9 @@ impl FuzzTarget {
             FuzzTarget::KeypointsJson => "keypoints_json",
             FuzzTarget::RunFiles => "run_files",
             FuzzTarget::Journal => "journal",
+            FuzzTarget::Targets => "targets",
+            FuzzTarget::SegnetLabel => "segnet_label",
+            FuzzTarget::Published => "published",
         }
     }
 
@@ -136,6 +153,51 @@ impl FuzzTarget {
                 let path = put(dir, JOURNAL_FILE, data)?;
                 let content = read_journal(&path)?;
                 Journal::resume(&path, &content.header).map(drop)
+            }
+            FuzzTarget::Targets => {
+                let (file, content) = choose(TARGET_FILES, data);
+                let dataset = if file == "targets.json" {
+                    let mut dataset =
+                        open_dataset(&write_fixture(dir, BOP_FIXTURE)?, FIXTURE_KIND)?;
+                    let path = put(dir, file, content)?;
+                    select_targets(&mut dataset, &TargetSet::File(path))?;
+                    dataset
+                } else {
+                    let root = write_fixture(dir, LINEMOD_FIXTURE)?;
+                    let path = put(&root, file, content)?;
+                    parse_split_list(&path, &read_text(&path)?)?;
+                    open_dataset(&root, FIXTURE_KIND)?
+                };
+                let estimates = ground_truth_estimates(&dataset);
+                for protocol in Protocol::all() {
+                    let mut settings = protocol.settings(dataset.kind, 0);
+                    settings.targets = dataset.target_set.clone();
+                    evaluate(&dataset, &estimates, &dataset.root, &settings, &Silent)?;
+                }
+                Ok(())
+            }
+            FuzzTarget::SegnetLabel => {
+                let path = put(dir, "0000_label.png", data)?;
+                let sized = read_segnet_label(&path, Some((8, 6)));
+                read_segnet_label(&path, None).and(sized).map(drop)
+            }
+            FuzzTarget::Published => {
+                let path = put(dir, "published.csv", data)?;
+                let published = parse_published(&path, &read_text(&path)?)?;
+                let run = read_run("fuzzed", &write_fixture_run(dir)?)?;
+                let settings = CompareSettings {
+                    metric: Metric::add_or_adds(),
+                    resamples: 10,
+                    seed: 0,
+                    allow_mixed: false,
+                    strict_protocol: false,
+                };
+                for table in compare(&published, &[run], &settings)? {
+                    for format in TABLE_FORMATS {
+                        format.render(&table);
+                    }
+                }
+                Ok(())
             }
         }
     }
@@ -235,6 +297,10 @@ const LINEMOD_FILES: &[&str] = &[
     "models/models_info.yml",
     "data/01/test.txt",
 ];
+
+/// The files of the targets target: a BOP targets file, or the split list
+/// of [`LINEMOD_FIXTURE`].
+const TARGET_FILES: &[&str] = &["targets.json", "data/01/test.txt"];
 
 /// The files the run-files target replaces (the last is read alone).
 const RUN_FILES: &[&str] = &["summary.json", "targets.csv", "published.csv"];
