@@ -69,9 +69,11 @@ class Dataset:
         self.model_paths = {
             i: self.root / "models" / f"obj_{i:06d}.ply" for i in self.diameters
         }
-        self.gt = {}
+        self.gt, self.cameras = {}, {}
         for scene_dir in sorted((self.root / "test").iterdir()):
             scene = int(scene_dir.name)
+            for im, camera in json.loads((scene_dir / "scene_camera.json").read_text()).items():
+                self.cameras[(scene, int(im))] = np.array(camera["cam_K"]).reshape(3, 3)
             for im, records in json.loads((scene_dir / "scene_gt.json").read_text()).items():
                 self.gt[(scene, int(im))] = [
                     (r["obj_id"], pose(r["cam_R_m2c"], r["cam_t_m2c"])) for r in records
@@ -99,12 +101,13 @@ class Dataset:
         self.model_paths = {
             i: self.root / "models" / f"obj_{i:02d}.ply" for i in self.diameters
         }
-        self.gt, self.targets = {}, []
+        self.gt, self.cameras, self.targets = {}, {}, []
         for obj in sorted(self.diameters):
             folder = self.root / "data" / f"{obj:02d}"
             if not folder.is_dir():
                 continue
             gt = yaml.safe_load((folder / "gt.yml").read_text())
+            info = yaml.safe_load((folder / "info.yml").read_text())
             for line in (folder / "test.txt").read_text().split():
                 frame = int(line)
                 # The pose whose obj_id is the folder's object (DenseFusion's
@@ -113,6 +116,7 @@ class Dataset:
                     (r["obj_id"], pose(r["cam_R_m2c"], r["cam_t_m2c"]))
                     for r in gt[frame]
                 ]
+                self.cameras[(obj, frame)] = np.array(info[frame]["cam_K"]).reshape(3, 3)
                 self.targets.append(((obj, frame), obj))
 
     def ground_truth(self, image, obj):
@@ -173,11 +177,31 @@ def adds_gt_to_est(points, est, gt):
     return np.mean(distances)
 
 
+def projection_error(points, k, est, gt):
+    """PVNet's projection_2d: the mean pixel distance of the projected points."""
+    def project(p):
+        xyz = transform(points, p) @ k.T
+        return xyz[:, :2] / xyz[:, 2:]
+    return np.mean(np.linalg.norm(project(est) - project(gt), axis=1))
+
+
+def cm_degree_5(est, gt):
+    """PVNet's cm_degree_5_metric: translation below 5 cm and rotation below 5 degrees."""
+    translation_cm = np.linalg.norm(est[1] - gt[1]) / 10.0
+    trace = min(np.trace(est[0] @ gt[0].T), 3.0)
+    with np.errstate(invalid="ignore"):
+        angle = np.rad2deg(np.arccos((trace - 1.0) / 2.0))
+    return bool(translation_cm < 5 and angle < 5)
+
+
 def score(protocol, dataset, estimates, draws):
     counts = {}
     models = {}
     for image, obj in dataset.targets:
         c = counts.setdefault(obj, {"successes": 0, "counted": 0, "lost": 0})
+        if protocol == "pvnet":
+            c.setdefault("proj_successes", 0)
+            c.setdefault("rete_successes", 0)
         if obj not in models:
             models[obj] = ply_vertices(dataset.model_paths[obj])
         vertices = models[obj]
@@ -208,6 +232,9 @@ def score(protocol, dataset, estimates, draws):
                 continue
             distance = (adds_gt_to_est if obj in SYMMETRIC else add)(vertices, est, gt)
             threshold = 0.1 * 10.0 * PVNET_DIAMETERS_CM[obj]
+            k = dataset.cameras[image]
+            c["proj_successes"] += int(projection_error(vertices, k, est, gt) < 5)
+            c["rete_successes"] += int(cm_degree_5(est, gt))
         else:
             sys.exit(f"unknown protocol {protocol}")
         c["counted"] += 1

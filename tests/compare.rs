@@ -166,7 +166,7 @@ fn strict_protocol_refuses_a_table_that_is_not_like_for_like() {
         &tmp.path().join("refused"),
     );
     assert!(
-        stderr.contains("the occlusion table is not like for like: run O: bop, BOP'19 targets; PoseCNN column: protocol unknown"),
+        stderr.contains("the occlusion table is not like for like, and strict protocol refuses it: run O: bop, BOP'19 targets; PoseCNN column: protocol unknown"),
         "{stderr}"
     );
     assert!(!tmp.path().join("refused").exists());

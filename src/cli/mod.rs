@@ -40,6 +40,8 @@ const SETTING_FLAGS: &[(&str, &str)] = &[
     ("images per scene", "--images"),
     ("dataset kind", "--dataset-kind"),
     ("allow mixed", "--allow-mixed"),
+    ("strict protocol", "--strict-protocol"),
+    ("targets", "--targets"),
 ];
 
 /// posebench: trusted, fast evaluation of 6D object pose estimation on

@@ -283,14 +283,11 @@ fn build_table(
             let unlike = reference.and_then(|r| unlike_published(r, p));
             if let Some(why) = &unlike {
                 if settings.strict_protocol {
-                    return Err(Error::NeedsSetting {
-                        message: format!(
-                            "the {} table is not like for like: {why}",
-                            benchmark.name()
-                        ),
-                        setting: "strict protocol",
-                        remedy: "without it, the table marks such cells (‡)".to_string(),
-                    });
+                    return Err(Error::Config(format!(
+                        "the {} table is not like for like, and strict protocol refuses it: {why} \
+                         (without it, the table marks such cells ‡)",
+                        benchmark.name()
+                    )));
                 }
                 notes.push(format!("{} (cells marked ‡): {why}", p.label));
             }
@@ -316,18 +313,14 @@ fn build_table(
             .as_ref()
             .is_some_and(|k| *k != r.settings_key());
         if mixed && settings.strict_protocol {
-            return Err(Error::NeedsSetting {
-                message: format!(
-                    "the {} table is not like for like: runs {} and {} differ in {}",
-                    benchmark.name(),
-                    runs[0].name,
-                    r.name,
-                    runs[0].difference(r)
-                ),
-                setting: "strict protocol",
-                remedy: "without it (and with --allow-mixed), the table marks such runs (†)"
-                    .to_string(),
-            });
+            return Err(Error::Config(format!(
+                "the {} table is not like for like, and strict protocol refuses it: runs {} and {} \
+                 differ in {}",
+                benchmark.name(),
+                runs[0].name,
+                r.name,
+                runs[0].difference(r)
+            )));
         }
         if mixed && !settings.allow_mixed {
             return Err(Error::NeedsSetting {

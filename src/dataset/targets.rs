@@ -212,29 +212,26 @@ pub fn select_targets(dataset: &mut Dataset, set: &TargetSet) -> Result<()> {
     let targets = match set {
         TargetSet::Bop19 => {
             return Err(unavailable(format!(
-                "the {} layout has no test_targets_bop19.json (its targets are the {})",
+                "is not in the {} layout (no test_targets_bop19.json; its targets are the {})",
                 dataset.format,
                 dataset.target_set.describe()
             )));
         }
         TargetSet::Classic => {
             return Err(unavailable(format!(
-                "the classic LINEMOD split is read from DenseFusion's Linemod_preprocessed \
-                 (data/NN/test.txt), and this is a {} dataset; no public copy of the lists ships \
-                 with posebench: score a Linemod_preprocessed folder, or give the targets as a \
-                 BOP targets file",
+                "is read from DenseFusion's Linemod_preprocessed (data/NN/test.txt), and this is \
+                 a {} dataset: no public copy of the per-object lists ships with posebench; score \
+                 a Linemod_preprocessed folder, or give the targets as a BOP targets file",
                 dataset.format
             )));
         }
         TargetSet::Training => {
-            return Err(unavailable(
-                "training targets come with the training split only".to_string(),
-            ));
+            return Err(unavailable("come with the training split only".to_string()));
         }
         TargetSet::All if dataset.target_set == TargetSet::Classic => {
             return Err(unavailable(
-                "Linemod_preprocessed holds the classic split's frames only (every annotated \
-                 LINEMOD frame includes its training frames)"
+                "is not in Linemod_preprocessed, which holds the classic split's frames only \
+                 (every annotated LINEMOD frame includes its training frames)"
                     .to_string(),
             ));
         }
@@ -242,7 +239,7 @@ pub fn select_targets(dataset: &mut Dataset, set: &TargetSet) -> Result<()> {
         TargetSet::File(path) => parse_targets_file(path, &read_file(path)?, dataset)?,
     };
     if targets.is_empty() {
-        return Err(unavailable("it holds no targets".to_string()));
+        return Err(unavailable("holds no targets".to_string()));
     }
     dataset.targets = targets;
     dataset.target_set = set.clone();
