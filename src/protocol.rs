@@ -4,6 +4,7 @@
 //! threshold. Every output names the protocol that produced it.
 
 use std::collections::BTreeSet;
+use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
@@ -284,6 +285,9 @@ pub struct ProtocolSettings {
     pub targets_note: Option<String>,
     /// Where the diameters come from.
     pub diameters: Diameters,
+    /// Meshes in PVNet's layout (`DIR/NAME/NAME.ply`, metres) that replace
+    /// the protocol's model set, when a user has them.
+    pub models_dir: Option<PathBuf>,
 }
 
 /// The settings of a protocol as every output states them, in words: every
@@ -292,8 +296,9 @@ pub struct ProtocolSettings {
 pub struct ProtocolSummary {
     /// Where the rules come from.
     pub reference: &'static str,
-    /// The model folder (`models` or `models_eval`).
-    pub model_set: &'static str,
+    /// The model folder (`models` or `models_eval`), or the meshes given
+    /// in PVNet's layout.
+    pub model_set: String,
     /// Which vertices.
     pub points: String,
     /// The ADD-S direction.
@@ -327,7 +332,10 @@ impl ProtocolSettings {
     pub fn summary(&self) -> ProtocolSummary {
         ProtocolSummary {
             reference: self.protocol.rules().reference,
-            model_set: self.model_set.folder(),
+            model_set: match &self.models_dir {
+                Some(dir) => format!("{}/NAME/NAME.ply (PVNet's layout, metres)", dir.display()),
+                None => self.model_set.folder().to_string(),
+            },
             points: match self.points {
                 PointSelection::AllVertices => "every vertex".to_string(),
                 PointSelection::DrawnPerObject { count } => {
@@ -477,6 +485,7 @@ impl Protocol {
             targets: self.reference_targets(kind),
             targets_note: None,
             diameters: rules.diameters,
+            models_dir: None,
         }
     }
 }

@@ -450,3 +450,78 @@ fn target_sets_the_layout_lacks_are_refused_or_noted() {
         "{note}"
     );
 }
+
+#[test]
+fn pvnet_scores_with_meshes_in_pvnets_layout_when_given() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let lmo = shared.join("lmo");
+    // The dataset's own meshes written as PVNet ships its own: NAME/NAME.ply, metres.
+    let meshes = tmp.path().join("pvnet-meshes");
+    for (id, name) in [
+        (1, "ape"),
+        (5, "can"),
+        (6, "cat"),
+        (8, "driller"),
+        (9, "duck"),
+        (10, "eggbox"),
+        (11, "glue"),
+        (12, "holepuncher"),
+    ] {
+        let mut mesh =
+            posebench::mesh::load_mesh(&lmo.join(format!("models/obj_{id:06}.ply"))).unwrap();
+        for v in &mut mesh.vertices {
+            *v /= 1000.0;
+        }
+        std::fs::create_dir_all(meshes.join(name)).unwrap();
+        write_ascii_ply(&mesh, &meshes.join(name).join(format!("{name}.ply")));
+    }
+    let backend = format!("poses:{}", common::megapose_csv(&shared).display());
+    let own = run_eval(
+        &lmo,
+        &backend,
+        &tmp.path().join("own"),
+        &["--protocol=pvnet"],
+    );
+    let models = format!("--models={}", meshes.display());
+    let given = run_eval(
+        &lmo,
+        &backend,
+        &tmp.path().join("given"),
+        &["--protocol=pvnet", &models],
+    );
+    for criterion in ["ad", "proj", "rete"] {
+        let (a, b) = (
+            &own[criterion]["per_object"],
+            &given[criterion]["per_object"],
+        );
+        for (obj, value) in a.as_object().unwrap() {
+            let other = b[obj].as_f64().unwrap();
+            assert!(
+                (value.as_f64().unwrap() - other).abs() < 1e-9,
+                "{criterion} object {obj}"
+            );
+        }
+    }
+    assert!(
+        given["protocol_settings"]["model_set"]
+            .as_str()
+            .unwrap()
+            .contains("PVNet's layout")
+    );
+    std::fs::remove_file(meshes.join("glue/glue.ply")).unwrap();
+    let assert = posebench()
+        .arg("run-eval")
+        .arg("--dataset")
+        .arg(&lmo)
+        .arg(format!("--backend={backend}"))
+        .arg("--out")
+        .arg(tmp.path().join("missing"))
+        .args(["--protocol=pvnet", &models])
+        .assert()
+        .code(2);
+    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+    assert!(stderr.contains("glue.ply"), "{stderr}");
+}

@@ -59,6 +59,11 @@ pub struct Args {
     /// (scored as the identity pose, PVN3D). Default: the protocol's rule.
     #[arg(long, value_name = "RULE", value_parser = parse_misses)]
     pub misses: Option<MissRule>,
+    /// Score with meshes in PVNet's layout (`DIR/ape/ape.ply`, ..., in
+    /// metres, in the dataset's model frame) instead of the protocol's
+    /// model set: PVNet's own meshes, for the `pvnet` protocol.
+    #[arg(long, value_name = "DIR")]
+    pub models: Option<PathBuf>,
     /// Dataset kind (`lm` or `lmo`); decides the symmetric objects. Default:
     /// inferred from the dataset folder's name.
     #[arg(long, value_parser = parse_kind)]
@@ -180,6 +185,7 @@ impl Args {
             scenes: self.scenes.clone(),
             targets: self.targets.clone(),
             misses: self.misses,
+            models: self.models.clone(),
             backend,
         })
     }

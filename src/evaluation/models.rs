@@ -56,7 +56,19 @@ pub fn load_eval_models(
                 Error::Config(format!("object {obj_id} has no model in the dataset"))
             })?;
             let (model, model_set) = object.model(settings.model_set);
-            let mesh = load_mesh(&model.path)?;
+            let (path, mesh) = match &settings.models_dir {
+                Some(dir) => {
+                    let name = object.name();
+                    let path = dir.join(&name).join(format!("{name}.ply"));
+                    let mut mesh = load_mesh(&path)?;
+                    // PVNet's meshes are in metres.
+                    for v in &mut mesh.vertices {
+                        *v *= 1000.0;
+                    }
+                    (path, mesh)
+                }
+                None => (model.path.clone(), load_mesh(&model.path)?),
+            };
             let drawn = match settings.points {
                 PointSelection::DrawnPerObject { count } => Some(draw_vertices(
                     mesh.vertices.len(),
@@ -72,7 +84,7 @@ pub fn load_eval_models(
             Ok((
                 obj_id,
                 EvalModel {
-                    path: model.path.clone(),
+                    path,
                     model_set,
                     diameter: settings.diameter(obj_id, model.info.diameter),
                     vertex_count: mesh.vertices.len(),

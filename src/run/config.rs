@@ -43,6 +43,10 @@ pub struct RunConfig {
     /// What a target without an estimate counts as; `None`: the protocol's rule.
     #[serde(default)]
     pub misses: Option<MissRule>,
+    /// Meshes in PVNet's layout (`DIR/NAME/NAME.ply`, metres) to score with
+    /// instead of the protocol's model set; `None`: the dataset's.
+    #[serde(default)]
+    pub models: Option<PathBuf>,
     /// Where the poses come from.
     pub backend: Backend,
 }
@@ -119,6 +123,7 @@ impl RunConfig {
             scenes: Vec::new(),
             targets: None,
             misses: None,
+            models: None,
             backend,
         }
     }

@@ -287,6 +287,7 @@ impl Prepared {
         if let Some(rule) = config.misses {
             protocol.misses = rule;
         }
+        protocol.models_dir.clone_from(&config.models);
         protocol.select_targets(&mut dataset, config.targets.as_ref())?;
         if !config.scenes.is_empty() {
             let scenes: BTreeSet<u32> = config.scenes.iter().copied().collect();
