@@ -223,4 +223,23 @@ mod tests {
             .to_string();
         assert!(e.contains("image is 4 x 3 but the camera is 3 x 4"), "{e}");
     }
+
+    #[test]
+    fn segnet_labels_are_the_pixels_equal_to_255_of_an_8_bit_grey_png() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("0000_label.png");
+        let grey = image::GrayImage::from_raw(3, 1, vec![255, 254, 0]).unwrap();
+        grey.save(&path).unwrap();
+        assert_eq!(
+            read_segnet_label(&path, Some((3, 1))).unwrap(),
+            [true, false, false]
+        );
+        let colour = image::RgbImage::from_raw(3, 1, vec![255; 9]).unwrap();
+        colour.save(&path).unwrap();
+        let e = read_segnet_label(&path, None).unwrap_err().to_string();
+        assert!(
+            e.contains("0000_label.png") && e.contains("must be an 8-bit grey PNG"),
+            "{e}"
+        );
+    }
 }

@@ -244,6 +244,23 @@ fn a_bop_run_beside_table_iii_is_marked_and_rescored_under_pvnet_it_is_not() {
     assert!(md.contains("| 15.8 |"), "{md}");
     assert!(!md.contains("- PVNet (cells marked ‡)"), "{md}");
     assert!(md.contains("pvnet, every annotated frame"), "{md}");
+
+    // Another miss rule than PVNet's own is another protocol.
+    let other_rule = compare(
+        &tmp.path().join("pvnet-left-out"),
+        &[
+            format!("--run=M={}", run.display()),
+            "--rescore".to_string(),
+            "--protocol=pvnet".to_string(),
+            "--misses=left-out".to_string(),
+            "--resamples=20".to_string(),
+        ],
+    );
+    let md = std::fs::read_to_string(other_rule.join("occlusion.md")).unwrap();
+    assert!(
+        md.contains("- PVNet (cells marked ‡): run M: pvnet with misses left-out, every annotated frame; PVNet column: pvnet, every annotated frame"),
+        "{md}"
+    );
 }
 
 #[test]

@@ -454,8 +454,9 @@ fn render_gt_gives_lmo_depth_and_masks_marked_as_rendered() {
         .assert()
         .success();
     let md = std::fs::read_to_string(report.join("occlusion.md")).unwrap();
-    assert!(md.contains("| Object | PoseCNN | Pix2Pose | PVNet | DPOD | Paper | MegaPose | GT | posebench oracle |"), "{md}");
-    assert!(md.contains("| Mean over objects | 24.9 | 32.0 | 40.8 | 47.3 | 52.6 | 44.9 | **100.0** | **100.0** |"), "{md}");
+    // The published columns were not scored under bop on BOP'19 targets: marked.
+    assert!(md.contains("| Object | PoseCNN ‡ | Pix2Pose ‡ | PVNet ‡ | DPOD ‡ | Paper ‡ | MegaPose | GT | posebench oracle |"), "{md}");
+    assert!(md.contains("| Mean over objects | 24.9 ‡ | 32.0 ‡ | 40.8 ‡ | 47.3 ‡ | 52.6 ‡ | 44.9 | **100.0** | **100.0** |"), "{md}");
     assert!(
         md.contains("| Missed / targets | – | – | – | – | – | 240 / 1445 | 0 / 1445 | 0 / 1445 |")
     );

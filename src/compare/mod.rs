@@ -414,9 +414,17 @@ fn build_table(
     })
 }
 
-/// A run's protocol and targets in words (`bop, BOP'19 targets`).
+/// A run's protocol and targets in words (`bop, BOP'19 targets`), and its
+/// miss rule where it is not the protocol's.
 fn run_rules(r: &RunDirectory) -> String {
-    format!("{}, {}", r.protocol, r.target_set_description())
+    match r.misses_override() {
+        Some(rule) => format!(
+            "{} with misses {rule}, {}",
+            r.protocol,
+            r.target_set_description()
+        ),
+        None => format!("{}, {}", r.protocol, r.target_set_description()),
+    }
 }
 
 /// A published column's protocol and targets in words, `unknown` where
@@ -435,7 +443,8 @@ fn published_rules(p: &PublishedColumn) -> String {
 /// Why published column `p` is not like for like with run `r`, or `None`
 /// when it was scored under the run's protocol on the run's target set.
 fn unlike_published(r: &RunDirectory, p: &PublishedColumn) -> Option<String> {
-    let same_protocol = p.protocol.as_deref() == Some(r.protocol.as_str());
+    let same_protocol =
+        p.protocol.as_deref() == Some(r.protocol.as_str()) && r.misses_override().is_none();
     let same_targets = p.targets.is_some() && p.targets.as_deref() == r.target_set();
     if same_protocol && same_targets {
         return None;

@@ -13,6 +13,7 @@ use crate::dataset::{Dataset, DatasetKind};
 use crate::error::{Error, Result, read_file};
 use crate::evaluation::criteria::{CRITERIA, Criterion, TargetValue};
 use crate::evaluation::{Evaluation, ad_curve_thresholds};
+use crate::protocol::Protocol;
 
 /// One target's values under every criterion.
 #[derive(Clone, Debug, PartialEq)]
@@ -62,6 +63,13 @@ impl RunDirectory {
         self.protocol_settings["targets_description"]
             .as_str()
             .unwrap_or("targets not recorded (a run of an older posebench)")
+    }
+
+    /// The run's miss rule where it is not its protocol's own (`--misses`).
+    pub fn misses_override(&self) -> Option<&str> {
+        let rule = self.protocol_settings["misses"].as_str()?;
+        let own = Protocol::parse(&self.protocol)?.rules().misses.name();
+        (rule != own).then_some(rule)
     }
 
     /// What must agree between runs of one table.

@@ -13,7 +13,9 @@
 //! 4. For each criterion ([`criteria`]), estimates are matched greedily to
 //!    valid ground truths ([`crate::metrics::matching::greedy_match`]) and
 //!    every target gets its value; recall is matches over valid ground
-//!    truths ([`scores`]). A target without an estimate counts as wrong.
+//!    truths ([`scores`]). A target without an estimate counts as the
+//!    protocol's miss rule says ([`crate::protocol::MissRule`]): wrong, left
+//!    out of the denominator, or scored as the identity pose.
 
 pub mod candidates;
 pub mod criteria;

@@ -33,12 +33,16 @@ impl RunReport for TableMarkdown {
             run.dataset.format,
             ev.settings.protocol.name()
         );
+        let misses = ev.settings.misses.describe();
         let _ = writeln!(
             out,
             "Estimates: `{}`. Correct when ADD(-S) < 0.1 x diameter; ADD-S for the objects marked * \
-             (symmetric ids: {}). A target without an estimate counts as wrong.\n",
+             (symmetric ids: {}). {}{}. Targets: the {}.\n",
             run.backend,
-            symmetric.join(", ")
+            symmetric.join(", "),
+            misses[..1].to_uppercase(),
+            &misses[1..],
+            ev.settings.targets.describe()
         );
         if let Some(p) = &run.dataset.provenance {
             let _ = writeln!(
