@@ -19,16 +19,6 @@ fn json(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
 }
 
-fn list(v: &Value) -> String {
-    let items: Vec<String> = v
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap().to_string())
-        .collect();
-    format!("[{}]", items.join(", "))
-}
-
 /// Writes `Linemod_preprocessed/` under `tmp` from the LM-O scene 2, with the
 /// meshes and models info of `model_folder` (`models` or `models_eval`).
 /// Each object folder holds the frames where that object is a target, and
@@ -49,7 +39,7 @@ fn write_tree(shared: &Path, tmp: &Path, model_folder: &str) -> std::path::PathB
         if let Some(syms) = record.get("symmetries_discrete") {
             let _ = writeln!(info_yml, "  symmetries_discrete:");
             for s in syms.as_array().unwrap() {
-                let _ = writeln!(info_yml, "  - {}", list(s));
+                let _ = writeln!(info_yml, "  - {}", common::json_list(s));
             }
         }
         std::fs::copy(
@@ -82,8 +72,8 @@ fn write_tree(shared: &Path, tmp: &Path, model_folder: &str) -> std::path::PathB
                 let _ = writeln!(
                     gt_yml,
                     "- cam_R_m2c: {}\n  cam_t_m2c: {}\n  obj_bb: [0, 0, 10, 10]\n  obj_id: {}",
-                    list(&g["cam_R_m2c"]),
-                    list(&g["cam_t_m2c"]),
+                    common::json_list(&g["cam_R_m2c"]),
+                    common::json_list(&g["cam_t_m2c"]),
                     g["obj_id"]
                 );
             }
@@ -91,7 +81,7 @@ fn write_tree(shared: &Path, tmp: &Path, model_folder: &str) -> std::path::PathB
             let _ = writeln!(
                 info_yml,
                 "{im}:\n  cam_K: {}\n  depth_scale: {}",
-                list(&cam["cam_K"]),
+                common::json_list(&cam["cam_K"]),
                 cam["depth_scale"]
             );
         }

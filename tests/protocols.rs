@@ -38,6 +38,24 @@ fn run_eval(dataset: &Path, backend: &str, out: &Path, args: &[&str]) -> Value {
     json(&out.join("summary.json"))
 }
 
+/// Runs run-eval as `run_eval` does, expects exit 2 without a panic, and
+/// returns its stderr.
+fn run_eval_fails(dataset: &Path, backend: &str, out: &Path, args: &[&str]) -> String {
+    let assert = posebench()
+        .arg("run-eval")
+        .arg("--dataset")
+        .arg(dataset)
+        .arg(format!("--backend={backend}"))
+        .arg("--out")
+        .arg(out)
+        .args(args)
+        .assert()
+        .code(2);
+    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
 /// The transcription's counts of `protocol` on the run `run` of `estimates`.
 fn reference_counts(
     python: &Path,
@@ -163,16 +181,6 @@ fn write_ascii_ply(mesh: &posebench::mesh::Mesh, path: &Path) {
     std::fs::write(path, text).unwrap();
 }
 
-fn numbers(v: &Value) -> String {
-    let items: Vec<String> = v
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap().to_string())
-        .collect();
-    format!("[{}]", items.join(", "))
-}
-
 /// Writes scene 1 of the synthetic dataset `synth` (one object per image)
 /// as `Linemod_preprocessed` under `dir`, every frame a test frame of its
 /// object, and DenseFusion's `segnet_results` from the visible masks
@@ -189,7 +197,7 @@ fn write_linemod_preprocessed(synth: &Path, dir: &Path) -> (PathBuf, PathBuf) {
         if let Some(syms) = record.get("symmetries_discrete") {
             let _ = writeln!(info_yml, "  symmetries_discrete:");
             for s in syms.as_array().unwrap() {
-                let _ = writeln!(info_yml, "  - {}", numbers(s));
+                let _ = writeln!(info_yml, "  - {}", common::json_list(s));
             }
         }
         let mesh =
@@ -250,8 +258,8 @@ fn write_linemod_preprocessed(synth: &Path, dir: &Path) -> (PathBuf, PathBuf) {
             "gt.yml",
             format!(
                 "{im}:\n- cam_R_m2c: {}\n  cam_t_m2c: {}\n  obj_bb: [0, 0, 10, 10]\n  obj_id: {obj}\n",
-                numbers(&g["cam_R_m2c"]),
-                numbers(&g["cam_t_m2c"])
+                common::json_list(&g["cam_R_m2c"]),
+                common::json_list(&g["cam_t_m2c"])
             ),
         );
         let cam = &cameras[im.to_string()];
@@ -259,7 +267,7 @@ fn write_linemod_preprocessed(synth: &Path, dir: &Path) -> (PathBuf, PathBuf) {
             "info.yml",
             format!(
                 "{im}:\n  cam_K: {}\n  depth_scale: {}\n",
-                numbers(&cam["cam_K"]),
+                common::json_list(&cam["cam_K"]),
                 cam["depth_scale"]
             ),
         );
@@ -411,22 +419,16 @@ fn target_sets_the_layout_lacks_are_refused_or_noted() {
     let lmo = shared.join("lmo");
     let backend = format!("poses:{}", common::megapose_csv(&shared).display());
     // Asked for: the classic split is not in a BOP dataset.
-    let assert = posebench()
-        .arg("run-eval")
-        .arg("--dataset")
-        .arg(&lmo)
-        .arg(format!("--backend={backend}"))
-        .arg("--out")
-        .arg(tmp.path().join("classic"))
-        .arg("--targets=classic")
-        .assert()
-        .failure();
-    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+    let stderr = run_eval_fails(
+        &lmo,
+        &backend,
+        &tmp.path().join("classic"),
+        &["--targets=classic"],
+    );
     assert!(
         stderr.contains("--targets classic") && stderr.contains("Linemod_preprocessed"),
         "{stderr}"
     );
-    assert!(!stderr.contains("panicked"));
     // A profile's default that the layout lacks falls back, with a note.
     let (lp_dir, lp) = {
         let (_synth_dir, synth) = common::generate_synth(&["--images", "6"]);
@@ -512,16 +514,11 @@ fn pvnet_scores_with_meshes_in_pvnets_layout_when_given() {
             .contains("PVNet's layout")
     );
     std::fs::remove_file(meshes.join("glue/glue.ply")).unwrap();
-    let assert = posebench()
-        .arg("run-eval")
-        .arg("--dataset")
-        .arg(&lmo)
-        .arg(format!("--backend={backend}"))
-        .arg("--out")
-        .arg(tmp.path().join("missing"))
-        .args(["--protocol=pvnet", &models])
-        .assert()
-        .code(2);
-    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+    let stderr = run_eval_fails(
+        &lmo,
+        &backend,
+        &tmp.path().join("missing"),
+        &["--protocol=pvnet", &models],
+    );
     assert!(stderr.contains("glue.ply"), "{stderr}");
 }

@@ -92,3 +92,15 @@ pub fn project_python(module: Option<&str>) -> Option<PathBuf> {
     eprintln!("skipping: the project's Python environment is missing (run {setup})");
     None
 }
+
+/// A JSON array of numbers as a YAML flow list (`[1, 0.5]`), as
+/// `Linemod_preprocessed`'s YAML files write them.
+pub fn json_list(v: &serde_json::Value) -> String {
+    let items: Vec<String> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap().to_string())
+        .collect();
+    format!("[{}]", items.join(", "))
+}
