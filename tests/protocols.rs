@@ -400,6 +400,13 @@ fn miss_rules_have_known_answers() {
             "{what}"
         );
     }
+    // PVN3D scores the identity pose for the 2 misses: rows without a score.
+    let errors = std::fs::read_to_string(tmp.path().join("pvn3d-default/errors.csv")).unwrap();
+    let substitutes = errors
+        .lines()
+        .filter(|l| l.split(',').nth(4) == Some(""))
+        .count();
+    assert_eq!(substitutes, 2, "{errors}");
     let df = json(&tmp.path().join("densefusion-default/summary.json"));
     assert_eq!(df["protocol_settings"]["misses"], "left-out");
     assert!(

@@ -2,7 +2,8 @@
 //! pairs of the BOP toolkit's error files), one column per error of
 //! [`PAIR_ERRORS`]. The `vsd` column holds the ten
 //! VSD errors (one per BOP'19 tau, space-separated) when the dataset has
-//! depth, and is empty otherwise.
+//! depth, and is empty otherwise. `est_score` is empty for the identity
+//! pose that the `identity` miss rule scores in place of a missing estimate.
 
 use std::fmt::Write;
 
@@ -42,7 +43,12 @@ impl RunReport for ErrorsCsv {
                     est.image.scene_id,
                     est.image.im_id,
                     est.obj_id,
-                    f(est.score),
+                    // The identity pose scored for a missing estimate has no score.
+                    if est.substitute {
+                        String::new()
+                    } else {
+                        f(est.score)
+                    },
                     csv_float(visib),
                     f(diameter),
                 );
