@@ -25,7 +25,8 @@ pub struct Args {
     /// `--dataset`), with its label: `NAME=DIR` or `NAME=FILE.csv` (repeat).
     #[arg(long = "run", value_name = "NAME=DIR", value_parser = parse_run_arg)]
     runs: Vec<(String, PathBuf)>,
-    /// The dataset that results CSVs given to --run are scored on.
+    /// The dataset that results CSVs given to --run are scored on, and runs
+    /// with --rescore (default for those: the dataset their summary.json names).
     #[arg(long, value_name = "DIR")]
     dataset: Option<PathBuf>,
     /// Dataset kind of --dataset (default: from its name or posebench.json).

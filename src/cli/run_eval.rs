@@ -112,8 +112,10 @@ pub struct MethodArgs {
     /// Pose refinement: `none` or `icp` (point-to-point against the observed points).
     #[arg(long, default_value = "none", value_parser = ["none", "icp"])]
     pub refine: String,
-    /// Predicted masks, `DIR/{scene_id:06}/{im_id:06}_{obj_id:06}.png`,
-    /// instead of the dataset's visible masks.
+    /// Predicted masks instead of the dataset's visible masks:
+    /// `DIR/{scene_id:06}/{im_id:06}_{obj_id:06}.png`, or DenseFusion's
+    /// `segnet_results` (`DIR/{obj_id:02}_label/{im_id:04}_label.png`, 255 =
+    /// the object) when DIR holds `NN_label` folders.
     #[arg(long, value_name = "DIR")]
     pub masks: Option<PathBuf>,
     /// Keypoints JSON (from `prepare-data keypoints`). Default: 8

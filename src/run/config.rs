@@ -77,7 +77,8 @@ pub struct MethodConfig {
     pub voting: VotingSettings,
     /// Refiners applied after the pose fit, in order.
     pub refiners: Vec<Refiner>,
-    /// Predicted masks, `DIR/{scene_id:06}/{im_id:06}_{obj_id:06}.png`;
+    /// Predicted masks (`DIR/{scene_id:06}/{im_id:06}_{obj_id:06}.png`, or
+    /// DenseFusion's `segnet_results` layout, [`crate::pipeline::MaskSource::predicted`]);
     /// `None`: the dataset's visible masks.
     pub masks: Option<PathBuf>,
     /// Keypoints file; `None`: 8 farthest-point keypoints and the centre of
