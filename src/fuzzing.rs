@@ -272,6 +272,7 @@ fn write_fixture_run(dir: &Path) -> Result<PathBuf> {
             backend: "poses:ground-truth".to_string(),
             shard: None,
             pipeline: None,
+            warnings: &[],
         },
     )?;
     Ok(run)

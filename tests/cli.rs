@@ -339,3 +339,75 @@ fn usage_errors_exit_with_code_two() {
             .stderr(predicates::str::contains(message));
     }
 }
+
+/// Writes `csv` with every translation divided by `divisor` and the scene
+/// ids replaced by `scene` (when given); returns the new file.
+fn rewritten_results(csv: &Path, out: &Path, divisor: f64, scene: Option<u32>) -> PathBuf {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines = text.lines();
+    let mut written = format!("{}\n", lines.next().unwrap());
+    for line in lines {
+        let mut cells: Vec<String> = line.split(',').map(str::to_string).collect();
+        let t: Vec<String> = cells[5]
+            .split(' ')
+            .map(|v| (v.parse::<f64>().unwrap() / divisor).to_string())
+            .collect();
+        cells[5] = t.join(" ");
+        if let Some(scene) = scene {
+            cells[0] = scene.to_string();
+        }
+        written.push_str(&cells.join(","));
+        written.push('\n');
+    }
+    std::fs::write(out, written).unwrap();
+    out.to_path_buf()
+}
+
+#[test]
+fn results_that_are_likely_wrong_warn_and_record_the_warning() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let csv = common::megapose_csv(&shared);
+    let lmo = shared.join("lmo");
+    for (name, divisor, scene, warning) in [
+        ("metres", 1000.0, None, "translations look like metres"),
+        (
+            "other-scene",
+            1.0,
+            Some(7),
+            "only 0 of the 1645 estimates are of a target",
+        ),
+    ] {
+        let results = rewritten_results(
+            &csv,
+            &tmp.path().join(format!("{name}.csv")),
+            divisor,
+            scene,
+        );
+        let out = tmp.path().join(name);
+        let assert = run_eval_with(&lmo, &results, &out, &[], &[]).success();
+        let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+        assert!(
+            stderr.contains(&format!("warning: {warning}")) || stderr.contains(warning),
+            "{name}: {stderr}"
+        );
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+        let recorded = summary["warnings"].as_array().unwrap();
+        assert!(
+            recorded
+                .iter()
+                .any(|w| w.as_str().unwrap().contains(warning)),
+            "{name}: {recorded:?}"
+        );
+    }
+    // Estimates in millimetres of this dataset: no warning.
+    let out = tmp.path().join("fine");
+    let assert = run_eval_with(&lmo, &csv, &out, &[], &[]).success();
+    assert!(!String::from_utf8_lossy(&assert.get_output().stderr).contains("warning"));
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["warnings"], serde_json::json!([]));
+}

@@ -509,6 +509,7 @@ fn areas_under_the_accuracy_curves_are_compared_and_older_runs_lack_them() {
         backend: format!("poses:{}", csv.display()),
         shard: None,
         pipeline: None,
+        warnings: &[],
     };
     let parsed = parse_run(
         "M",

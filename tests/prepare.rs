@@ -410,9 +410,20 @@ fn render_gt_gives_lmo_depth_and_masks_marked_as_rendered() {
     // The input is untouched: no depth appeared there.
     assert!(!shared.join("lmo/test/000002/depth").exists());
     let run = tmp.path().join("run");
-    run_eval(&out, &common::ground_truth_csv(&shared), &run).success();
+    let assert = run_eval(&out, &common::ground_truth_csv(&shared), &run).success();
+    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+    assert!(
+        stderr.contains("warning: the dataset's depth is rendered from the ground-truth poses"),
+        "{stderr}"
+    );
     let summary: Value =
         serde_json::from_slice(&std::fs::read(run.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        summary["warnings"][0]
+            .as_str()
+            .unwrap()
+            .contains("not sensed")
+    );
     assert_eq!(summary["bop19"]["ar_vsd"], 1.0);
     assert_eq!(summary["bop19"]["ar"], 1.0);
     assert!(

@@ -15,6 +15,7 @@ use posebench::evaluation::{Candidates, evaluate_candidates};
 use posebench::output::write_atomic;
 use posebench::protocol::{MissRule, Protocol};
 use posebench::published::{built_in, parse_published};
+use posebench::run::run_warnings;
 
 use super::progress::progress_bar;
 
@@ -110,6 +111,9 @@ fn score_results_file(
     settings.select_targets(&mut dataset, scoring.targets)?;
     let candidates = Candidates::collect(&dataset, open_bop_results(path)?, path)?;
     let evaluation = evaluate_candidates(&dataset, &candidates, &settings, &progress_bar())?;
+    for warning in run_warnings(&evaluation, &dataset) {
+        eprintln!("warning: {name} ({}): {warning}", path.display());
+    }
     Ok(RunDirectory::from_evaluation(
         name,
         path,

@@ -226,8 +226,11 @@ impl MethodArgs {
     }
 }
 
-/// Prints the one-line summary of a run.
+/// Prints the one-line summary of a run, and its warnings on stderr.
 pub(super) fn print_summary(results: &RunResults) {
+    for warning in &results.warnings {
+        eprintln!("warning: {warning}");
+    }
     let evaluation = &results.evaluation;
     if let Some(run) = &results.pipeline {
         println!(

@@ -37,6 +37,8 @@ pub struct RunContext<'a> {
     pub shard: Option<crate::job::Shard>,
     /// The method's pipeline, when it produced the poses.
     pub pipeline: Option<PipelineContext<'a>>,
+    /// Warnings about likely wrong results, one line each.
+    pub warnings: &'a [String],
 }
 
 /// One file of a run directory.

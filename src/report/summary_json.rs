@@ -44,6 +44,9 @@ struct Summary<'a> {
     models: BTreeMap<u32, ModelSummary>,
     /// The method's settings and counts, when its pipeline made the poses.
     pipeline: Option<PipelineSummary>,
+    /// Warnings about likely wrong results (units, unmatched estimates,
+    /// rendered depth).
+    warnings: &'a [String],
 }
 
 #[derive(Serialize)]
@@ -203,6 +206,7 @@ impl RunReport for SummaryJson {
                     .into_iter()
                     .collect(),
             },
+            warnings: run.warnings,
             backend: &run.backend,
             shard: run.shard.map(|s| s.to_string()),
             estimates: ev.estimates_read,

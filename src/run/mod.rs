@@ -28,8 +28,10 @@
 //! ```
 
 mod config;
+mod warnings;
 
 pub use config::{Backend, MethodConfig, RunConfig};
+pub use warnings::run_warnings;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -82,12 +84,15 @@ pub struct RunResults {
     pub shard: Option<Shard>,
     /// Worker threads of the run.
     pub threads: usize,
+    /// Warnings about likely wrong results ([`run_warnings`]).
+    pub warnings: Vec<String>,
 }
 
 impl RunResults {
     /// What the reports of the run directory are rendered from.
     pub fn context(&self) -> RunContext<'_> {
         RunContext {
+            warnings: &self.warnings,
             evaluation: &self.evaluation,
             dataset: &self.dataset,
             backend: describe_backend(&self.config.backend),
@@ -392,6 +397,7 @@ impl Prepared {
         shard: Option<Shard>,
     ) -> RunResults {
         RunResults {
+            warnings: run_warnings(&evaluation, &self.dataset),
             config: self.config,
             dataset: self.dataset,
             evaluation,
