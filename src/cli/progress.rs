@@ -3,38 +3,48 @@
 
 use std::io::IsTerminal;
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use posebench::progress::Progress;
 
-/// An indicatif bar behind the library's [`Progress`] trait.
-pub struct Bar(ProgressBar);
+/// An indicatif bar behind the library's [`Progress`] trait: drawn on a
+/// terminal once work with at least one unit begins, never empty.
+pub struct Bar {
+    bar: ProgressBar,
+    terminal: bool,
+}
 
 /// A bar on stderr if it is a terminal, else a hidden one.
 pub fn progress_bar() -> Bar {
-    if !std::io::stderr().is_terminal() {
-        return Bar(ProgressBar::hidden());
-    }
-    let bar = ProgressBar::new(0);
+    let bar = ProgressBar::hidden();
     bar.set_style(
         ProgressStyle::with_template("{msg:20} [{bar:40}] {pos}/{len} ({elapsed})")
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
-    Bar(bar)
+    Bar {
+        bar,
+        terminal: std::io::stderr().is_terminal(),
+    }
 }
 
 impl Progress for Bar {
     fn begin(&self, what: &str, total: u64) {
-        self.0.reset();
-        self.0.set_length(total);
-        self.0.set_message(what.to_string());
+        self.bar.reset();
+        self.bar.set_length(total);
+        self.bar.set_message(what.to_string());
+        self.bar.set_draw_target(if self.terminal && total > 0 {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        });
     }
 
     fn advance(&self, n: u64) {
-        self.0.inc(n);
+        self.bar.inc(n);
     }
 
     fn end(&self) {
-        self.0.finish_and_clear();
+        self.bar.finish_and_clear();
+        self.bar.set_draw_target(ProgressDrawTarget::hidden());
     }
 }
