@@ -411,3 +411,23 @@ fn results_that_are_likely_wrong_warn_and_record_the_warning() {
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["warnings"], serde_json::json!([]));
 }
+
+#[test]
+fn every_subcommand_shows_an_example_in_its_help() {
+    for subcommand in [
+        "run-eval",
+        "merge",
+        "compare-methods",
+        "demo",
+        "prepare-data",
+        "synth",
+    ] {
+        let output = posebench().args([subcommand, "--help"]).output().unwrap();
+        let help = String::from_utf8(output.stdout).unwrap();
+        assert!(output.status.success(), "{subcommand}");
+        assert!(
+            help.contains("Example") && help.contains(&format!("posebench {subcommand} ")),
+            "{subcommand}: {help}"
+        );
+    }
+}

@@ -59,19 +59,33 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Score a model backend's poses on a dataset and write a run directory.
+    #[command(after_help = "Examples:\n  \
+        posebench run-eval --dataset ../shared/lmo --backend poses:estimates.csv --out results/mine\n  \
+        posebench run-eval --dataset results/demo/synthetic --backend oracle --protocol densefusion --out results/oracle")]
     RunEval(run_eval::Args),
     /// Combine the shard directories of a sharded run-eval into the whole run.
+    #[command(after_help = "Example:\n  \
+        posebench merge --out results/lmo results/lmo-1of2 results/lmo-2of2")]
     Merge(merge::Args),
     /// Per-object LINEMOD and Occlusion tables of runs beside the published
     /// baselines, with intervals and paired tests.
+    #[command(after_help = "Examples:\n  \
+        posebench compare-methods --run oracle=results/oracle --out results/report\n  \
+        posebench compare-methods --run mine=results/mine --rescore --protocol pvnet --out results/like-pvnet")]
     CompareMethods(compare_methods::Args),
     /// The method end to end on the synthetic dataset (made if missing):
     /// both per-object tables.
+    #[command(after_help = "Example:\n  posebench demo --out results/demo")]
     Demo(demo::Args),
     /// Prepare data for the method: keypoints, rendered ground truth, training samples.
+    #[command(after_help = "Examples:\n  \
+        posebench prepare-data keypoints --dataset ../shared/lmo --out results/keypoints.json\n  \
+        posebench prepare-data render-gt --dataset ../shared/lmo --out results/lmo-rendered\n  \
+        posebench prepare-data samples --dataset results/demo/synthetic --out results/samples.npz")]
     PrepareData(prepare_data::Args),
     /// Write the synthetic RGB-D dataset (BOP layout) that the demo and the
     /// tests use.
+    #[command(after_help = "Example:\n  posebench synth --out results/synthetic --images 30")]
     Synth(synth::Args),
 }
 
