@@ -600,3 +600,47 @@ fn a_comparison_without_runs_or_of_a_folder_without_a_run_says_so() {
     );
     assert_eq!(e.lines().count(), 1, "{e}");
 }
+
+#[test]
+fn the_plots_keep_a_colour_per_method_mark_mean_only_columns_and_name_coinciding_lines() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = compare(
+        tmp.path(),
+        &[
+            format!("--run=First={}", fixture("lm-a")),
+            format!("--run=Again={}", fixture("lm-a")),
+            format!("--run=O={}", fixture("lmo-a")),
+            "--resamples=20".to_string(),
+        ],
+    );
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    let colour_of = |section: &str, label: &str| -> String {
+        let start = html.find(&format!("<section id=\"{section}\">")).unwrap();
+        let part = &html[start..];
+        let at = part
+            .find(&format!("</i>{label}"))
+            .unwrap_or_else(|| panic!("{label} in {section}"));
+        let before = &part[..at];
+        let colour = before.rfind("background:").unwrap() + "background:".len();
+        before[colour..colour + 7].to_string()
+    };
+    // PVNet is the 3rd column of table I and the 3rd of table III, PoseCNN
+    // the 4th and the 1st: each keeps its colour.
+    for method in ["PVNet ‡", "PoseCNN ‡", "Pix2Pose ‡", "Paper ‡"] {
+        assert_eq!(
+            colour_of("linemod", method),
+            colour_of("occlusion", method),
+            "{method}"
+        );
+    }
+    assert_ne!(colour_of("linemod", "First"), colour_of("linemod", "Again"));
+    // Table III gives DPOD a mean only: the legend says so, and its bar is
+    // in the group of the means.
+    assert!(html.contains("DPOD ‡ (mean only)"), "DPOD");
+    assert!(html.contains(">\nmean\n</text>"), "the means' group");
+    // Two runs with the same curves: each plot says their lines coincide.
+    assert!(
+        html.contains("the lines of First and Again coincide"),
+        "coinciding lines"
+    );
+}

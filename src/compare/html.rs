@@ -5,8 +5,8 @@
 use std::fmt::Write;
 
 use super::formats::{TABLE_FORMATS, metric_label};
-use super::plots::{bar_plot, css_colour, threshold_plot};
-use super::{ColumnKind, Table};
+use super::plots::{Colours, bar_plot, mean_only, threshold_plot};
+use super::{Column, ColumnKind, Table};
 use crate::error::Result;
 
 /// Escapes text for HTML.
@@ -74,6 +74,24 @@ fn markdown_to_html(markdown: &str) -> String {
     out
 }
 
+/// A legend of `columns`, outside the plots: each method's colour square
+/// (a line for a run with a curve, when `lines`), and "mean only" for a
+/// column that states only its mean.
+fn legend<'a>(columns: impl Iterator<Item = &'a Column>, colours: &Colours) -> String {
+    let mut out = String::from("<p class=\"legend\">");
+    for c in columns {
+        let mark = if mean_only(c) { " (mean only)" } else { "" };
+        let _ = write!(
+            out,
+            "<span><i style=\"background:{}\"></i>{}{mark}</span> ",
+            colours.css(c),
+            esc(&c.label)
+        );
+    }
+    out.push_str("</p>\n");
+    out
+}
+
 /// The report page.
 pub struct HtmlReport;
 
@@ -88,10 +106,14 @@ impl HtmlReport {
              th:first-child, td:first-child { text-align: left; }\n\
              .plots { display: flex; flex-wrap: wrap; gap: 0.5em; }\n\
              p.item::before { content: \"\\2022  \"; }\n\
+             .legend { font-size: 1.05em; }\n\
              .legend span { margin-right: 1em; white-space: nowrap; }\n\
+             figure { margin: 0; }\n\
+             figcaption { font-size: 0.9em; color: #444; max-width: 380px; }\n\
              .legend i { display: inline-block; width: 0.8em; height: 0.8em; margin-right: 0.3em; }\n\
              </style>\n</head>\n<body>\n<h1>posebench comparison</h1>\n",
         );
+        let colours = Colours::of(tables);
         let markdown = TABLE_FORMATS
             .iter()
             .find(|f| f.extension() == "md")
@@ -106,28 +128,34 @@ impl HtmlReport {
                 "<h3>Per-object {}</h3>",
                 esc(metric_label(table.metric))
             );
+            out.push_str(&legend(table.columns.iter(), &colours));
             out.push_str("<div class=\"plots\">\n");
-            out.push_str(&bar_plot(table)?);
-            out.push_str("</div>\n<p class=\"legend\">");
-            for (i, c) in table.columns.iter().enumerate() {
-                let _ = write!(
-                    out,
-                    "<span><i style=\"background:{}\"></i>{}</span> ",
-                    css_colour(i),
-                    esc(&c.label)
-                );
-            }
-            out.push_str("</p>\n");
+            out.push_str(&bar_plot(table, &colours)?);
+            out.push_str("</div>\n");
             let has_curves = table
                 .columns
                 .iter()
                 .any(|c| matches!(c.kind, ColumnKind::Run { curve: Some(_), .. }));
             if has_curves {
-                out.push_str("<h3>ADD(-S) accuracy against the threshold</h3>\n<p>Lines: runs; dots: published values at 0.1 x diameter.</p>\n<div class=\"plots\">\n");
+                out.push_str("<h3>ADD(-S) accuracy against the threshold</h3>\n<p>Lines: runs (a later line is narrower, so a line on another leaves it visible); dots: published values at 0.1 x diameter.</p>\n");
+                out.push_str(&legend(
+                    table.columns.iter().filter(|c| !mean_only(c)),
+                    &colours,
+                ));
+                out.push_str("<div class=\"plots\">\n");
                 for &id in &table.rows {
-                    if let Some(svg) = threshold_plot(table, id)? {
-                        out.push_str(&svg);
-                        out.push('\n');
+                    if let Some(plot) = threshold_plot(table, id, &colours)? {
+                        out.push_str("<figure>");
+                        out.push_str(&plot.svg);
+                        if !plot.coinciding.is_empty() {
+                            let _ = write!(
+                                out,
+                                "<figcaption>{}: {}.</figcaption>",
+                                esc(&table.object_label(id)),
+                                esc(&plot.coinciding.join("; "))
+                            );
+                        }
+                        out.push_str("</figure>\n");
                     }
                 }
                 out.push_str("</div>\n");
