@@ -431,3 +431,23 @@ fn every_subcommand_shows_an_example_in_its_help() {
         );
     }
 }
+
+#[test]
+fn the_method_on_a_dataset_without_depth_says_how_to_render_it() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let assert = posebench()
+        .args(["run-eval", "--backend", "oracle", "--dataset"])
+        .arg(shared.join("lmo"))
+        .arg("--out")
+        .arg(tmp.path().join("oracle"))
+        .assert()
+        .code(2);
+    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+    assert!(
+        stderr.contains("has no depth image") && stderr.contains("prepare-data render-gt"),
+        "{stderr}"
+    );
+}

@@ -189,11 +189,13 @@ impl ImageGt {
 
     /// Decodes the depth image, in mm (0 = no depth).
     pub fn read_depth(&self, id: ImageId) -> Result<Vec<f32>> {
-        let path = self
-            .files
-            .depth
-            .as_deref()
-            .ok_or_else(|| Self::missing(id, "depth image"))?;
+        let path = self.files.depth.as_deref().ok_or_else(|| {
+            Error::Config(format!(
+                "scene {} image {}: the dataset has no depth image for it (posebench prepare-data \
+                 render-gt renders depth and masks from the ground truth into a copy of a BOP dataset)",
+                id.scene_id, id.im_id
+            ))
+        })?;
         read_depth_png(path, self.camera.depth_scale, Some(self.size()))
     }
 
