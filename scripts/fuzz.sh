@@ -12,7 +12,7 @@
 # to fuzz/work/corpus/TARGET, its log to fuzz/work/logs/TARGET.log, and a
 # finding to fuzz/artifacts/TARGET/ (all ignored by git). A finding stops
 # the script with exit 1: add the input to fuzz/regressions/TARGET/ with a
-# fix, and tests/fuzz_corpus.rs replays it from then on.
+# fix, and tests/suite/fuzz_corpus.rs replays it from then on.
 #
 # cargo fuzz needs nightly compiler flags (-Zsanitizer); with the one stable
 # toolchain of a plain rustup install, RUSTC_BOOTSTRAP=1 allows them.

@@ -9,7 +9,7 @@
 //!
 //! Targets that read one of several files take the first input byte as the
 //! choice of file (modulo the number of files) and the rest as its content.
-//! `tests/fuzz_corpus.rs` replays the seed corpus (`fuzz/corpus/`) and every
+//! `tests/suite/fuzz_corpus.rs` replays the seed corpus (`fuzz/corpus/`) and every
 //! past finding (`fuzz/regressions/`) through these same entry points.
 
 use std::path::{Path, PathBuf};

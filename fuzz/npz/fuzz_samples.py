@@ -52,7 +52,7 @@ def test_one_input(payload: bytes) -> None:
 
 def replay(folders: list) -> None:
     """Runs every file of `folders` through the target once, without atheris
-    (tests/fuzz_corpus.rs replays the corpus and the findings so)."""
+    (tests/suite/fuzz_corpus.rs replays the corpus and the findings so)."""
     count = 0
     for folder in folders:
         for name in sorted(os.listdir(folder)):

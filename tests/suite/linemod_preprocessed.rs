@@ -2,7 +2,7 @@
 //! ground truth must give exactly the scores of the BOP reader on the same
 //! poses, under both protocols.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;

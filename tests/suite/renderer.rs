@@ -2,7 +2,7 @@
 //! z-buffer must have: depth is z, masks partition under occlusion, no
 //! cracks, near and far clipping.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 

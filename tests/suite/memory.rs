@@ -3,7 +3,7 @@
 //! reads the file one row at a time and keeps, per target, only the
 //! estimates it scores.
 
-mod common;
+use crate::common;
 
 use std::fmt::Write as _;
 use std::process::{Command, Stdio};

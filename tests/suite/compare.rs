@@ -2,7 +2,7 @@
 //! paired tests with known answers, protocol safety, other metrics, bad
 //! input, and the HTML page rendered in headless Chromium.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

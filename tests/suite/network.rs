@@ -3,7 +3,7 @@
 //! states), and a smoke run of the training script (train, export, check
 //! against onnxruntime, evaluate with run-eval), seeded and repeatable.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

@@ -3,7 +3,7 @@
 //! runs, on stable Rust: none may panic. Also keeps `fuzz/` in step with
 //! [`FuzzTarget::ALL`].
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

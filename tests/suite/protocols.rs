@@ -6,7 +6,7 @@
 //! (with DenseFusion's `segnet_results` masks, one of them missing); the miss
 //! rules have known answers; the target sets are the ones asked for.
 
-mod common;
+use crate::common;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

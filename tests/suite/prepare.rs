@@ -4,7 +4,7 @@
 //! LM-O models, VSD against a per-pixel ray-casting oracle, and the training
 //! samples file.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::io::Read;

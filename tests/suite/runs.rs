@@ -3,7 +3,7 @@
 //! run made at once, byte for byte (but `timings.json`, which measures the
 //! run, and the journal itself).
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::Path;

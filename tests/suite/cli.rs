@@ -1,7 +1,7 @@
 //! The `posebench` binary: run-eval end to end on real LM-O data,
 //! determinism across thread counts, and one-line errors for bad input.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

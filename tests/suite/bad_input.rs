@@ -2,7 +2,7 @@
 //! For each: exit code 2, one line on stderr that names the file and the
 //! fault, no panic, and no output written.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

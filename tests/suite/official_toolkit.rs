@@ -2,7 +2,7 @@
 //! MegaPose estimates (scores and every per-estimate error) and the ground
 //! truth fed back as estimates.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -3,7 +3,7 @@
 //! thread count, predicted masks, recorded failures, the demo, and the ONNX
 //! backend against onnxruntime in Python.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
