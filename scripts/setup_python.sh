@@ -18,6 +18,15 @@ python="${PYTHON:-python3}"
 if [ ! -x .venv/bin/python ]; then
     "$python" -m venv .venv
 fi
+# One line per step, so that a first run (minutes, downloads) is not silent.
+if .venv/bin/python -m pip install --disable-pip-version-check --dry-run \
+    -r "$requirements" 2>/dev/null | grep -q "Would install"; then
+    case "$requirements" in
+        *train*) echo "setup_python: installing $requirements into .venv (PyTorch: about 5 GB and 2 to 3 minutes the first time)" >&2 ;;
+        *) echo "setup_python: installing $requirements into .venv (about 300 MB and under a minute the first time)" >&2 ;;
+    esac
+fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r "$requirements"
 # The project's own package (scripts/pkvnet), editable: the scripts import it.
 .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e scripts
+echo "setup_python: .venv is ready" >&2

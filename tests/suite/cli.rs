@@ -451,3 +451,40 @@ fn the_method_on_a_dataset_without_depth_says_how_to_render_it() {
         "{stderr}"
     );
 }
+
+#[test]
+fn the_installed_command_runs_the_demo_from_any_folder() {
+    // What scripts/install.sh puts on PATH finds ONNX Runtime (.venv) and
+    // the shipped network (data/models/) from another folder.
+    if common::project_python(Some("onnxruntime")).is_none() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let prefix = tmp.path().join("prefix");
+    let install = std::process::Command::new("bash")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/install.sh"))
+        .arg("--prefix")
+        .arg(&prefix)
+        .arg("--binary")
+        .arg(env!("CARGO_BIN_EXE_posebench"))
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&install.stderr);
+    assert!(install.status.success(), "{said}");
+    assert!(said.contains("is not on PATH; add it"), "{said}");
+    let elsewhere = tmp.path().join("elsewhere");
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    let output = std::process::Command::new(prefix.join("bin/posebench"))
+        .current_dir(&elsewhere)
+        .args(["demo", "--out", "demo"])
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("Mean over objects"), "{stdout}");
+    assert!(elsewhere.join("demo/lmo/summary.json").is_file());
+}
