@@ -1,6 +1,7 @@
 //! `posebench compare-methods`: per-object tables of runs beside the
 //! published baselines.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -100,10 +101,9 @@ struct Scoring<'a> {
 fn score_results_file(
     name: &str,
     path: &Path,
-    dataset: &Dataset,
+    mut dataset: Dataset,
     scoring: &Scoring,
 ) -> anyhow::Result<RunDirectory> {
-    let mut dataset = dataset.clone();
     let mut settings = scoring.protocol.settings(dataset.kind, 0);
     if let Some(rule) = scoring.misses {
         settings.misses = rule;
@@ -120,35 +120,6 @@ fn score_results_file(
         &evaluation,
         &dataset,
     )?)
-}
-
-/// The poses of run directory `dir` and the dataset it was scored on, from
-/// its `summary.json`: `poses.csv` of a method run, the results file of a
-/// `poses:` run.
-fn run_inputs(dir: &Path) -> anyhow::Result<(PathBuf, PathBuf, Option<DatasetKind>)> {
-    let summary_path = dir.join("summary.json");
-    let summary: serde_json::Value =
-        serde_json::from_slice(&posebench::error::read_file(&summary_path)?)
-            .with_context(|| format!("{}: malformed JSON", summary_path.display()))?;
-    let backend = summary["backend"].as_str().unwrap_or_default();
-    let poses = match backend.strip_prefix("poses:") {
-        Some(file) => PathBuf::from(file),
-        None => dir.join("poses.csv"),
-    };
-    anyhow::ensure!(
-        poses.is_file(),
-        "{}: --rescore needs the run's poses, {}, which is missing",
-        dir.display(),
-        poses.display()
-    );
-    let dataset = summary["dataset"]["path"]
-        .as_str()
-        .map(PathBuf::from)
-        .with_context(|| format!("{}: no dataset.path", summary_path.display()))?;
-    let kind = summary["dataset"]["kind"]
-        .as_str()
-        .and_then(DatasetKind::parse);
-    Ok((poses, dataset, kind))
 }
 
 fn parse_metric(s: &str) -> Result<Metric, String> {
@@ -172,30 +143,44 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         misses: args.misses,
     };
     let mut runs = Vec::new();
-    let mut dataset = None;
+    // Each dataset is read once, however many runs it scores.
+    let mut datasets: BTreeMap<PathBuf, Dataset> = BTreeMap::new();
+    let mut dataset_at = |root: &Path, kind: Option<DatasetKind>| -> anyhow::Result<Dataset> {
+        if !datasets.contains_key(root) {
+            datasets.insert(root.to_path_buf(), open_dataset(root, kind)?);
+        }
+        Ok(datasets[root].clone())
+    };
     for (name, path) in &args.runs {
         anyhow::ensure!(
             runs.iter().all(|r: &RunDirectory| &r.name != name),
             "--run {name}= is given twice"
         );
         if path.is_file() {
-            if dataset.is_none() {
-                let root = args.dataset.as_ref().with_context(|| {
-                    format!(
-                        "--run {name}={} is a results file: --dataset is needed to score it",
-                        path.display()
-                    )
-                })?;
-                dataset = Some(open_dataset(root, args.dataset_kind)?);
-            }
-            let dataset = dataset.as_ref().context("the dataset was just opened")?;
+            let root = args.dataset.as_ref().with_context(|| {
+                format!(
+                    "--run {name}={} is a results file: --dataset is needed to score it",
+                    path.display()
+                )
+            })?;
+            let dataset = dataset_at(root, args.dataset_kind)?;
             runs.push(score_results_file(name, path, dataset, &scoring)?);
         } else if args.rescore {
-            let (poses, root, kind) = run_inputs(path)?;
-            let root = args.dataset.clone().unwrap_or(root);
-            let dataset = open_dataset(&root, args.dataset_kind.or(kind))
+            let run = read_run(name, path)?;
+            let poses = run.poses_file();
+            anyhow::ensure!(
+                poses.is_file(),
+                "{}: --rescore needs the run's poses, {}, which is missing",
+                path.display(),
+                poses.display()
+            );
+            let root =
+                args.dataset.clone().or(run.dataset_root).with_context(|| {
+                    format!("{}: summary.json names no dataset", path.display())
+                })?;
+            let dataset = dataset_at(&root, args.dataset_kind.or(Some(run.kind)))
                 .with_context(|| format!("--rescore of {name}: its dataset"))?;
-            runs.push(score_results_file(name, &poses, &dataset, &scoring)?);
+            runs.push(score_results_file(name, &poses, dataset, &scoring)?);
         } else {
             runs.push(read_run(name, path)?);
         }

@@ -35,6 +35,10 @@ pub struct RunDirectory {
     pub dir: PathBuf,
     /// Dataset kind (decides the table).
     pub kind: DatasetKind,
+    /// The dataset folder it was scored on, as its `summary.json` names it.
+    pub dataset_root: Option<PathBuf>,
+    /// Where its poses came from (`poses:FILE.csv`, `oracle`, `onnx:...`).
+    pub backend: String,
     /// Protocol name.
     pub protocol: String,
     /// Protocol settings, as written.
@@ -70,6 +74,15 @@ impl RunDirectory {
         let rule = self.protocol_settings["misses"].as_str()?;
         let own = Protocol::parse(&self.protocol)?.rules().misses.name();
         (rule != own).then_some(rule)
+    }
+
+    /// The BOP results file of the run's poses: the file of a `poses:` run,
+    /// else the `poses.csv` the method wrote.
+    pub fn poses_file(&self) -> PathBuf {
+        match self.backend.strip_prefix("poses:") {
+            Some(file) => PathBuf::from(file),
+            None => self.dir.join("poses.csv"),
+        }
     }
 
     /// What must agree between runs of one table.
@@ -224,6 +237,8 @@ impl RunDirectory {
             name: name.to_string(),
             dir: source.to_path_buf(),
             kind: dataset.kind,
+            dataset_root: Some(dataset.root.clone()),
+            backend: format!("poses:{}", source.display()),
             protocol: evaluation.settings.protocol.name().to_string(),
             protocol_settings,
             scenes: scenes.into_iter().collect(),
@@ -366,6 +381,11 @@ pub fn parse_run(name: &str, dir: &Path, summary: &[u8], targets: &[u8]) -> Resu
         name: name.to_string(),
         dir: dir.to_path_buf(),
         kind,
+        dataset_root: summary
+            .pointer("/dataset/path")
+            .and_then(Value::as_str)
+            .map(PathBuf::from),
+        backend: summary["backend"].as_str().unwrap_or_default().to_string(),
         protocol: field("/protocol")?.as_str().unwrap_or_default().to_string(),
         protocol_settings: field("/protocol_settings")?.clone(),
         scenes,

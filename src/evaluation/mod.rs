@@ -346,9 +346,12 @@ impl<'a> Scoring<'a> {
                 .map(|g| VertexDraw {
                     image: Some(g.image),
                     obj_id: g.obj_id,
-                    vertices: self.models[&g.obj_id]
-                        .frame_points(count, self.settings.seed, g.image.im_id, g.obj_id)
-                        .indices,
+                    vertices: self.models[&g.obj_id].frame_indices(
+                        count,
+                        self.settings.seed,
+                        g.image.im_id,
+                        g.obj_id,
+                    ),
                 })
                 .collect(),
         }

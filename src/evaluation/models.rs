@@ -117,8 +117,6 @@ fn draw_vertices(n: usize, count: usize, seed: u64) -> Vec<usize> {
 /// The points one frame scores an object with, under a protocol that draws
 /// them per frame.
 pub struct FramePoints {
-    /// Indices into the mesh's vertices, increasing.
-    pub indices: Vec<usize>,
     /// The points (model frame).
     pub points: Vec<Point3>,
     /// Nearest-vertex index over `points`.
@@ -126,17 +124,21 @@ pub struct FramePoints {
 }
 
 impl EvalModel {
+    /// The indices (into the mesh's vertices) of [`EvalModel::frame_points`].
+    pub fn frame_indices(&self, count: usize, seed: u64, im_id: u32, obj_id: u32) -> Vec<usize> {
+        let frame_seed =
+            object_seed(seed, obj_id) ^ (u64::from(im_id) + 1).wrapping_mul(0xD1B5_4A32_D192_ED03);
+        draw_vertices(self.points.len(), count, frame_seed)
+    }
+
     /// The vertices drawn for frame `im_id` when the protocol draws `count`
     /// per frame: they depend only on the seed, the frame number and the
     /// object, so every reader, layout and thread count sees the same.
     pub fn frame_points(&self, count: usize, seed: u64, im_id: u32, obj_id: u32) -> FramePoints {
-        let frame_seed =
-            object_seed(seed, obj_id) ^ (u64::from(im_id) + 1).wrapping_mul(0xD1B5_4A32_D192_ED03);
-        let indices = draw_vertices(self.points.len(), count, frame_seed);
+        let indices = self.frame_indices(count, seed, im_id, obj_id);
         let points: Vec<Point3> = indices.iter().map(|&i| self.points[i]).collect();
         FramePoints {
             index: NearestVertexIndex::new(&points),
-            indices,
             points,
         }
     }

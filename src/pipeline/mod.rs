@@ -82,16 +82,28 @@ impl MaskSource {
         }
     }
 
-    /// The predicted mask file of an object in an image.
-    pub fn predicted_path(dir: &Path, image: ImageId, obj_id: u32) -> PathBuf {
-        dir.join(format!("{:06}", image.scene_id))
-            .join(format!("{:06}_{obj_id:06}.png", image.im_id))
+    /// The predicted mask file of an object in an image in the source's
+    /// layout; `None` for the dataset's own masks.
+    pub fn predicted_file(&self, image: ImageId, obj_id: u32) -> Option<PathBuf> {
+        match self {
+            MaskSource::Dataset => None,
+            MaskSource::Predicted(dir) => Some(
+                dir.join(format!("{:06}", image.scene_id))
+                    .join(format!("{:06}_{obj_id:06}.png", image.im_id)),
+            ),
+            MaskSource::Segnet(dir) => Some(
+                dir.join(format!("{obj_id:02}_label"))
+                    .join(format!("{:04}_label.png", image.im_id)),
+            ),
+        }
     }
 
-    /// The `segnet_results` label of an object in an image.
-    pub fn segnet_path(dir: &Path, image: ImageId, obj_id: u32) -> PathBuf {
-        dir.join(format!("{obj_id:02}_label"))
-            .join(format!("{:04}_label.png", image.im_id))
+    /// Decodes a predicted mask file as the source's layout defines it.
+    fn read_predicted(&self, path: &Path, size: (u32, u32)) -> Result<Vec<bool>> {
+        match self {
+            MaskSource::Segnet(_) => read_segnet_label(path, Some(size)),
+            MaskSource::Dataset | MaskSource::Predicted(_) => read_mask_png(path, Some(size)),
+        }
     }
 
     /// The source in words, as `summary.json` states it.
@@ -484,28 +496,16 @@ fn observe_image(
             stage: Stage::Load,
             reason,
         };
-        match &settings.masks {
-            MaskSource::Dataset => masks.push((gt_id, obj_id, image.read_visible_mask(id, gt_id)?)),
+        match settings.masks.predicted_file(id, obj_id) {
+            None => masks.push((gt_id, obj_id, image.read_visible_mask(id, gt_id)?)),
             // One predicted mask per object and image: it serves the
             // object's first target instance only.
-            MaskSource::Predicted(_) | MaskSource::Segnet(_)
-                if masks.iter().any(|m: &(usize, u32, _)| m.1 == obj_id) => {}
-            MaskSource::Predicted(dir) => {
-                let path = MaskSource::predicted_path(dir, id, obj_id);
-                if path.is_file() {
-                    masks.push((gt_id, obj_id, read_mask_png(&path, Some(image.size()))?));
-                } else {
-                    failures.push(fail(format!("no predicted mask {}", path.display())));
-                }
+            Some(_) if masks.iter().any(|m: &(usize, u32, _)| m.1 == obj_id) => {}
+            Some(path) if path.is_file() => {
+                let mask = settings.masks.read_predicted(&path, image.size())?;
+                masks.push((gt_id, obj_id, mask));
             }
-            MaskSource::Segnet(dir) => {
-                let path = MaskSource::segnet_path(dir, id, obj_id);
-                if path.is_file() {
-                    masks.push((gt_id, obj_id, read_segnet_label(&path, Some(image.size()))?));
-                } else {
-                    failures.push(fail(format!("no segnet label {}", path.display())));
-                }
-            }
+            Some(path) => failures.push(fail(format!("no predicted mask {}", path.display()))),
         }
     }
     let load_seconds = t.elapsed().as_secs_f64();

@@ -2,7 +2,7 @@
 //! ground truth must give exactly the scores of the BOP reader on the same
 //! poses, under both protocols.
 
-use crate::common;
+use crate::common::{self, json};
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -13,11 +13,6 @@ use posebench::estimates::{Estimate, read_bop_results};
 use posebench::evaluation::{Evaluation, evaluate};
 use posebench::progress::Silent;
 use posebench::protocol::Protocol;
-use serde_json::Value;
-
-fn json(path: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
-}
 
 /// Writes `Linemod_preprocessed/` under `tmp` from the LM-O scene 2, with the
 /// meshes and models info of `model_folder` (`models` or `models_eval`).
@@ -28,27 +23,19 @@ fn write_tree(shared: &Path, tmp: &Path, model_folder: &str) -> std::path::PathB
     let root = tmp.join("Linemod_preprocessed");
     std::fs::create_dir_all(root.join("models")).unwrap();
     let info = json(&lmo.join(model_folder).join("models_info.json"));
-    let mut info_yml = String::new();
-    for (id, record) in info.as_object().unwrap() {
+    for id in info.as_object().unwrap().keys() {
         let id: u32 = id.parse().unwrap();
-        let _ = writeln!(
-            info_yml,
-            "{id}:\n  diameter: {}",
-            record["diameter"].as_f64().unwrap()
-        );
-        if let Some(syms) = record.get("symmetries_discrete") {
-            let _ = writeln!(info_yml, "  symmetries_discrete:");
-            for s in syms.as_array().unwrap() {
-                let _ = writeln!(info_yml, "  - {}", common::json_list(s));
-            }
-        }
         std::fs::copy(
             lmo.join(model_folder).join(format!("obj_{id:06}.ply")),
             root.join(format!("models/obj_{id:02}.ply")),
         )
         .unwrap();
     }
-    std::fs::write(root.join("models/models_info.yml"), info_yml).unwrap();
+    std::fs::write(
+        root.join("models/models_info.yml"),
+        common::models_info_yml(&info),
+    )
+    .unwrap();
 
     let scene = lmo.join("test/000002");
     let gt = json(&scene.join("scene_gt.json"));

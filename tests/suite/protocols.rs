@@ -6,7 +6,7 @@
 //! (with DenseFusion's `segnet_results` masks, one of them missing); the miss
 //! rules have known answers; the target sets are the ones asked for.
 
-use crate::common;
+use crate::common::{self, json};
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -18,37 +18,32 @@ fn posebench() -> Command {
     Command::cargo_bin("posebench").unwrap()
 }
 
-fn json(path: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
-}
-
-/// Runs run-eval on `dataset` with `backend` and `args` into `out`; returns
-/// its summary.json.
-fn run_eval(dataset: &Path, backend: &str, out: &Path, args: &[&str]) -> Value {
-    posebench()
+/// The run-eval command on `dataset` with `backend` and `args` into `out`.
+fn run_eval_command(dataset: &Path, backend: &str, out: &Path, args: &[&str]) -> Command {
+    let mut command = posebench();
+    command
         .arg("run-eval")
         .arg("--dataset")
         .arg(dataset)
         .arg(format!("--backend={backend}"))
         .arg("--out")
         .arg(out)
-        .args(args)
+        .args(args);
+    command
+}
+
+/// Runs run-eval (as [`run_eval_command`]); returns its summary.json.
+fn run_eval(dataset: &Path, backend: &str, out: &Path, args: &[&str]) -> Value {
+    run_eval_command(dataset, backend, out, args)
         .assert()
         .success();
     json(&out.join("summary.json"))
 }
 
-/// Runs run-eval as `run_eval` does, expects exit 2 without a panic, and
-/// returns its stderr.
+/// Runs run-eval (as [`run_eval_command`]), expects exit 2 without a
+/// panic, and returns its stderr.
 fn run_eval_fails(dataset: &Path, backend: &str, out: &Path, args: &[&str]) -> String {
-    let assert = posebench()
-        .arg("run-eval")
-        .arg("--dataset")
-        .arg(dataset)
-        .arg(format!("--backend={backend}"))
-        .arg("--out")
-        .arg(out)
-        .args(args)
+    let assert = run_eval_command(dataset, backend, out, args)
         .assert()
         .code(2);
     let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
@@ -190,21 +185,17 @@ fn write_linemod_preprocessed(synth: &Path, dir: &Path) -> (PathBuf, PathBuf) {
     let segnet = dir.join("segnet_results");
     std::fs::create_dir_all(root.join("models")).unwrap();
     let info = json(&synth.join("models/models_info.json"));
-    let mut info_yml = String::new();
-    for (id, record) in info.as_object().unwrap() {
+    for id in info.as_object().unwrap().keys() {
         let id: u32 = id.parse().unwrap();
-        let _ = writeln!(info_yml, "{id}:\n  diameter: {}", record["diameter"]);
-        if let Some(syms) = record.get("symmetries_discrete") {
-            let _ = writeln!(info_yml, "  symmetries_discrete:");
-            for s in syms.as_array().unwrap() {
-                let _ = writeln!(info_yml, "  - {}", common::json_list(s));
-            }
-        }
         let mesh =
             posebench::mesh::load_mesh(&synth.join(format!("models/obj_{id:06}.ply"))).unwrap();
         write_ascii_ply(&mesh, &root.join(format!("models/obj_{id:02}.ply")));
     }
-    std::fs::write(root.join("models/models_info.yml"), info_yml).unwrap();
+    std::fs::write(
+        root.join("models/models_info.yml"),
+        common::models_info_yml(&info),
+    )
+    .unwrap();
     let scene = synth.join("test/000001");
     let gt = json(&scene.join("scene_gt.json"));
     let cameras = json(&scene.join("scene_camera.json"));

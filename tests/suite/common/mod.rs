@@ -104,3 +104,25 @@ pub fn json_list(v: &serde_json::Value) -> String {
         .collect();
     format!("[{}]", items.join(", "))
 }
+
+/// A JSON file, parsed.
+pub fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+/// A BOP `models_info.json` as `Linemod_preprocessed`'s `models_info.yml`:
+/// each object's diameter and discrete symmetries.
+pub fn models_info_yml(info: &serde_json::Value) -> String {
+    use std::fmt::Write as _;
+    let mut yml = String::new();
+    for (id, record) in info.as_object().unwrap() {
+        let _ = writeln!(yml, "{id}:\n  diameter: {}", record["diameter"]);
+        if let Some(syms) = record.get("symmetries_discrete") {
+            let _ = writeln!(yml, "  symmetries_discrete:");
+            for s in syms.as_array().unwrap() {
+                let _ = writeln!(yml, "  - {}", json_list(s));
+            }
+        }
+    }
+    yml
+}
