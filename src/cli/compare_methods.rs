@@ -23,59 +23,78 @@ use super::progress::progress_bar;
 /// Arguments of `compare-methods`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// A run directory of run-eval, or a BOP results CSV (scored here on
-    /// `--dataset`), with its label: `NAME=DIR` or `NAME=FILE.csv` (repeat).
+    /// A run to compare: NAME=DIR or NAME=FILE.csv (repeat).
+    ///
+    /// DIR is a run directory of run-eval; FILE.csv a BOP results file,
+    /// scored here on `--dataset`. NAME labels its column.
     #[arg(long = "run", value_name = "NAME=DIR", value_parser = parse_run_arg)]
     runs: Vec<(String, PathBuf)>,
-    /// The dataset that results CSVs given to --run are scored on, and runs
-    /// with --rescore (default for those: the dataset their summary.json names).
+    /// Dataset to score results files (and --rescore) on.
+    ///
+    /// Without it, --rescore scores each run on the dataset its
+    /// summary.json names.
     #[arg(long, value_name = "DIR")]
     dataset: Option<PathBuf>,
-    /// Dataset kind of --dataset (default: from its name or posebench.json).
-    #[arg(long, value_parser = super::run_eval::parse_kind)]
+    /// Dataset kind of --dataset (default: from its name).
+    ///
+    /// `lm` or `lmo`. Without it, the kind comes from the folder's name or its
+    /// posebench.json.
+    #[arg(long, value_name = "lm|lmo", value_parser = super::run_eval::parse_kind)]
     dataset_kind: Option<DatasetKind>,
-    /// Protocol for scoring results CSVs, and every run with --rescore
-    /// (`bop`, `densefusion`, `pvn3d` or `pvnet`).
-    #[arg(long, default_value = "bop", value_parser = super::run_eval::parse_protocol)]
+    /// Protocol of results files and --rescore.
+    ///
+    /// `bop`, `densefusion`, `pvn3d` or `pvnet` (README, "Protocols").
+    #[arg(long, value_name = "NAME", default_value = "bop", value_parser = super::run_eval::parse_protocol)]
     protocol: Protocol,
-    /// Targets for scoring results CSVs and --rescore: `bop19`, `classic`,
-    /// `all` or a BOP targets FILE. Default: the protocol's reference set.
+    /// Targets of results files and --rescore.
+    ///
+    /// `bop19`, `classic`, `all` or a BOP targets FILE. Default: the protocol's reference set.
     #[arg(long, value_name = "SET", value_parser = super::run_eval::parse_targets)]
     targets: Option<TargetSet>,
-    /// Miss rule for scoring results CSVs and --rescore (`count`,
-    /// `left-out`, `identity`). Default: the protocol's.
+    /// Miss rule of results files and --rescore.
+    ///
+    /// `count`, `left-out` or `identity`. Default: the protocol's.
     #[arg(long, value_name = "RULE", value_parser = super::run_eval::parse_misses)]
     misses: Option<MissRule>,
-    /// Score every run directory's poses again under --protocol (and
-    /// --targets, --misses), on --dataset or the dataset its summary.json
-    /// names, so that runs made under other rules are compared like for
-    /// like without computing their poses again.
+    /// Score every run directory's poses again under --protocol.
+    ///
+    /// With --targets and --misses, on --dataset or the dataset its
+    /// summary.json names: runs made under other rules are compared like
+    /// for like without computing their poses again.
     #[arg(long)]
     rescore: bool,
-    /// Refuse a table in which a column was scored under another protocol
-    /// or target set than its first run (a published column included).
+    /// Refuse a table that mixes protocols or target sets.
+    ///
+    /// A column (a published one included) scored under another protocol
+    /// or target set than the table's first run makes it an error.
     #[arg(long)]
     strict_protocol: bool,
-    /// Output folder: linemod.{md,csv,tex}, occlusion.{md,csv,tex}, report.json, index.html.
+    /// Output folder of the tables and the report.
+    ///
+    /// It gets linemod.{md,csv,tex}, occlusion.{md,csv,tex}, report.json and
+    /// index.html.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// What to compare, a criterion of the runs' targets.csv: ad (ADD(-S)),
-    /// add, adi (ADD-S), proj (2D projection), rete (5 cm 5 deg), ar_mssd,
-    /// ar_mspd (BOP'19 average recalls), auc_adi, auc_ad (areas under the
-    /// ADD-S and ADD(-S) accuracy curves up to 0.1 m). The published
-    /// columns exist for ad only.
-    #[arg(long, default_value = "ad", value_parser = parse_metric)]
+    /// The criterion compared (a column of targets.csv).
+    ///
+    /// ad (ADD(-S)), add, adi (ADD-S), proj (2D projection), rete (5 cm 5
+    /// deg), ar_mssd, ar_mspd (BOP'19 average recalls), auc_adi, auc_ad
+    /// (areas under the ADD-S and ADD(-S) accuracy curves up to 0.1 m). The
+    /// published columns exist for ad only.
+    #[arg(long, value_name = "NAME", default_value = "ad", value_parser = parse_metric)]
     metric: Metric,
-    /// Put runs scored with different protocols or scenes in one table, marked.
+    /// Allow runs of different settings or scenes in a table, marked.
     #[arg(long)]
     allow_mixed: bool,
     /// Bootstrap resamples per 95 % interval.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, value_name = "N", default_value_t = 1000)]
     resamples: usize,
     /// Seed of the bootstrap.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, value_name = "N", default_value_t = 0)]
     seed: u64,
-    /// Published results CSV instead of the built-in data/published/adds.csv.
+    /// Published table instead of the built-in one.
+    ///
+    /// A CSV in the format of the built-in data/published/adds.csv.
     #[arg(long, value_name = "FILE.csv")]
     published: Option<PathBuf>,
 }

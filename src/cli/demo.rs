@@ -23,13 +23,16 @@ pub const SHIPPED_MODEL: &str = "data/models/pkvnet-synth.onnx";
 /// Arguments of `demo`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Folder of the demo: the dataset (`synthetic/`, made if missing) and
-    /// the two run directories (`lm/`, `lmo/`).
+    /// Folder of the demo.
+    ///
+    /// It holds the dataset (`synthetic/`, made if missing) and the two run
+    /// directories (`lm/`, `lmo/`).
     #[arg(long, value_name = "DIR", default_value = "results/demo")]
     out: PathBuf,
-    /// The backend to run (see run-eval). Default: the shipped network,
-    /// `onnx:data/models/pkvnet-synth.onnx`, looked up in the current folder
-    /// and above the executable.
+    /// Backend, as run-eval takes it (default: the shipped network).
+    ///
+    /// The shipped network is `onnx:data/models/pkvnet-synth.onnx`, looked
+    /// up in the current folder and above the executable.
     #[arg(long, value_name = "KIND:ARG")]
     backend: Option<String>,
     #[command(flatten)]

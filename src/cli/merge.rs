@@ -12,8 +12,9 @@ use super::run_eval::print_summary;
 /// Arguments of `merge`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// The shard run directories (`run-eval --shard I/N --out DIR`): all N
-    /// of one run, in any order.
+    /// The shard run directories: all N of one run, in any order.
+    ///
+    /// Each is the `--out DIR` of a `run-eval --shard I/N`.
     #[arg(required = true, value_name = "SHARD_DIR")]
     pub shards: Vec<PathBuf>,
     /// Output run directory (created; existing files are replaced).

@@ -47,10 +47,23 @@ const SETTING_FLAGS: &[(&str, &str)] = &[
 /// posebench: trusted, fast evaluation of 6D object pose estimation on
 /// LINEMOD and Occlusion LINEMOD.
 #[derive(Parser)]
-#[command(name = "posebench", version, about, long_about = None)]
+#[command(
+    name = "posebench",
+    version,
+    about,
+    long_about = None,
+    after_help = "Example:\n  posebench demo    # the method on the embedded synthetic dataset; then `posebench run-eval -h`",
+    after_long_help = "Examples:\n  \
+        posebench demo\n  \
+        posebench run-eval --dataset ../shared/lmo --backend poses:estimates.csv --out results/mine\n  \
+        posebench compare-methods --run mine=results/mine --out results/report\n\n\
+        Each subcommand's --help gives its options and examples; the README gives every output file."
+)]
 struct Cli {
-    /// Worker threads (default: one per core). Results do not depend on it.
-    #[arg(long, global = true)]
+    /// Worker threads (default: one per core).
+    ///
+    /// Results do not depend on it: they are byte-identical at any count.
+    #[arg(long, value_name = "N", global = true)]
     threads: Option<usize>,
     #[command(subcommand)]
     command: Command,
@@ -59,23 +72,43 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Score a model backend's poses on a dataset and write a run directory.
-    #[command(after_help = "Examples:\n  \
-        posebench run-eval --dataset ../shared/lmo --backend poses:estimates.csv --out results/mine\n  \
-        posebench run-eval --dataset results/demo/synthetic --backend oracle --protocol densefusion --out results/oracle")]
+    #[command(
+        after_help = "Example:\n  \
+            posebench run-eval --dataset ../shared/lmo --backend poses:estimates.csv --out results/mine",
+        after_long_help = "Examples:\n  \
+            posebench run-eval --dataset ../shared/lmo --backend poses:estimates.csv --out results/mine\n  \
+            posebench run-eval --dataset results/demo/synthetic --backend oracle --protocol densefusion --out results/oracle\n  \
+            posebench run-eval --dataset results/demo/synthetic --backend onnx:data/models/pkvnet-synth.onnx --refine icp --out results/net"
+    )]
     RunEval(run_eval::Args),
     /// Combine the shard directories of a sharded run-eval into the whole run.
     #[command(after_help = "Example:\n  \
         posebench merge --out results/lmo results/lmo-1of2 results/lmo-2of2")]
     Merge(merge::Args),
-    /// Per-object LINEMOD and Occlusion tables of runs beside the published
-    /// baselines, with intervals and paired tests.
-    #[command(after_help = "Examples:\n  \
-        posebench compare-methods --run oracle=results/oracle --out results/report\n  \
-        posebench compare-methods --run mine=results/mine --rescore --protocol pvnet --out results/like-pvnet")]
+    /// Per-object LINEMOD and Occlusion tables beside the published baselines.
+    ///
+    /// Runs (run directories or BOP results files) beside the published
+    /// columns, with bootstrap intervals, paired tests, and a mark on every
+    /// comparison made under unlike rules.
+    #[command(
+        after_help = "Example:\n  \
+            posebench compare-methods --run oracle=results/oracle --out results/report",
+        after_long_help = "Examples:\n  \
+            posebench compare-methods --run oracle=results/oracle --out results/report\n  \
+            posebench compare-methods --dataset ../shared/lmo --run MegaPose=estimates.csv --run mine=results/mine --out results/report\n  \
+            posebench compare-methods --run mine=results/mine --rescore --protocol pvnet --out results/like-pvnet"
+    )]
     CompareMethods(compare_methods::Args),
-    /// The method end to end on the synthetic dataset (made if missing):
-    /// both per-object tables.
-    #[command(after_help = "Example:\n  posebench demo --out results/demo")]
+    /// The method end to end on the synthetic dataset: both per-object tables.
+    ///
+    /// The dataset is made if missing; the shipped network runs on its
+    /// lm-style and its lmo-style scene.
+    #[command(
+        after_help = "Example:\n  posebench demo --out results/demo",
+        after_long_help = "Examples:\n  \
+            posebench demo --out results/demo\n  \
+            posebench demo --out results/demo --backend oracle --refine icp"
+    )]
     Demo(demo::Args),
     /// Prepare data for the method: keypoints, rendered ground truth, training samples.
     #[command(after_help = "Examples:\n  \

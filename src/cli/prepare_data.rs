@@ -24,20 +24,34 @@ pub struct Args {
 #[derive(clap::Subcommand)]
 enum Command {
     /// Farthest-point keypoints (K plus the centre) of every model, as JSON.
+    #[command(after_help = "Example:\n  \
+        posebench prepare-data keypoints --dataset ../shared/lmo --out results/keypoints.json")]
     Keypoints(KeypointArgs),
     /// A copy of a BOP dataset with depth and masks rendered from its ground truth.
+    #[command(after_help = "Example:\n  \
+        posebench prepare-data render-gt --dataset ../shared/lmo --out results/lmo-rendered")]
     RenderGt(RenderGtArgs),
     /// Training targets: scene points and their unit vectors to the keypoints (.npz).
+    #[command(
+        after_help = "Example:\n  \
+            posebench prepare-data samples --dataset results/demo/synthetic --out results/samples.npz",
+        after_long_help = "Examples:\n  \
+            posebench prepare-data samples --dataset results/demo/synthetic --out results/samples.npz\n  \
+            posebench prepare-data samples --dataset data/synth --split train --points 1000 --crop-size 64 --out train.npz"
+    )]
     Samples(SampleArgs),
 }
 
 #[derive(clap::Args)]
 struct DatasetArgs {
-    /// Dataset folder (BOP or DenseFusion's `Linemod_preprocessed`).
+    /// Dataset folder: BOP (lm, lmo) or Linemod_preprocessed.
     #[arg(long, value_name = "DIR")]
     dataset: PathBuf,
-    /// Dataset kind (`lm` or `lmo`). Default: from the folder name or its posebench.json.
-    #[arg(long, value_parser = super::run_eval::parse_kind)]
+    /// Dataset kind (default: from the folder's name).
+    ///
+    /// `lm` or `lmo`. Without it, the kind comes from the folder's name or its
+    /// posebench.json.
+    #[arg(long, value_name = "lm|lmo", value_parser = super::run_eval::parse_kind)]
     dataset_kind: Option<DatasetKind>,
 }
 
@@ -48,10 +62,10 @@ struct KeypointArgs {
     /// Output JSON file.
     #[arg(long, value_name = "FILE.json")]
     out: PathBuf,
-    /// Number of farthest-point keypoints (the centre is added).
-    #[arg(long, default_value_t = DEFAULT_KEYPOINT_COUNT)]
+    /// Farthest-point keypoints per model (the centre is added).
+    #[arg(long, value_name = "K", default_value_t = DEFAULT_KEYPOINT_COUNT)]
     k: usize,
-    /// Sample the BOP evaluation meshes (`models_eval/`) instead of `models/`.
+    /// Sample the evaluation meshes (models_eval/), not models/.
     #[arg(long)]
     models_eval: bool,
 }
@@ -69,24 +83,26 @@ struct RenderGtArgs {
 struct SampleArgs {
     #[command(flatten)]
     dataset: DatasetArgs,
-    /// Which split to sample.
-    #[arg(long, default_value = "test", value_parser = parse_split)]
+    /// Which split to sample: test or train.
+    #[arg(long, value_name = "SPLIT", default_value = "test", value_parser = parse_split)]
     split: Split,
-    /// Output `.npz` file (a `.json` manifest is written beside it).
+    /// Output .npz file (a .json manifest is written beside it).
     #[arg(long, value_name = "FILE.npz")]
     out: PathBuf,
-    /// Keypoints file from `prepare-data keypoints`. Default: farthest point
-    /// sampling of 8 keypoints on `models/`, computed now.
+    /// Keypoints JSON from prepare-data keypoints.
+    ///
+    /// Default: farthest point sampling of 8 keypoints on `models/`,
+    /// computed now.
     #[arg(long, value_name = "FILE.json")]
     keypoints: Option<PathBuf>,
     /// Points per instance.
-    #[arg(long, default_value_t = DEFAULT_POINT_COUNT)]
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_POINT_COUNT)]
     points: usize,
     /// Seed of the point selection.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, value_name = "N", default_value_t = 0)]
     seed: u64,
-    /// Side of the RGB crops written for the network (px).
-    #[arg(long, default_value_t = DEFAULT_CROP_SIZE)]
+    /// Side of the RGB crops for the network (px).
+    #[arg(long, value_name = "S", default_value_t = DEFAULT_CROP_SIZE)]
     crop_size: usize,
 }
 

@@ -29,62 +29,83 @@ use super::progress::progress_bar;
 /// it runs.
 #[derive(clap::Args, Clone)]
 pub struct Args {
-    /// Dataset folder: BOP (`lm`, `lmo`) or DenseFusion's `Linemod_preprocessed`.
+    /// Dataset folder: BOP (lm, lmo) or Linemod_preprocessed.
+    ///
+    /// A BOP folder (`lm`, `lmo`) or DenseFusion's `Linemod_preprocessed`.
+    /// The layout is detected from its files; the dataset kind (and with it
+    /// the symmetric objects) from its name, or `--dataset-kind`.
     #[arg(long, value_name = "DIR")]
     pub dataset: PathBuf,
-    /// Where the poses come from: `poses:FILE.csv` (a BOP results file),
-    /// `oracle[:sigma_deg=S,outliers=F,seed=N]` (ground-truth vectors with
-    /// noise, through the method's voting) or `onnx:MODEL.onnx` (a network,
-    /// through the method's voting).
+    /// Pose source: poses:FILE.csv, oracle[:...] or onnx:MODEL.onnx.
+    ///
+    /// `poses:FILE.csv` reads a BOP results file;
+    /// `oracle[:sigma_deg=S,outliers=F,seed=N]` runs the method's voting over
+    /// ground-truth vectors with noise; `onnx:MODEL.onnx` runs it over a
+    /// network.
     #[arg(long, value_name = "KIND:ARG")]
     pub backend: String,
     /// Output run directory (created; existing files are replaced).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Evaluation protocol, each its reference's rules (README, "Protocols"):
-    /// `bop` (the BOP toolkit), `densefusion` (500 vertices drawn per frame,
-    /// ADD-S estimate to ground truth, lost detections left out), `pvn3d`
-    /// (2000 vertices drawn per object, a miss scored as the identity pose)
-    /// or `pvnet` (every vertex, PVNet's diameters).
-    #[arg(long, default_value = "bop", value_parser = parse_protocol)]
+    /// Protocol: bop, densefusion, pvn3d or pvnet.
+    ///
+    /// Each is its reference's rules (README, "Protocols"): `bop` (the BOP
+    /// toolkit), `densefusion` (500 vertices drawn per frame, ADD-S estimate
+    /// to ground truth, lost detections left out), `pvn3d` (2000 vertices
+    /// drawn per object, a miss scored as the identity pose) or `pvnet`
+    /// (every vertex, PVNet's diameters).
+    #[arg(long, value_name = "NAME", default_value = "bop", value_parser = parse_protocol)]
     pub protocol: Protocol,
-    /// Targets: `bop19` (test_targets_bop19.json), `classic` (the LINEMOD
-    /// test split of Linemod_preprocessed's test.txt), `all` (every
-    /// annotated frame) or a BOP targets FILE. Default: the protocol's
-    /// reference set (bop: bop19; the others: classic on lm, all on lmo).
+    /// Targets: bop19, classic, all or a BOP targets FILE.
+    ///
+    /// `bop19` is test_targets_bop19.json, `classic` the LINEMOD test split
+    /// of Linemod_preprocessed's test.txt, `all` every annotated frame.
+    /// Default: the protocol's reference set (bop: bop19; the others:
+    /// classic on lm, all on lmo).
     #[arg(long, value_name = "SET", value_parser = parse_targets)]
     pub targets: Option<TargetSet>,
-    /// What a target without an estimate counts as: `count` (wrong),
-    /// `left-out` (out of the denominator, DenseFusion) or `identity`
-    /// (scored as the identity pose, PVN3D). Default: the protocol's rule.
+    /// A target without an estimate counts as: count, left-out or identity.
+    ///
+    /// `count`: wrong; `left-out`: out of the denominator (DenseFusion);
+    /// `identity`: scored as the identity pose (PVN3D). Default: the
+    /// protocol's rule.
     #[arg(long, value_name = "RULE", value_parser = parse_misses)]
     pub misses: Option<MissRule>,
-    /// Score with meshes in PVNet's layout (`DIR/ape/ape.ply`, ..., in
-    /// metres, in the dataset's model frame) instead of the protocol's
-    /// model set: PVNet's own meshes, for the `pvnet` protocol.
+    /// Score with meshes in PVNet's layout (DIR/ape/ape.ply, ...).
+    ///
+    /// The meshes are in metres, in the dataset's model frame, and replace
+    /// the protocol's model set: PVNet's own meshes, for the `pvnet`
+    /// protocol.
     #[arg(long, value_name = "DIR")]
     pub models: Option<PathBuf>,
-    /// Dataset kind (`lm` or `lmo`); decides the symmetric objects. Default:
-    /// inferred from the dataset folder's name.
-    #[arg(long, value_parser = parse_kind)]
+    /// Dataset kind (default: from the folder's name).
+    ///
+    /// `lm` or `lmo`; it decides the symmetric objects.
+    #[arg(long, value_name = "lm|lmo", value_parser = parse_kind)]
     pub dataset_kind: Option<DatasetKind>,
-    /// Seed of every random draw: the densefusion protocol's vertices, the
-    /// pipeline's point sampling and voting.
-    #[arg(long, default_value_t = 0)]
+    /// Seed of every random draw.
+    ///
+    /// The densefusion and pvn3d protocols' vertices, the method's point
+    /// sampling and voting.
+    #[arg(long, value_name = "N", default_value_t = 0)]
     pub seed: u64,
-    /// Only these scenes (comma-separated ids). Default: all.
+    /// Only these scenes, comma-separated ids (default: all).
     #[arg(long, value_delimiter = ',', value_name = "IDS")]
     pub scenes: Vec<u32>,
     #[command(flatten)]
     pub method: MethodArgs,
-    /// Continue the interrupted run in `--out` from the blocks its journal
-    /// (`run.journal`) holds; the settings must be the run's. Without a
-    /// journal there, the run starts from the beginning.
+    /// Continue the interrupted run in --out.
+    ///
+    /// The blocks its journal (`run.journal`) holds are not computed again;
+    /// the settings must be the run's. Without a journal there, the run
+    /// starts from the beginning.
     #[arg(long)]
     pub resume: bool,
-    /// Compute only shard I of N: the blocks of images `b` with
-    /// `b mod N = I - 1` (a deterministic 1/N of the targets). `posebench
-    /// merge` combines the N shard directories into the whole run.
+    /// Compute only shard I of N (posebench merge combines them).
+    ///
+    /// Shard I holds the blocks of images `b` with `b mod N = I - 1`, a
+    /// deterministic 1/N of the targets. `posebench merge` combines the N
+    /// shard directories into the whole run.
     #[arg(long, value_name = "I/N", value_parser = Shard::parse)]
     pub shard: Option<Shard>,
 }
@@ -93,40 +114,49 @@ pub struct Args {
 #[derive(clap::Args, Clone)]
 pub struct MethodArgs {
     /// Points sampled per instance (the paper's N).
-    #[arg(long, default_value_t = DEFAULT_POINT_COUNT)]
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_POINT_COUNT)]
     pub points: usize,
-    /// The most voting hypotheses per keypoint (the paper's M). With
-    /// `--ransac-confidence 1` exactly this many are drawn.
-    #[arg(long, default_value_t = DEFAULT_HYPOTHESES)]
+    /// Most voting hypotheses per keypoint (the paper's M).
+    ///
+    /// With `--ransac-confidence 1` exactly this many are drawn.
+    #[arg(long, value_name = "M", default_value_t = DEFAULT_HYPOTHESES)]
     pub hypotheses: usize,
-    /// Vote threshold on the cosine between `h - p` and the vector.
-    #[arg(long, default_value_t = DEFAULT_THETA)]
+    /// Vote threshold on the cosine of h - p and the vector.
+    #[arg(long, value_name = "COS", default_value_t = DEFAULT_THETA)]
     pub theta: f64,
-    /// Stop drawing hypotheses once this RANSAC confidence is reached
-    /// (1: always draw `--hypotheses`).
-    #[arg(long, default_value_t = DEFAULT_CONFIDENCE)]
+    /// Stop drawing hypotheses at this RANSAC confidence.
+    ///
+    /// With 1 every keypoint draws `--hypotheses`.
+    #[arg(long, value_name = "P", default_value_t = DEFAULT_CONFIDENCE)]
     pub ransac_confidence: f64,
-    /// Re-estimate each voted keypoint by least squares over its voters.
+    /// Re-fit each voted keypoint by least squares over its voters.
     #[arg(long)]
     pub vote_refine: bool,
-    /// Pose refinement: `none` or `icp` (point-to-point against the observed points).
-    #[arg(long, default_value = "none", value_parser = ["none", "icp"])]
+    /// Pose refinement.
+    ///
+    /// `icp` is point-to-point ICP against the observed points.
+    #[arg(long, value_name = "NAME", default_value = "none", value_parser = ["none", "icp"])]
     pub refine: String,
-    /// Predicted masks instead of the dataset's visible masks:
-    /// `DIR/{scene_id:06}/{im_id:06}_{obj_id:06}.png`, or DenseFusion's
-    /// `segnet_results` (`DIR/{obj_id:02}_label/{im_id:04}_label.png`, 255 =
-    /// the object) when DIR holds `NN_label` folders.
+    /// Predicted masks instead of the dataset's visible masks.
+    ///
+    /// `DIR/{scene_id:06}/{im_id:06}_{obj_id:06}.png` (non-zero = the
+    /// object), or DenseFusion's `segnet_results`
+    /// (`DIR/{obj_id:02}_label/{im_id:04}_label.png`, 255 = the object) when
+    /// DIR holds `NN_label` folders. A missing file is a missed detection.
     #[arg(long, value_name = "DIR")]
     pub masks: Option<PathBuf>,
-    /// Keypoints JSON (from `prepare-data keypoints`). Default: 8
-    /// farthest-point keypoints and the centre of each `models/` mesh.
+    /// Keypoints JSON from prepare-data keypoints.
+    ///
+    /// Default: 8 farthest-point keypoints and the centre of each `models/`
+    /// mesh, computed now.
     #[arg(long, value_name = "FILE.json")]
     pub keypoints: Option<PathBuf>,
     /// Instances per network call (onnx backend).
-    #[arg(long, default_value_t = DEFAULT_BATCH)]
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_BATCH)]
     pub batch_size: usize,
-    /// Write -1 (unknown) in the time column of poses.csv, so that reruns
-    /// give byte-identical files.
+    /// Write -1 (unknown) in the time column of poses.csv.
+    ///
+    /// Reruns then give byte-identical files.
     #[arg(long)]
     pub omit_times: bool,
 }

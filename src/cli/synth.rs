@@ -12,14 +12,21 @@ pub struct Args {
     /// Output dataset folder (must not exist).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// Seed of every random draw; the same seed gives identical files.
-    #[arg(long, default_value_t = 0)]
+    /// Seed of every random draw.
+    ///
+    /// The same seed gives identical files, at any thread count.
+    #[arg(long, value_name = "N", default_value_t = 0)]
     seed: u64,
-    /// Images per test scene (scene 1 is lm-style, scene 2 lmo-style).
-    #[arg(long, default_value_t = DEFAULT_IMAGES_PER_SCENE)]
+    /// Images per test scene.
+    ///
+    /// Scene 1 is lm-style (one annotated object per image), scene 2
+    /// lmo-style (every object, occluding each other).
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_IMAGES_PER_SCENE)]
     images: usize,
-    /// Images per training scene (`train/`); 0 writes no training split.
-    #[arg(long, default_value_t = 0)]
+    /// Images per training scene (0: no train/ split).
+    ///
+    /// The training split (`train/`) has the same two scenes.
+    #[arg(long, value_name = "N", default_value_t = 0)]
     train_images: usize,
 }
 

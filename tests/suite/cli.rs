@@ -412,24 +412,79 @@ fn results_that_are_likely_wrong_warn_and_record_the_warning() {
     assert_eq!(summary["warnings"], serde_json::json!([]));
 }
 
+/// The subcommands, nested ones with their parent.
+const SUBCOMMANDS: &[&[&str]] = &[
+    &[],
+    &["run-eval"],
+    &["merge"],
+    &["compare-methods"],
+    &["demo"],
+    &["prepare-data"],
+    &["prepare-data", "keypoints"],
+    &["prepare-data", "render-gt"],
+    &["prepare-data", "samples"],
+    &["synth"],
+];
+
+/// The help that `posebench SUBCOMMAND FLAG` prints.
+fn help(subcommand: &[&str], flag: &str) -> String {
+    let output = posebench()
+        .args(subcommand)
+        .arg(flag)
+        .env("COLUMNS", "100")
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{subcommand:?} {flag}");
+    String::from_utf8(output.stdout).unwrap()
+}
+
 #[test]
 fn every_subcommand_shows_an_example_in_its_help() {
-    for subcommand in [
-        "run-eval",
-        "merge",
-        "compare-methods",
-        "demo",
-        "prepare-data",
-        "synth",
-    ] {
-        let output = posebench().args([subcommand, "--help"]).output().unwrap();
-        let help = String::from_utf8(output.stdout).unwrap();
-        assert!(output.status.success(), "{subcommand}");
-        assert!(
-            help.contains("Example") && help.contains(&format!("posebench {subcommand} ")),
-            "{subcommand}: {help}"
-        );
+    for subcommand in SUBCOMMANDS {
+        let call = format!("{} ", [&["posebench"], *subcommand].concat().join(" "));
+        for flag in ["-h", "--help"] {
+            let help = help(subcommand, flag);
+            assert!(
+                help.contains("Example") && help.contains(&call),
+                "{subcommand:?} {flag}: {help}"
+            );
+        }
     }
+}
+
+#[test]
+fn short_help_gives_one_line_per_option_and_long_help_the_details() {
+    for subcommand in SUBCOMMANDS {
+        let short = help(subcommand, "-h");
+        let long = help(subcommand, "--help");
+        // An entry of a list (option, argument, subcommand) starts at most 6
+        // columns in; a deeper line continues the entry above it.
+        let mut in_list = false;
+        for line in short.lines() {
+            if line.ends_with(':') && !line.starts_with(' ') {
+                in_list = ["Options:", "Arguments:", "Commands:"].contains(&line);
+                continue;
+            }
+            let indent = line.len() - line.trim_start().len();
+            assert!(
+                !in_list || line.is_empty() || indent <= 6,
+                "{subcommand:?} -h wraps an entry onto a second line: {line:?}\n{short}"
+            );
+        }
+        assert!(
+            short.lines().all(|line| line.chars().count() <= 120),
+            "{subcommand:?} -h has a line over 120 characters:\n{short}"
+        );
+        assert!(long.len() >= short.len(), "{subcommand:?}");
+    }
+    // Where the details are: --help of run-eval says what each backend is.
+    let short = help(&["run-eval"], "-h");
+    let long = help(&["run-eval"], "--help");
+    assert!(
+        !short.contains("sigma_deg=S") && long.contains("sigma_deg=S"),
+        "{long}"
+    );
+    assert!(long.lines().count() > short.lines().count() + 20);
 }
 
 #[test]
