@@ -28,5 +28,12 @@ if .venv/bin/python -m pip install --disable-pip-version-check --dry-run \
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r "$requirements"
 # The project's own package (scripts/pkvnet), editable: the scripts import it.
-.venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e scripts
+# An editable install reads the files in place, so it is made once: a second
+# run leaves it alone (reinstalling would break a Python using it meanwhile).
+installed="$(.venv/bin/python -c "import importlib.util, os
+spec = importlib.util.find_spec('pkvnet')
+print(os.path.realpath(spec.origin) if spec else '')")"
+if [ "$installed" != "$(realpath scripts/pkvnet/__init__.py)" ]; then
+    .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e scripts
+fi
 echo "setup_python: .venv is ready" >&2

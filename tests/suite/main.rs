@@ -18,6 +18,7 @@ mod official_toolkit;
 mod prepare;
 mod protocols;
 mod published;
+mod readme;
 mod renderer;
 mod runs;
 mod voting_and_pose;
