@@ -8,8 +8,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 echo "demo: 1/3 the Python environment (.venv)" >&2
 bash scripts/setup_python.sh
-# cargo prints a line per crate it compiles: the first build takes minutes.
-echo "demo: 2/3 the release build (the first one compiles every dependency: several minutes on 2 cores)" >&2
-cargo build --release
+bash scripts/release_build.sh "demo: 2/3"
 echo "demo: 3/3 posebench demo" >&2
 target/release/posebench demo "$@"

@@ -22,8 +22,7 @@ while [ $# -gt 0 ]; do
     esac
 done
 if [ "$build" -eq 1 ]; then
-    echo "install: the release build (the first one compiles every dependency: several minutes on 2 cores)" >&2
-    cargo build --release
+    bash scripts/release_build.sh install
 fi
 if [ ! -x "$binary" ]; then
     echo "install: $binary is missing: run without --no-build" >&2

@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# The release build that demo.sh and install.sh run, with cargo's line per
+# crate. The first build compiles every dependency (about two and a half
+# minutes on 2 cores); where stderr is not a terminal (no cargo progress bar)
+# a line every 20 s says the build is still going, so a log never falls
+# silent for long.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+step="${1:-build}"
+echo "$step: the release build (the first one compiles every dependency: about 2.5 minutes on 2 cores)" >&2
+ticker=""
+if [ ! -t 2 ]; then
+    ( started=$SECONDS; while sleep 20 >/dev/null 2>&1; do echo "$step: still building ($((SECONDS - started)) s)" >&2; done ) &
+    ticker=$!
+fi
+status=0
+cargo build --release || status=$?
+if [ -n "$ticker" ]; then
+    kill "$ticker" 2>/dev/null || true
+    wait "$ticker" 2>/dev/null || true
+fi
+exit "$status"
