@@ -22,7 +22,7 @@ while [ $# -gt 0 ]; do
     esac
 done
 if [ "$build" -eq 1 ]; then
-    bash scripts/release_build.sh install
+    bash scripts/release_build.sh "install:"
 fi
 if [ ! -x "$binary" ]; then
     echo "install: $binary is missing: run without --no-build" >&2

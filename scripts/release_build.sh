@@ -6,11 +6,11 @@
 # silent for long.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-step="${1:-build}"
-echo "$step: the release build (the first one compiles every dependency: about 2.5 minutes on 2 cores)" >&2
+step="${1:-build:}"
+echo "$step the release build (the first one compiles every dependency: about 2.5 minutes on 2 cores)" >&2
 ticker=""
 if [ ! -t 2 ]; then
-    ( started=$SECONDS; while sleep 20 >/dev/null 2>&1; do echo "$step: still building ($((SECONDS - started)) s)" >&2; done ) &
+    ( started=$SECONDS; while sleep 20 >/dev/null 2>&1; do echo "$step still building ($((SECONDS - started)) s)" >&2; done ) &
     ticker=$!
 fi
 status=0
