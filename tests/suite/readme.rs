@@ -128,11 +128,10 @@ impl Checkout {
     fn path(&self) -> String {
         let inherited = std::env::var_os("PATH").unwrap_or_default();
         let mut dirs = vec![self.home.join(".local/bin")];
-        dirs.extend(std::env::split_paths(&inherited).filter(|dir| !dir.join("posebench").exists()));
-        std::env::join_paths(dirs)
-            .unwrap()
-            .into_string()
-            .unwrap()
+        dirs.extend(
+            std::env::split_paths(&inherited).filter(|dir| !dir.join("posebench").exists()),
+        );
+        std::env::join_paths(dirs).unwrap().into_string().unwrap()
     }
 
     /// Runs a block's commands; panics with the block's line and what it
