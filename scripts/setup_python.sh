@@ -20,16 +20,16 @@ if [ ! -x .venv/bin/python ]; then
 fi
 # A first run (minutes, downloads) shows pip's line per package; a run with
 # nothing to install stays quiet.
-quiet=--quiet
+quiet=(--quiet)
 if .venv/bin/python -m pip install --disable-pip-version-check --dry-run \
     -r "$requirements" 2>/dev/null | grep -q "Would install"; then
     case "$requirements" in
         *train*) echo "setup_python: installing $requirements into .venv (PyTorch: about 5 GB and 2 to 3 minutes the first time)" >&2 ;;
         *) echo "setup_python: installing $requirements into .venv (about 500 MB and under a minute the first time)" >&2 ;;
     esac
-    quiet=--progress-bar=off
+    quiet=()
 fi
-.venv/bin/python -m pip install "$quiet" --disable-pip-version-check -r "$requirements"
+.venv/bin/python -m pip install "${quiet[@]}" --disable-pip-version-check -r "$requirements"
 # The project's own package (scripts/pkvnet), editable: the scripts import it.
 # An editable install reads the files in place, so it is made once: a second
 # run leaves it alone (reinstalling would break a Python using it meanwhile).
