@@ -109,6 +109,11 @@ fn min_over_symmetries(
         .fold(f64::INFINITY, f64::min)
 }
 
+/// `|a - b|` as numpy's `linalg.norm(a - b, axis=1)` computes it:
+/// `sqrt(dx² + dy²)` (no `hypot`, whose rescaling costs time and can differ
+/// in the last bit).
+#[inline]
 fn pixel_distance(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
+    let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
+    (dx * dx + dy * dy).sqrt()
 }
