@@ -41,11 +41,12 @@ use crate::error::{Error, Result};
 use crate::estimates::Estimate;
 use crate::math::Pose;
 use crate::metrics::vsd::{
-    VSD_DELTA_MM, bop19_vsd_taus, depth_to_distance, sphere_projections_overlap, vsd,
+    DistanceWindow, VSD_DELTA_MM, bop19_vsd_taus, depth_to_distance, sphere_projections_overlap,
+    vsd,
 };
 use crate::progress::Progress;
 use crate::protocol::{MissRule, PointSelection, ProtocolSettings};
-use crate::render::render_depth;
+use crate::render::render_depth_window;
 use candidates::inst_counts;
 use errors::{ScoredPoints, pair_errors};
 use scores::{Scored, TargetGroup, score_groups};
@@ -218,12 +219,12 @@ impl<'a> Scoring<'a> {
         let camera = &image.camera;
         let taus = bop19_vsd_taus();
         let dist_test = depth_to_distance(&image.read_depth(id)?, camera);
-        let mut gt_dist: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+        let mut gt_dist: BTreeMap<usize, DistanceWindow> = BTreeMap::new();
         for ev in evaluated {
             let model = &self.models[&ev.obj_id];
             let radius = 0.5 * model.diameter;
             let est_pose = ev.pose;
-            let mut est_dist: Option<Vec<f64>> = None;
+            let mut est_dist: Option<DistanceWindow> = None;
             for (gt_id, errors) in &mut ev.errors {
                 let gt_pose = image.instances[*gt_id].pose;
                 let mut vsd_errors = [1.0; VSD_TAU_COUNT];
@@ -236,19 +237,20 @@ impl<'a> Scoring<'a> {
                     )
                 {
                     let g = gt_dist.entry(*gt_id).or_insert_with(|| {
-                        depth_to_distance(
-                            &render_depth(camera, &model.mesh, &gt_pose).depth,
+                        DistanceWindow::of(
+                            &render_depth_window(camera, &model.mesh, &gt_pose),
                             camera,
                         )
                     });
                     let e = est_dist.get_or_insert_with(|| {
-                        depth_to_distance(
-                            &render_depth(camera, &model.mesh, &est_pose).depth,
+                        DistanceWindow::of(
+                            &render_depth_window(camera, &model.mesh, &est_pose),
                             camera,
                         )
                     });
                     vsd_errors.copy_from_slice(&vsd(
                         &dist_test,
+                        camera.width as usize,
                         g,
                         e,
                         VSD_DELTA_MM,

@@ -18,6 +18,7 @@
 //! Comparisons with `delta` are made in float32, as the toolkit's casts do.
 
 use crate::math::{Camera, Vector3};
+use crate::render::Render;
 
 /// The BOP'19 misalignment tolerance `delta` for LM and LM-O (mm).
 pub const VSD_DELTA_MM: f64 = 15.0;
@@ -30,15 +31,73 @@ pub fn bop19_vsd_taus() -> Vec<f64> {
 
 /// Converts a depth image (mm, 0 = missing) into a distance image (mm).
 pub fn depth_to_distance(depth: &[f32], camera: &Camera) -> Vec<f64> {
+    window_distance(depth, camera, 0, 0, camera.width as usize)
+}
+
+/// The distance image of a rendered model in the window it was rendered
+/// in ([`crate::render::render_depth_window`]); 0 outside it.
+#[derive(Clone, Debug)]
+pub struct DistanceWindow {
+    x0: usize,
+    y0: usize,
+    width: usize,
+    height: usize,
+    distance: Vec<f64>,
+}
+
+impl DistanceWindow {
+    /// The distances of a render's depth, with the image's pixel coordinates.
+    pub fn of(render: &Render, camera: &Camera) -> Self {
+        let (x0, y0, width) = (
+            render.x0 as usize,
+            render.y0 as usize,
+            render.width as usize,
+        );
+        DistanceWindow {
+            x0,
+            y0,
+            width,
+            height: render.height as usize,
+            distance: window_distance(&render.depth, camera, x0, y0, width),
+        }
+    }
+
+    /// The image rows and columns it covers, `[x0, x1) x [y0, y1)`.
+    fn bounds(&self) -> [usize; 4] {
+        [
+            self.x0,
+            self.x0 + self.width,
+            self.y0,
+            self.y0 + self.height,
+        ]
+    }
+
+    /// The distance at image pixel `(x, y)`, 0 outside the window.
+    #[inline]
+    fn at(&self, x: usize, y: usize) -> f64 {
+        if x >= self.x0 && y >= self.y0 && x < self.x0 + self.width && y < self.y0 + self.height {
+            self.distance[(y - self.y0) * self.width + x - self.x0]
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Distances of `depth`, a window of `width` columns at `(x0, y0)`, from the
+/// image's pixel coordinates (integer, as the toolkit's
+/// `depth_im_to_dist_im_fast` has them).
+fn window_distance(depth: &[f32], camera: &Camera, x0: usize, y0: usize, width: usize) -> Vec<f64> {
     let (fx, fy, cx, cy) = camera.intrinsics();
-    let w = camera.width as usize;
+    if width == 0 {
+        return Vec::new();
+    }
     depth
         .iter()
         .enumerate()
         .map(|(i, &z)| {
             let z = f64::from(z);
-            let x = ((i % w) as f64 - cx) * z * (1.0 / fx);
-            let y = ((i / w) as f64 - cy) * z * (1.0 / fy);
+            let x = ((x0 + i % width) as f64 - cx) * z * (1.0 / fx);
+            let y = ((y0 + i / width) as f64 - cy) * z * (1.0 / fy);
             (x * x + y * y + z * z).sqrt()
         })
         .collect()
@@ -59,12 +118,16 @@ fn visible(d_model: f64, d_test: f64, delta: f32) -> bool {
     d_model > 0.0 && ((d_model as f32 - d_test as f32) <= delta || d_test == 0.0)
 }
 
-/// VSD errors, one per tau, from the distance images of the test scene, the
-/// model at the ground-truth pose and the model at the estimate.
+/// VSD errors, one per tau, from the distance image of the test scene
+/// (`width` columns) and the windows of the model rendered at the
+/// ground-truth pose and at the estimate. Pixels outside both windows see
+/// neither model and count for nothing, so only the windows' union is
+/// visited; the taus (ascending) are counted in the same pass.
 pub fn vsd(
     dist_test: &[f64],
-    dist_gt: &[f64],
-    dist_est: &[f64],
+    width: usize,
+    gt: &DistanceWindow,
+    est: &DistanceWindow,
     delta: f64,
     taus: &[f64],
     diameter: f64,
@@ -72,48 +135,73 @@ pub fn vsd(
     let delta = delta as f32;
     let mut union = 0u64;
     let mut inter = 0u64;
-    let mut dists = Vec::new();
-    for ((&t, &g), &e) in dist_test.iter().zip(dist_gt).zip(dist_est) {
-        let visib_gt = visible(g, t, delta);
-        let visib_est = visible(e, t, delta) || (visib_gt && e > 0.0);
-        if visib_gt || visib_est {
-            union += 1;
-        }
-        if visib_gt && visib_est {
-            inter += 1;
-            dists.push((g - e).abs() / diameter);
+    // costs_from[k]: pixels whose distance reaches taus[k - 1] but not taus[k].
+    let mut costs_from = vec![0u64; taus.len() + 1];
+    let [gx0, gx1, gy0, gy1] = gt.bounds();
+    let [ex0, ex1, ey0, ey1] = est.bounds();
+    let height = dist_test.len().checked_div(width).unwrap_or(0);
+    let (x0, x1) = (gx0.min(ex0), gx1.max(ex1).min(width));
+    let (y0, y1) = (gy0.min(ey0), gy1.max(ey1).min(height));
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let (g, e) = (gt.at(x, y), est.at(x, y));
+            if g == 0.0 && e == 0.0 {
+                continue;
+            }
+            let t = dist_test[y * width + x];
+            let visib_gt = visible(g, t, delta);
+            let visib_est = visible(e, t, delta) || (visib_gt && e > 0.0);
+            if visib_gt || visib_est {
+                union += 1;
+            }
+            if visib_gt && visib_est {
+                inter += 1;
+                let d = (g - e).abs() / diameter;
+                costs_from[taus.partition_point(|&tau| tau <= d)] += 1;
+            }
         }
     }
     if union == 0 {
         return vec![1.0; taus.len()];
     }
     let complement = union - inter;
-    taus.iter()
-        .map(|&tau| {
-            let costs = dists.iter().filter(|&&d| d >= tau).count() as u64;
-            (costs + complement) as f64 / union as f64
-        })
-        .collect()
+    // Pixels with d >= taus[k]: those counted at k + 1 and above.
+    let mut at_least = 0u64;
+    let mut errors = vec![0.0; taus.len()];
+    for k in (0..taus.len()).rev() {
+        at_least += costs_from[k + 1];
+        errors[k] = (at_least + complement) as f64 / union as f64;
+    }
+    errors
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// A one-row image's distances as a window over all of it.
+    fn row(distance: &[f64]) -> DistanceWindow {
+        DistanceWindow {
+            x0: 0,
+            y0: 0,
+            width: distance.len(),
+            height: 1,
+            distance: distance.to_vec(),
+        }
+    }
+
+    fn vsd_row(test: &[f64], gt: &[f64], est: &[f64], taus: &[f64]) -> Vec<f64> {
+        vsd(test, test.len(), &row(gt), &row(est), 15.0, taus, 100.0)
+    }
+
     #[test]
     fn identical_poses_give_zero_and_disjoint_ones_give_one() {
         let test = vec![1000.0, 1000.0, 0.0, 0.0];
         let gt = vec![1000.0, 1000.0, 0.0, 0.0];
-        assert_eq!(
-            vsd(&test, &gt, &gt, 15.0, &[0.05, 0.5], 100.0),
-            vec![0.0, 0.0]
-        );
+        assert_eq!(vsd_row(&test, &gt, &gt, &[0.05, 0.5]), vec![0.0, 0.0]);
         let est = vec![0.0, 0.0, 1000.0, 1000.0];
-        assert_eq!(vsd(&test, &gt, &est, 15.0, &[0.05], 100.0), vec![1.0]);
-        assert_eq!(
-            vsd(&test, &[0.0; 4], &[0.0; 4], 15.0, &[0.05], 100.0),
-            vec![1.0]
-        );
+        assert_eq!(vsd_row(&test, &gt, &est, &[0.05]), vec![1.0]);
+        assert_eq!(vsd_row(&test, &[0.0; 4], &[0.0; 4], &[0.05]), vec![1.0]);
     }
 
     #[test]
@@ -124,9 +212,76 @@ mod tests {
         let test = vec![1000.0, 1000.0, 900.0];
         let gt = vec![1010.0, 1000.0, 0.0];
         let est = vec![1000.0, 1100.0, 1000.0];
-        let e = vsd(&test, &gt, &est, 15.0, &[0.05, 0.2, 2.0], 100.0);
-        // Union = {0, 1}; dists 0.1 and 1.0.
-        assert_eq!(e, vec![1.0, 0.5, 0.0]);
+        let e = vsd_row(&test, &gt, &est, &[0.05, 0.1, 0.2, 2.0]);
+        // Union = {0, 1}; dists 0.1 (reaches 0.1: a cost there) and 1.0.
+        assert_eq!(e, vec![1.0, 1.0, 0.5, 0.0]);
+    }
+
+    #[test]
+    fn windows_anywhere_give_what_whole_images_give() {
+        // A 4 x 3 image; the ground truth in columns 1-2 of rows 0-1, the
+        // estimate in column 2-3 of rows 1-2.
+        let (w, h) = (4, 3);
+        let test: Vec<f64> = (0..w * h).map(|i| 990.0 + i as f64).collect();
+        let mut gt_full = vec![0.0; w * h];
+        let mut est_full = vec![0.0; w * h];
+        for (x, y, d) in [
+            (1, 0, 1000.0),
+            (2, 0, 1001.0),
+            (1, 1, 1002.0),
+            (2, 1, 1003.0),
+        ] {
+            gt_full[y * w + x] = d;
+        }
+        for (x, y, d) in [
+            (2, 1, 1010.0),
+            (3, 1, 995.0),
+            (2, 2, 1000.0),
+            (3, 2, 1030.0),
+        ] {
+            est_full[y * w + x] = d;
+        }
+        let whole = |d: &[f64]| DistanceWindow {
+            x0: 0,
+            y0: 0,
+            width: w,
+            height: h,
+            distance: d.to_vec(),
+        };
+        let window = |d: &[f64], x0: usize, y0: usize, ww: usize, hh: usize| DistanceWindow {
+            x0,
+            y0,
+            width: ww,
+            height: hh,
+            distance: (0..ww * hh)
+                .map(|i| d[(y0 + i / ww) * w + x0 + i % ww])
+                .collect(),
+        };
+        let taus = bop19_vsd_taus();
+        let expected = vsd(
+            &test,
+            w,
+            &whole(&gt_full),
+            &whole(&est_full),
+            15.0,
+            &taus,
+            50.0,
+        );
+        let windowed = vsd(
+            &test,
+            w,
+            &window(&gt_full, 1, 0, 2, 2),
+            &window(&est_full, 2, 1, 2, 2),
+            15.0,
+            &taus,
+            50.0,
+        );
+        assert_eq!(expected, windowed);
+        // Not a trivial case: the error falls between the taus.
+        assert!(
+            expected[0] > expected[9] && expected[9] > 0.0,
+            "{expected:?}"
+        );
     }
 
     #[test]

@@ -2,11 +2,21 @@
 //!
 //! Conventions (those of BOP data):
 //! - depth is the z coordinate of the surface in the camera frame (mm), not
-//!   the length of the ray; 0 where no surface is seen;
-//! - pixel `(u, v)` samples the ray through the point `(u, v)` of the image
-//!   plane, so pixel centres are at integer coordinates as in OpenCV (the
-//!   BOP toolkit's OpenGL renderer samples half a pixel further, at
-//!   `u + 0.5`);
+//!   the length of the ray; 0 where no surface is seen. It is z as the BOP
+//!   toolkit's OpenGL renderer reads it back: through a 16-bit depth buffer
+//!   whose clip planes are the nearest and farthest z of the object's
+//!   bounding box at its pose (each object its own planes), converted back
+//!   to z in float32; a surface at the far plane is not drawn (the buffer's
+//!   clear value). On LM-O this reproduces the toolkit's per-pair VSD
+//!   errors exactly for 99 % of them;
+//! - pixel `(u, v)` samples the ray through the point `(u + 0.5, v + 0.5)`
+//!   of the image plane in the coordinates of the camera matrix `K`, as the
+//!   BOP toolkit's OpenGL renderer does (its projection maps `K`'s image
+//!   coordinates onto window coordinates, and OpenGL samples each pixel at
+//!   its centre, half a pixel in); its depth images, its masks and its VSD
+//!   follow this rule, so posebench's do too. (Back-projection, as in VSD's
+//!   distance images, uses the integer pixel coordinates, as the toolkit's
+//!   `depth_im_to_dist_im_fast` does.)
 //! - geometry in front of the near plane is clipped away (polygons are cut
 //!   at the plane, so an object the near plane slices shows its cut, not a
 //!   hole or a wrap-around), and surfaces beyond the far plane are not drawn.
@@ -58,12 +68,17 @@ impl Default for RenderOptions {
 /// Colour of meshes that have no vertex colours.
 pub const DEFAULT_COLOUR: [u8; 3] = [180, 180, 180];
 
-/// A rendered image: per pixel, row-major, `width * height` values.
+/// A rendered image, or a window of one: per pixel, row-major, `width *
+/// height` values; the window's pixel `(x, y)` is the image's `(x0 + x, y0 + y)`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Render {
-    /// Image width.
+    /// Image column of the window's first column (0 for a whole image).
+    pub x0: u32,
+    /// Image row of the window's first row (0 for a whole image).
+    pub y0: u32,
+    /// Window width (the image's for a whole image).
     pub width: u32,
-    /// Image height.
+    /// Window height (the image's for a whole image).
     pub height: u32,
     /// Depth (z, mm); 0 where nothing was drawn.
     pub depth: Vec<f32>,
@@ -90,17 +105,73 @@ impl Render {
     }
 }
 
-/// Renders `objects` seen by `camera`. At most 65,535 objects.
+/// Renders `objects` seen by `camera`, the whole image. At most 65,535 objects.
 pub fn render(camera: &Camera, objects: &[RenderObject<'_>], options: &RenderOptions) -> Render {
-    raster::rasterize(camera, objects, options)
+    let window = raster::Window {
+        x0: 0,
+        y0: 0,
+        width: i64::from(camera.width),
+        height: i64::from(camera.height),
+    };
+    raster::rasterize(camera, objects, options, window)
 }
 
-/// Renders one model alone, depth only (what VSD and full masks need).
+/// Renders one model alone, depth only (what VSD and full masks need), the
+/// whole image.
 pub fn render_depth(camera: &Camera, mesh: &Mesh, pose: &Pose) -> Render {
     render(
         camera,
         &[RenderObject { mesh, pose: *pose }],
         &RenderOptions::default(),
+    )
+}
+
+/// [`render_depth`] inside the box of the image that the model's projection
+/// can cover (its vertices' projections, a pixel of margin, clipped to the
+/// image): the same values there, nothing computed or stored outside. The
+/// whole image when a vertex is not in front of the near plane.
+pub fn render_depth_window(camera: &Camera, mesh: &Mesh, pose: &Pose) -> Render {
+    let options = RenderOptions::default();
+    let (w, h) = (i64::from(camera.width), i64::from(camera.height));
+    let mut lo = [f64::INFINITY; 2];
+    let mut hi = [f64::NEG_INFINITY; 2];
+    let mut in_front = true;
+    for v in &mesh.vertices {
+        let p = pose.transform_point(v);
+        if p.z.is_nan() || p.z < options.near {
+            in_front = false;
+            break;
+        }
+        let [u, v] = camera.project(&p);
+        lo = [lo[0].min(u), lo[1].min(v)];
+        hi = [hi[0].max(u), hi[1].max(v)];
+    }
+    let window = if in_front && lo[0].is_finite() && hi[0].is_finite() {
+        // Pixel x samples x + 0.5: the covered columns lie in
+        // [lo - 0.5, hi - 0.5]; one pixel of margin absorbs the snapping.
+        let x0 = ((lo[0] - 1.5).floor() as i64).clamp(0, w);
+        let y0 = ((lo[1] - 1.5).floor() as i64).clamp(0, h);
+        let x1 = ((hi[0] + 0.5).ceil() as i64).clamp(0, w);
+        let y1 = ((hi[1] + 0.5).ceil() as i64).clamp(0, h);
+        raster::Window {
+            x0,
+            y0,
+            width: x1 - x0,
+            height: y1 - y0,
+        }
+    } else {
+        raster::Window {
+            x0: 0,
+            y0: 0,
+            width: w,
+            height: h,
+        }
+    };
+    raster::rasterize(
+        camera,
+        &[RenderObject { mesh, pose: *pose }],
+        &options,
+        window,
     )
 }
 

@@ -8,12 +8,93 @@ use crate::math::{Camera, Matrix3, Point3, Vector3};
 
 /// Sub-pixel resolution of screen coordinates (1/256 px).
 const SUBPIXEL: i64 = 256;
+/// Where pixel `(x, y)` samples the image plane: at `(x + 0.5, y + 0.5)` in
+/// the coordinates of the camera matrix, as OpenGL samples pixel centres
+/// and so the BOP toolkit's renderer does.
+pub(super) const PIXEL_CENTRE: f64 = 0.5;
 /// Guard band around the image (px): geometry is clipped this far outside
 /// the image so that fixed-point coordinates stay far from overflow
 /// (|coordinate| < 2^27, edge-function products < 2^56).
 const GUARD_BAND: f64 = 262_144.0;
 /// Image rows per parallel band.
 const BAND_ROWS: usize = 16;
+/// Largest value of the 16-bit depth buffer (the toolkit's renderer's).
+const DEPTH_BUFFER_MAX: f64 = 65_535.0;
+
+/// The depth buffer of one object as the BOP toolkit's OpenGL renderer has
+/// it: the clip planes at the nearest and farthest z of the model's
+/// bounding box at its pose, window depth `d = f (z - n) / ((f - n) z)`
+/// stored in 16 bits, and read back as `z = n f / (n - f) / (d + f / (n - f))`
+/// in float32.
+#[derive(Clone, Copy)]
+struct DepthBuffer {
+    near: f64,
+    far: f64,
+    mult: f32,
+    addi: f32,
+}
+
+impl DepthBuffer {
+    /// The clip planes of `object`: the z range of its bounding box's
+    /// corners, with the pose in float32 as the toolkit's view matrix has it.
+    /// Where the box reaches in front of the renderer's near plane (or
+    /// behind the camera, where the toolkit's projection degenerates), the
+    /// near plane is the renderer's.
+    fn of(object: &RenderObject<'_>, clip_near: f64) -> Self {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for v in &object.mesh.vertices {
+            for k in 0..3 {
+                lo[k] = lo[k].min(v[k]);
+                hi[k] = hi[k].max(v[k]);
+            }
+        }
+        let r = object.pose.rotation.row(2).map(|x| f64::from(x as f32));
+        let tz = f64::from(object.pose.translation.z as f32);
+        let (mut near, mut far) = (f64::INFINITY, f64::NEG_INFINITY);
+        for corner in 0..8 {
+            let c = [0, 1, 2].map(|k| if corner >> k & 1 == 0 { lo[k] } else { hi[k] });
+            let z = r[0] * c[0] + r[1] * c[1] + r[2] * c[2] + tz;
+            near = near.min(z);
+            far = far.max(z);
+        }
+        let near = near.max(clip_near);
+        DepthBuffer {
+            near,
+            far,
+            mult: (near * far / (near - far)) as f32,
+            addi: (far / (near - far)) as f32,
+        }
+    }
+
+    /// The depth read back for a surface at `z`, or `None` where the
+    /// fragment is not drawn: at the far plane (the buffer's clear value,
+    /// which the depth test `less` rejects) or outside the clip range.
+    #[inline]
+    fn read_back(&self, z: f64) -> Option<f32> {
+        let span = self.far - self.near;
+        // A flat object facing the camera (or a degenerate box): no range
+        // to store in, the exact depth.
+        if span.is_nan() || span <= 0.0 {
+            return Some(z as f32);
+        }
+        let d = self.far * (z - self.near) / (span * z);
+        let stored = (d * DEPTH_BUFFER_MAX).round();
+        if !(0.0..DEPTH_BUFFER_MAX).contains(&stored) {
+            return None;
+        }
+        Some(self.mult / ((stored / DEPTH_BUFFER_MAX) as f32 + self.addi))
+    }
+}
+
+/// The rectangle of image pixels a render fills: its origin and size.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) struct Window {
+    pub(super) x0: i64,
+    pub(super) y0: i64,
+    pub(super) width: i64,
+    pub(super) height: i64,
+}
 
 /// A clipped polygon vertex: camera-frame position and colour.
 #[derive(Clone, Copy)]
@@ -174,6 +255,7 @@ fn clip_polygon(polygon: &[ClipVertex], plane: &ClipPlane, out: &mut Polygon) {
 /// Clips, projects and sets up the triangles of one face.
 fn setup_face(
     camera: &Camera,
+    window: &Window,
     k_inverse: &Matrix3,
     planes: &[ClipPlane],
     object: u16,
@@ -218,16 +300,20 @@ fn setup_face(
     let incidence = (normal.dot(&centroid) / centroid.norm()).abs() as f32;
     let mut projected = [([0i64; 2], 0.0, [0.0; 3]); MAX_POLYGON];
     for (slot, v) in projected.iter_mut().zip(polygon.as_slice()) {
+        // Pixel (x, y) samples the image point (x + 0.5, y + 0.5): in the
+        // fixed-point frame, shifted by half a pixel and to the window's
+        // origin (in whole pixels, so coverage is that of the whole image),
+        // the sample of the window's pixel (x, y) is (x, y).
         let [u, w] = camera.project(&v.position);
         let fixed = [
-            (u * SUBPIXEL as f64).round() as i64,
-            (w * SUBPIXEL as f64).round() as i64,
+            (u * SUBPIXEL as f64).round() as i64 - SUBPIXEL / 2 - window.x0 * SUBPIXEL,
+            (w * SUBPIXEL as f64).round() as i64 - SUBPIXEL / 2 - window.y0 * SUBPIXEL,
         ];
         let inv_z = 1.0 / v.position.z;
         *slot = (fixed, inv_z, v.colour.map(|c| c * inv_z));
     }
     let projected = &projected[..polygon.len];
-    let (width, height) = (i64::from(camera.width), i64::from(camera.height));
+    let (width, height) = (window.width, window.height);
     for i in 1..projected.len() - 1 {
         let mut tri = [projected[0], projected[i], projected[i + 1]];
         let mut area2 = edge(tri[0].0, tri[1].0, tri[2].0);
@@ -272,7 +358,12 @@ fn setup_face(
 }
 
 /// Sets up every triangle of every object, in object and face order.
-fn setup(camera: &Camera, objects: &[RenderObject<'_>], near: f64) -> Vec<ScreenTriangle> {
+fn setup(
+    camera: &Camera,
+    window: &Window,
+    objects: &[RenderObject<'_>],
+    near: f64,
+) -> Vec<ScreenTriangle> {
     let planes = clip_planes(camera, near);
     let k_inverse = camera.k.try_inverse().unwrap_or_else(Matrix3::identity);
     let mut triangles = Vec::new();
@@ -301,7 +392,7 @@ fn setup(camera: &Camera, objects: &[RenderObject<'_>], near: f64) -> Vec<Screen
                         position: positions[i as usize],
                         colour: colour(i),
                     });
-                    setup_face(camera, &k_inverse, &planes, id, corners, &mut out);
+                    setup_face(camera, window, &k_inverse, &planes, id, corners, &mut out);
                 }
                 out
             })
@@ -315,11 +406,13 @@ fn setup(camera: &Camera, objects: &[RenderObject<'_>], near: f64) -> Vec<Screen
 fn fill_band(
     band: Band<'_>,
     row0: i64,
-    width: i64,
+    window: &Window,
     triangles: &[ScreenTriangle],
     bin: &[u32],
+    buffers: &[DepthBuffer],
     options: &RenderOptions,
 ) {
+    let width = window.width;
     let row1 = row0 + (band.z.len() as i64) / width - 1;
     for t in bin.iter().map(|&i| &triangles[i as usize]) {
         let (y0, y1) = (t.y_range.0.max(row0), t.y_range.1.min(row1));
@@ -327,6 +420,7 @@ fn fill_band(
             continue;
         }
         let [v0, v1, v2] = t.v;
+        let buffer = &buffers[usize::from(t.object) - 1];
         let inv_area = 1.0 / t.area2 as f64;
         // Change of each edge function per pixel step in x.
         let step = [
@@ -338,16 +432,16 @@ fn fill_band(
             let p = [t.x_range.0 * SUBPIXEL, y * SUBPIXEL];
             let mut e = [edge(v1, v2, p), edge(v2, v0, p), edge(v0, v1, p)];
             let row_start = ((y - row0) * width) as usize;
-            let v = y as f64;
+            let v = (y + window.y0) as f64 + PIXEL_CENTRE;
             for x in t.x_range.0..=t.x_range.1 {
                 if e[0] >= t.bias[0] && e[1] >= t.bias[1] && e[2] >= t.bias[2] {
-                    let u = x as f64;
+                    let u = (x + window.x0) as f64 + PIXEL_CENTRE;
                     let z = 1.0 / (t.inv_z[0] * u + t.inv_z[1] * v + t.inv_z[2]);
                     let i = row_start + x as usize;
-                    let zf = z as f32;
-                    if z.is_finite()
-                        && z >= options.near * (1.0 - 1e-9)
-                        && z <= options.far
+                    if let Some(zf) =
+                        (z.is_finite() && z >= options.near * (1.0 - 1e-9) && z <= options.far)
+                            .then(|| buffer.read_back(z))
+                            .flatten()
                         && zf < band.z[i]
                     {
                         band.z[i] = zf;
@@ -379,14 +473,19 @@ fn fill_band(
     }
 }
 
-/// Renders `objects`; see [`super::render`].
+/// Renders `objects` into the pixels of `window`; see [`super::render`].
 pub(super) fn rasterize(
     camera: &Camera,
     objects: &[RenderObject<'_>],
     options: &RenderOptions,
+    window: Window,
 ) -> Render {
-    let (width, height) = (camera.width as usize, camera.height as usize);
-    let triangles = setup(camera, objects, options.near);
+    let (width, height) = (window.width.max(0) as usize, window.height.max(0) as usize);
+    let triangles = setup(camera, &window, objects, options.near);
+    let buffers: Vec<DepthBuffer> = objects
+        .iter()
+        .map(|object| DepthBuffer::of(object, options.near))
+        .collect();
     let pixels = width * height;
     let mut z = vec![f32::INFINITY; pixels];
     let mut object = vec![0u16; pixels];
@@ -428,9 +527,10 @@ pub(super) fn rasterize(
                 fill_band(
                     band,
                     (b * BAND_ROWS) as i64,
-                    width as i64,
+                    &window,
                     &triangles,
                     bin,
+                    &buffers,
                     options,
                 );
             });
@@ -452,8 +552,10 @@ pub(super) fn rasterize(
             .collect()
     });
     Render {
-        width: camera.width,
-        height: camera.height,
+        x0: window.x0 as u32,
+        y0: window.y0 as u32,
+        width: width as u32,
+        height: height as u32,
         depth: z,
         object,
         incidence,

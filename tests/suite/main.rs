@@ -14,6 +14,7 @@ mod mesh_readers;
 mod method;
 mod metric_oracles;
 mod network;
+mod official_renderer;
 mod official_toolkit;
 mod prepare;
 mod protocols;

@@ -61,7 +61,8 @@ fn rendered_depth_equals_ray_casting_and_back_projects_onto_the_model() {
         let shape = trimesh(&mesh, &pose);
         let (mut agree, mut compared, mut surface_distances) = (0usize, 0usize, Vec::new());
         for (i, &z) in render.depth.iter().enumerate() {
-            let (u, v) = ((i % 640) as f64, (i / 640) as f64);
+            // Pixel (x, y) samples the image point (x + 0.5, y + 0.5), as OpenGL does.
+            let (u, v) = ((i % 640) as f64 + 0.5, (i / 640) as f64 + 0.5);
             let dir = pixel_ray(&camera, u, v);
             let hit = shape.cast_local_ray(
                 &Ray::new(PVec::ZERO, PVec::new(dir.x, dir.y, dir.z)),
@@ -195,8 +196,9 @@ fn a_tessellated_plane_has_no_cracks_and_its_depth_is_z_not_ray_length() {
 #[test]
 fn near_and_far_planes_clip() {
     let camera = Camera::linemod();
-    // A plane tilted about the x axis: z runs from 500 to 1500 mm down the image.
-    let plane = grid(40, 4000.0);
+    // A plane tilted about the x axis: z runs from about 530 to 1470 mm
+    // down the image (all of it in front of the camera).
+    let plane = grid(40, 1000.0);
     let tilt = nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), -1.2).into_inner();
     let pose = Pose {
         rotation: tilt,
@@ -221,9 +223,11 @@ fn near_and_far_planes_clip() {
     let clipped = render(&camera, &[RenderObject { mesh: &plane, pose }], &options);
     for (a, b) in open.depth.iter().zip(&clipped.depth) {
         if (800.0..=1200.0).contains(a) && (*a - 800.0).abs() > 0.01 && (*a - 1200.0).abs() > 0.01 {
+            // Unchanged but for the 16-bit depth buffer's resolution, whose
+            // near plane is now the clip plane (0.02 mm steps here).
             assert!(
-                (a - b).abs() < 1e-3,
-                "inside the clip range the depth is unchanged"
+                (a - b).abs() < 0.05,
+                "inside the clip range the depth is unchanged: {a} and {b}"
             );
         } else if *a < 799.99 || *a > 1200.01 {
             assert_eq!(*b, 0.0, "outside the clip range nothing is drawn");
