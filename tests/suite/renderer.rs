@@ -12,7 +12,7 @@ use parry3d_f64::shape::TriMesh;
 use posebench::dataset::{ModelSet, open_dataset};
 use posebench::math::{Camera, Point3, Pose, Vector3};
 use posebench::mesh::{Mesh, load_mesh};
-use posebench::render::{RenderObject, RenderOptions, render, render_depth};
+use posebench::render::{RenderObject, RenderOptions, render, render_depth, render_depth_window};
 
 fn trimesh(mesh: &Mesh, pose: &Pose) -> TriMesh {
     let vertices = mesh
@@ -281,4 +281,46 @@ fn output_does_not_depend_on_the_thread_count() {
         .unwrap()
         .install(|| render(camera, &object, &options));
     assert_eq!(one, many);
+}
+
+#[test]
+fn a_window_render_has_the_whole_images_values() {
+    let Some(instances) = lmo_instances() else {
+        return;
+    };
+    for (obj_id, mesh, pose, camera) in instances {
+        // At its pose, and moved about 340 px left, across the image edge for most.
+        let shifted = Pose {
+            rotation: pose.rotation,
+            translation: pose.translation + Vector3::new(-0.6 * pose.translation.z, 0.0, 0.0),
+        };
+        for pose in [pose, shifted] {
+            let whole = render_depth(&camera, &mesh, &pose);
+            let window = render_depth_window(&camera, &mesh, &pose);
+            assert!(window.width < camera.width || window.height < camera.height);
+            let mut seen = 0;
+            for (i, &z) in whole.depth.iter().enumerate() {
+                let (x, y) = ((i % 640) as u32, (i / 640) as u32);
+                let inside = x >= window.x0
+                    && y >= window.y0
+                    && x < window.x0 + window.width
+                    && y < window.y0 + window.height;
+                if inside {
+                    let j = ((y - window.y0) * window.width + x - window.x0) as usize;
+                    assert_eq!(
+                        z.to_bits(),
+                        window.depth[j].to_bits(),
+                        "object {obj_id} ({x}, {y})"
+                    );
+                    seen += usize::from(z > 0.0);
+                } else {
+                    assert_eq!(
+                        z, 0.0,
+                        "object {obj_id}: ({x}, {y}) drawn outside its window"
+                    );
+                }
+            }
+            assert!(seen > 100, "object {obj_id}: {seen} pixels");
+        }
+    }
 }
