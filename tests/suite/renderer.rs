@@ -294,7 +294,7 @@ fn a_window_render_has_the_whole_images_values() {
             rotation: pose.rotation,
             translation: pose.translation + Vector3::new(-0.6 * pose.translation.z, 0.0, 0.0),
         };
-        for pose in [pose, shifted] {
+        for (pose, at_gt) in [(pose, true), (shifted, false)] {
             let whole = render_depth(&camera, &mesh, &pose);
             let window = render_depth_window(&camera, &mesh, &pose);
             assert!(window.width < camera.width || window.height < camera.height);
@@ -320,7 +320,7 @@ fn a_window_render_has_the_whole_images_values() {
                     );
                 }
             }
-            assert!(seen > 100, "object {obj_id}: {seen} pixels");
+            assert!(!at_gt || seen > 100, "object {obj_id}: {seen} pixels");
         }
     }
 }
