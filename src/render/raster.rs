@@ -79,11 +79,11 @@ impl DepthBuffer {
             return Some(z as f32);
         }
         let d = self.far * (z - self.near) / (span * z);
-        let stored = (d * DEPTH_BUFFER_MAX).round();
-        if !(0.0..DEPTH_BUFFER_MAX).contains(&stored) {
+        let stored = round_half_away(d * DEPTH_BUFFER_MAX);
+        if !(0..DEPTH_BUFFER_MAX as i64).contains(&stored) {
             return None;
         }
-        Some(self.mult / ((stored / DEPTH_BUFFER_MAX) as f32 + self.addi))
+        Some(self.mult / ((stored as f64 / DEPTH_BUFFER_MAX) as f32 + self.addi))
     }
 }
 
@@ -147,6 +147,16 @@ struct Band<'a> {
     incidence: &'a mut [f32],
     /// Empty unless shading.
     colour: &'a mut [[f32; 3]],
+}
+
+/// `x.round() as i64` (half away from zero) without the library call that
+/// `f64::round` is on baseline x86-64: the truncating conversion of
+/// `x ± 0.5`, equal for every finite `x` in the range of `i64` but those
+/// within one unit in the last place below a half (which `x ± 0.5` rounds
+/// up). Out of range, it saturates as `as` does.
+#[inline]
+fn round_half_away(x: f64) -> i64 {
+    (x + 0.5f64.copysign(x)) as i64
 }
 
 /// `edge(a, b, p)`: twice the signed area of `(a, b, p)`; positive when `p`
@@ -306,8 +316,8 @@ fn setup_face(
         // the sample of the window's pixel (x, y) is (x, y).
         let [u, w] = camera.project(&v.position);
         let fixed = [
-            (u * SUBPIXEL as f64).round() as i64 - SUBPIXEL / 2 - window.x0 * SUBPIXEL,
-            (w * SUBPIXEL as f64).round() as i64 - SUBPIXEL / 2 - window.y0 * SUBPIXEL,
+            round_half_away(u * SUBPIXEL as f64) - SUBPIXEL / 2 - window.x0 * SUBPIXEL,
+            round_half_away(w * SUBPIXEL as f64) - SUBPIXEL / 2 - window.y0 * SUBPIXEL,
         ];
         let inv_z = 1.0 / v.position.z;
         *slot = (fixed, inv_z, v.colour.map(|c| c * inv_z));
