@@ -129,15 +129,37 @@ struct ScreenTriangle {
     inv_z: [f64; 3],
     /// `|cos|` of the angle between the normal and the ray to the centroid.
     incidence: f32,
-    /// Colour over z at each vertex and 1/z at each vertex (perspective-correct
-    /// interpolation).
-    colour_over_z: [[f64; 3]; 3],
-    vertex_inv_z: [f64; 3],
     /// Pixel bounding box, inclusive, clamped to the image.
     x_range: (i64, i64),
     y_range: (i64, i64),
     /// Edge biases of the top-left rule (0 on top-left edges, 1 otherwise).
     bias: [i64; 3],
+}
+
+/// What a shaded render interpolates over a triangle, kept apart from
+/// [`ScreenTriangle`] so that depth-only renders do not carry it: colour
+/// over z and 1/z at each vertex (perspective-correct interpolation).
+struct TriangleShading {
+    colour_over_z: [[f64; 3]; 3],
+    vertex_inv_z: [f64; 3],
+}
+
+/// How triangles are seen: the camera, the window filled, `K⁻¹` and the
+/// clip planes.
+#[derive(Clone, Copy)]
+struct View<'a> {
+    camera: &'a Camera,
+    window: &'a Window,
+    k_inverse: &'a Matrix3,
+    planes: &'a [ClipPlane],
+}
+
+/// The set-up triangles of a render and what fills them: shading data (for
+/// shaded renders) and each object's depth buffer.
+struct Triangles<'a> {
+    triangles: &'a [ScreenTriangle],
+    shading: &'a [TriangleShading],
+    buffers: &'a [DepthBuffer],
 }
 
 /// One band of the frame buffers while rendering.
@@ -264,14 +286,18 @@ fn clip_polygon(polygon: &[ClipVertex], plane: &ClipPlane, out: &mut Polygon) {
 
 /// Clips, projects and sets up the triangles of one face.
 fn setup_face(
-    camera: &Camera,
-    window: &Window,
-    k_inverse: &Matrix3,
-    planes: &[ClipPlane],
+    view: &View<'_>,
     object: u16,
     corners: [ClipVertex; 3],
     out: &mut Vec<ScreenTriangle>,
+    mut shading: Option<&mut Vec<TriangleShading>>,
 ) {
+    let View {
+        camera,
+        window,
+        k_inverse,
+        planes,
+    } = *view;
     let [a, b, c] = corners.map(|v| v.position);
     let normal = (b - a).cross(&(c - a));
     let norm = normal.norm();
@@ -358,25 +384,38 @@ fn setup_face(
             area2,
             inv_z: [m.x, m.y, m.z],
             incidence,
-            colour_over_z: [tri[0].2, tri[1].2, tri[2].2],
-            vertex_inv_z: [tri[0].1, tri[1].1, tri[2].1],
             x_range,
             y_range,
             bias,
         });
+        if let Some(shading) = shading.as_deref_mut() {
+            shading.push(TriangleShading {
+                colour_over_z: [tri[0].2, tri[1].2, tri[2].2],
+                vertex_inv_z: [tri[0].1, tri[1].1, tri[2].1],
+            });
+        }
     }
 }
 
-/// Sets up every triangle of every object, in object and face order.
+/// Sets up every triangle of every object, in object and face order, and
+/// (when `shade`) what shading interpolates over each.
 fn setup(
     camera: &Camera,
     window: &Window,
     objects: &[RenderObject<'_>],
     near: f64,
-) -> Vec<ScreenTriangle> {
+    shade: bool,
+) -> (Vec<ScreenTriangle>, Vec<TriangleShading>) {
     let planes = clip_planes(camera, near);
     let k_inverse = camera.k.try_inverse().unwrap_or_else(Matrix3::identity);
+    let view = View {
+        camera,
+        window,
+        k_inverse: &k_inverse,
+        planes: &planes,
+    };
     let mut triangles = Vec::new();
+    let mut shading = Vec::new();
     for (index, object) in objects.iter().enumerate() {
         let mesh = object.mesh;
         let positions: Vec<Point3> = mesh
@@ -392,24 +431,35 @@ fn setup(
             c.map(f64::from)
         };
         let id = u16::try_from(index + 1).unwrap_or(u16::MAX);
-        let per_face: Vec<Vec<ScreenTriangle>> = mesh
+        let per_face: Vec<(Vec<ScreenTriangle>, Vec<TriangleShading>)> = mesh
             .faces
             .par_chunks(1024)
             .map(|faces| {
                 let mut out = Vec::with_capacity(faces.len());
+                let mut out_shading = Vec::new();
                 for f in faces {
                     let corners = f.map(|i| ClipVertex {
                         position: positions[i as usize],
-                        colour: colour(i),
+                        colour: if shade { colour(i) } else { [0.0; 3] },
                     });
-                    setup_face(camera, window, &k_inverse, &planes, id, corners, &mut out);
+                    setup_face(
+                        &view,
+                        id,
+                        corners,
+                        &mut out,
+                        shade.then_some(&mut out_shading),
+                    );
                 }
-                out
+                (out, out_shading)
             })
             .collect();
-        triangles.extend(per_face.into_iter().flatten());
+        triangles.reserve(per_face.iter().map(|(t, _)| t.len()).sum());
+        for (chunk, chunk_shading) in per_face {
+            triangles.extend(chunk);
+            shading.extend(chunk_shading);
+        }
     }
-    triangles
+    (triangles, shading)
 }
 
 /// Fills one band of rows starting at `row0`.
@@ -417,14 +467,19 @@ fn fill_band(
     band: Band<'_>,
     row0: i64,
     window: &Window,
-    triangles: &[ScreenTriangle],
+    scene: &Triangles<'_>,
     bin: &[u32],
-    buffers: &[DepthBuffer],
     options: &RenderOptions,
 ) {
+    let Triangles {
+        triangles,
+        shading,
+        buffers,
+    } = *scene;
     let width = window.width;
     let row1 = row0 + (band.z.len() as i64) / width - 1;
-    for t in bin.iter().map(|&i| &triangles[i as usize]) {
+    for &index in bin {
+        let t = &triangles[index as usize];
         let (y0, y1) = (t.y_range.0.max(row0), t.y_range.1.min(row1));
         if y0 > y1 {
             continue;
@@ -457,19 +512,19 @@ fn fill_band(
                         band.z[i] = zf;
                         band.object[i] = t.object;
                         band.incidence[i] = t.incidence;
-                        if options.shade {
+                        if let Some(s) = shading.get(index as usize) {
                             let w = [
                                 e[0] as f64 * inv_area,
                                 e[1] as f64 * inv_area,
                                 e[2] as f64 * inv_area,
                             ];
-                            let inv_z_vertices = w[0] * t.vertex_inv_z[0]
-                                + w[1] * t.vertex_inv_z[1]
-                                + w[2] * t.vertex_inv_z[2];
+                            let inv_z_vertices = w[0] * s.vertex_inv_z[0]
+                                + w[1] * s.vertex_inv_z[1]
+                                + w[2] * s.vertex_inv_z[2];
                             for (c, out) in band.colour[i].iter_mut().enumerate() {
-                                let over_z = w[0] * t.colour_over_z[0][c]
-                                    + w[1] * t.colour_over_z[1][c]
-                                    + w[2] * t.colour_over_z[2][c];
+                                let over_z = w[0] * s.colour_over_z[0][c]
+                                    + w[1] * s.colour_over_z[1][c]
+                                    + w[2] * s.colour_over_z[2][c];
                                 *out = (over_z / inv_z_vertices) as f32;
                             }
                         }
@@ -491,11 +546,16 @@ pub(super) fn rasterize(
     window: Window,
 ) -> Render {
     let (width, height) = (window.width.max(0) as usize, window.height.max(0) as usize);
-    let triangles = setup(camera, &window, objects, options.near);
+    let (triangles, shading) = setup(camera, &window, objects, options.near, options.shade);
     let buffers: Vec<DepthBuffer> = objects
         .iter()
         .map(|object| DepthBuffer::of(object, options.near))
         .collect();
+    let scene = Triangles {
+        triangles: &triangles,
+        shading: &shading,
+        buffers: &buffers,
+    };
     let pixels = width * height;
     let mut z = vec![f32::INFINITY; pixels];
     let mut object = vec![0u16; pixels];
@@ -534,15 +594,7 @@ pub(super) fn rasterize(
                     incidence,
                     colour,
                 };
-                fill_band(
-                    band,
-                    (b * BAND_ROWS) as i64,
-                    &window,
-                    &triangles,
-                    bin,
-                    &buffers,
-                    options,
-                );
+                fill_band(band, (b * BAND_ROWS) as i64, &window, &scene, bin, options);
             });
     }
     for (d, &o) in z.iter_mut().zip(&object) {
