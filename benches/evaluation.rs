@@ -1,4 +1,5 @@
-//! Benchmarks: ADD-S with the parry3d index against brute force at 5,000
+//! Benchmarks: ADD-S with the parry3d index against a purpose-built kd-tree
+//! and brute force at 5,000
 //! model points, and the whole MegaPose LM-O evaluation (ad, add, adi, mssd,
 //! mspd, proj, rete and all scores), reading included.
 
@@ -49,9 +50,181 @@ fn brute_force_adds(points: &[Point3], est: &Pose, gt: &Pose) -> f64 {
     sum / points.len() as f64
 }
 
+/// The ceiling of parry3d's hierarchy measured against a purpose-built
+/// index (issue 17 asks for this before any switch): a static kd-tree over
+/// the same vertices, median splits on the widest axis, leaves of
+/// [`kdtree::LEAF`] contiguous vertices, depth-first nearer child first
+/// with an explicit stack, started from the same hints as the product's
+/// ADD-S (the query's own vertex and the previous answer, in Z-order).
+mod kdtree {
+    use posebench::math::{Point3, Pose};
+
+    /// Vertices per leaf.
+    pub const LEAF: usize = 8;
+
+    enum Node {
+        Split {
+            axis: usize,
+            value: f64,
+            left: u32,
+            right: u32,
+        },
+        Leaf {
+            start: u32,
+            end: u32,
+        },
+    }
+
+    pub struct KdTree {
+        nodes: Vec<Node>,
+        /// Vertices in leaf order.
+        sorted: Vec<[f64; 3]>,
+        /// Slot of each vertex in `sorted`, and the vertex of each slot.
+        slot_of: Vec<usize>,
+        vertex_of: Vec<usize>,
+    }
+
+    impl KdTree {
+        pub fn new(points: &[Point3]) -> Self {
+            let mut order: Vec<usize> = (0..points.len()).collect();
+            let mut nodes = Vec::new();
+            build(points, &mut order, 0, &mut nodes);
+            let sorted = order
+                .iter()
+                .map(|&i| [points[i].x, points[i].y, points[i].z])
+                .collect();
+            let mut slot_of = vec![0; points.len()];
+            for (slot, &v) in order.iter().enumerate() {
+                slot_of[v] = slot;
+            }
+            KdTree {
+                nodes,
+                sorted,
+                slot_of,
+                vertex_of: order,
+            }
+        }
+
+        /// The nearest vertex to `q`: squared distance and vertex index.
+        pub fn nearest(&self, q: [f64; 3], hints: &[usize]) -> (f64, usize) {
+            let mut best = (f64::INFINITY, usize::MAX);
+            for &h in hints {
+                let slot = self.slot_of[h];
+                let d = dist_sq(&self.sorted[slot], &q);
+                if d < best.0 {
+                    best = (d, slot);
+                }
+            }
+            let mut stack: [(u32, f64); 64] = [(0, 0.0); 64];
+            let mut top = 1;
+            while top > 0 {
+                top -= 1;
+                let (node, bound) = stack[top];
+                if bound >= best.0 {
+                    continue;
+                }
+                match self.nodes[node as usize] {
+                    Node::Leaf { start, end } => {
+                        for slot in start as usize..end as usize {
+                            let d = dist_sq(&self.sorted[slot], &q);
+                            if d < best.0 {
+                                best = (d, slot);
+                            }
+                        }
+                    }
+                    Node::Split {
+                        axis,
+                        value,
+                        left,
+                        right,
+                    } => {
+                        let delta = q[axis] - value;
+                        let (near, far) = if delta < 0.0 {
+                            (left, right)
+                        } else {
+                            (right, left)
+                        };
+                        // The far side is at least |delta| away along the axis.
+                        stack[top] = (far, delta * delta);
+                        stack[top + 1] = (near, bound);
+                        top += 2;
+                    }
+                }
+            }
+            (best.0, self.vertex_of[best.1])
+        }
+    }
+
+    fn dist_sq(p: &[f64; 3], q: &[f64; 3]) -> f64 {
+        let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
+        dx * dx + dy * dy + dz * dz
+    }
+
+    /// Builds the subtree over `order[..]` (indices offset by `start` in the
+    /// final order) and returns its node index.
+    fn build(points: &[Point3], order: &mut [usize], start: usize, nodes: &mut Vec<Node>) -> u32 {
+        let id = nodes.len() as u32;
+        if order.len() <= LEAF {
+            nodes.push(Node::Leaf {
+                start: start as u32,
+                end: (start + order.len()) as u32,
+            });
+            return id;
+        }
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for &i in order.iter() {
+            for k in 0..3 {
+                lo[k] = lo[k].min(points[i][k]);
+                hi[k] = hi[k].max(points[i][k]);
+            }
+        }
+        let axis = (0..3)
+            .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
+            .unwrap();
+        let mid = order.len() / 2;
+        order.select_nth_unstable_by(mid, |&a, &b| points[a][axis].total_cmp(&points[b][axis]));
+        let value = points[order[mid]][axis];
+        nodes.push(Node::Leaf { start: 0, end: 0 });
+        let (left_part, right_part) = order.split_at_mut(mid);
+        let left = build(points, left_part, start, nodes);
+        let right = build(points, right_part, start + mid, nodes);
+        nodes[id as usize] = Node::Split {
+            axis,
+            value,
+            left,
+            right,
+        };
+        id
+    }
+
+    /// ADD-S from the ground truth to the estimate, as the product computes
+    /// it, with this tree for the search.
+    pub fn adds_gt_to_est(
+        points: &[Point3],
+        order: &[usize],
+        tree: &KdTree,
+        est: &Pose,
+        gt: &Pose,
+    ) -> f64 {
+        let to_model = est.inverse();
+        let mut d = vec![0.0; points.len()];
+        let mut previous = 0;
+        for &i in order {
+            let y = gt.transform_point(&points[i]);
+            let q = to_model.transform_point(&y);
+            let (_, nearest) = tree.nearest([q.x, q.y, q.z], &[i, previous]);
+            d[i] = (y - est.transform_point(&points[nearest])).norm();
+            previous = nearest;
+        }
+        d.iter().sum::<f64>() / d.len() as f64
+    }
+}
+
 fn adds(c: &mut Criterion) {
     let points = model_points();
     let index = NearestVertexIndex::new(&points);
+    let tree = kdtree::KdTree::new(&points);
     let gt = Pose {
         rotation: Rotation3::from_euler_angles(0.2, 0.4, 0.1).into_inner(),
         translation: Vector3::new(10.0, 0.0, 800.0),
@@ -67,10 +240,21 @@ fn adds(c: &mut Criterion) {
     group.bench_function("parry3d_bvh", |b| {
         b.iter(|| adds_gt_to_est(&points, &index, &est, &gt))
     });
+    group.bench_function("purpose_built_kdtree", |b| {
+        b.iter(|| kdtree::adds_gt_to_est(&points, index.coherent_order(), &tree, &est, &gt))
+    });
     group.bench_function("brute_force", |b| {
         b.iter(|| brute_force_adds(&points, &est, &gt))
     });
     group.finish();
+    // The three agree (up to the order of the sum).
+    let parry = adds_gt_to_est(&points, &index, &est, &gt);
+    let kd = kdtree::adds_gt_to_est(&points, index.coherent_order(), &tree, &est, &gt);
+    let brute = brute_force_adds(&points, &est, &gt);
+    assert!(
+        (parry - kd).abs() < 1e-9 && (parry - brute).abs() < 1e-9,
+        "{parry} {kd} {brute}"
+    );
 }
 
 fn megapose_lmo(c: &mut Criterion) {
