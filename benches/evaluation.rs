@@ -1,7 +1,7 @@
 //! Benchmarks: ADD-S with the parry3d index against a purpose-built kd-tree
-//! and brute force at 5,000
-//! model points, and the whole MegaPose LM-O evaluation (ad, add, adi, mssd,
-//! mspd, proj, rete and all scores), reading included.
+//! and brute force at 5,000 model points, and the whole MegaPose LM-O
+//! evaluation (ad, add, adi, mssd, mspd, proj, rete and all scores), reading
+//! included.
 
 use std::path::Path;
 use std::time::Duration;
