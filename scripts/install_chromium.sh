@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs Debian's Chromium (/usr/bin/chromium) with apt if it is missing:
-# the test that renders the HTML report needs it (CI runs this first).
+# the test that renders the HTML report needs it (test.sh runs this in CI).
 set -euo pipefail
 if command -v chromium >/dev/null 2>&1; then
     exit 0

@@ -6,6 +6,11 @@
 # release mode.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# In CI the HTML report test must run: Debian's Chromium (apt) if missing.
+# Elsewhere that test is skipped with a note when Chromium is absent.
+if [ "${CI:-}" = "true" ]; then
+    bash scripts/install_chromium.sh
+fi
 bash scripts/setup_python.sh --train
 bash scripts/lint.sh
 cargo test --release
