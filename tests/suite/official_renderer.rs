@@ -5,7 +5,6 @@
 
 use crate::common;
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use posebench::dataset::open_dataset;
@@ -72,25 +71,7 @@ fn vsd_on_the_official_depth_equals_the_official_errors_and_ar_vsd() {
         &Silent,
     )
     .unwrap();
-    // (scene, image, object, gt_id, score bits) -> our ten VSD errors.
-    let ours: BTreeMap<(u64, u64, u64, usize, u64), [f64; 10]> = ev
-        .evaluated
-        .iter()
-        .flat_map(|e| {
-            e.errors.iter().map(move |(gt_id, errors)| {
-                (
-                    (
-                        u64::from(e.image.scene_id),
-                        u64::from(e.image.im_id),
-                        u64::from(e.obj_id),
-                        *gt_id,
-                        e.score.to_bits(),
-                    ),
-                    errors.vsd.expect("VSD on a dataset with depth"),
-                )
-            })
-        })
-        .collect();
+    let ours = common::evaluated_pairs(&ev);
     let taus = posebench::metrics::vsd::bop19_vsd_taus();
     let mut worst = 0f64;
     let mut shares = Vec::new();
@@ -102,14 +83,12 @@ fn vsd_on_the_official_depth_equals_the_official_errors_and_ar_vsd() {
         let (mut compared, mut close) = (0usize, 0usize);
         for entry in official.as_array().unwrap() {
             for (gt, values) in entry["errors"].as_object().unwrap() {
-                let key = (
-                    entry["scene_id"].as_u64().unwrap(),
-                    entry["im_id"].as_u64().unwrap(),
-                    entry["obj_id"].as_u64().unwrap(),
-                    gt.parse::<usize>().unwrap(),
-                    entry["score"].as_f64().unwrap().to_bits(),
-                );
-                let mine = ours.get(&key).unwrap_or_else(|| panic!("no pair {key:?}"))[k];
+                let key = common::official_pair_key(entry, gt);
+                let mine = ours
+                    .get(&key)
+                    .unwrap_or_else(|| panic!("no pair {key:?}"))
+                    .vsd
+                    .expect("VSD on a dataset with depth")[k];
                 let theirs = values[0].as_f64().unwrap();
                 compared += 1;
                 worst = worst.max((mine - theirs).abs());

@@ -107,25 +107,7 @@ fn megapose_per_estimate_errors_equal_the_official_error_files() {
         return;
     };
     let ev = run(&shared, &common::megapose_csv(&shared), Protocol::BOP);
-    // (scene, image, object, gt_id, score bits) -> our errors.
-    let ours: BTreeMap<(u64, u64, u64, usize, u64), _> = ev
-        .evaluated
-        .iter()
-        .flat_map(|e| {
-            e.errors.iter().map(move |(gt_id, errs)| {
-                (
-                    (
-                        e.image.scene_id as u64,
-                        e.image.im_id as u64,
-                        e.obj_id as u64,
-                        *gt_id,
-                        e.score.to_bits(),
-                    ),
-                    *errs,
-                )
-            })
-        })
-        .collect();
+    let ours = common::evaluated_pairs(&ev);
     for kind in ["ad", "add", "adi", "mssd", "mspd"] {
         let path = shared.join(format!(
             "peer/bop_toolkit_lmo/official_errors/errors_{kind}.json"
@@ -134,15 +116,7 @@ fn megapose_per_estimate_errors_equal_the_official_error_files() {
         let mut compared = 0;
         let mut finite = 0;
         for entry in official.as_array().unwrap() {
-            let key = |gt: &str| {
-                (
-                    entry["scene_id"].as_u64().unwrap(),
-                    entry["im_id"].as_u64().unwrap(),
-                    entry["obj_id"].as_u64().unwrap(),
-                    gt.parse::<usize>().unwrap(),
-                    entry["score"].as_f64().unwrap().to_bits(),
-                )
-            };
+            let key = |gt: &str| common::official_pair_key(entry, gt);
             for (gt, values) in entry["errors"].as_object().unwrap() {
                 let ours = ours
                     .get(&key(gt))

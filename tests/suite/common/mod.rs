@@ -126,3 +126,41 @@ pub fn models_info_yml(info: &serde_json::Value) -> String {
     }
     yml
 }
+
+/// A pair of the toolkit's error files: scene, image, object, ground-truth
+/// id and the estimate's score (its bits: the score tells estimates apart).
+pub type PairKey = (u64, u64, u64, usize, u64);
+
+/// Every evaluated pair's errors, by the key of the toolkit's error files.
+pub fn evaluated_pairs(
+    ev: &posebench::evaluation::Evaluation,
+) -> std::collections::BTreeMap<PairKey, posebench::evaluation::errors::ErrorSet> {
+    ev.evaluated
+        .iter()
+        .flat_map(|e| {
+            e.errors.iter().map(move |(gt_id, errors)| {
+                (
+                    (
+                        u64::from(e.image.scene_id),
+                        u64::from(e.image.im_id),
+                        u64::from(e.obj_id),
+                        *gt_id,
+                        e.score.to_bits(),
+                    ),
+                    *errors,
+                )
+            })
+        })
+        .collect()
+}
+
+/// The key of ground truth `gt` of an entry of a toolkit error file.
+pub fn official_pair_key(entry: &serde_json::Value, gt: &str) -> PairKey {
+    (
+        entry["scene_id"].as_u64().unwrap(),
+        entry["im_id"].as_u64().unwrap(),
+        entry["obj_id"].as_u64().unwrap(),
+        gt.parse().unwrap(),
+        entry["score"].as_f64().unwrap().to_bits(),
+    )
+}
