@@ -1,21 +1,18 @@
 //! Benchmarks: ADD-S with the parry3d index against a purpose-built kd-tree
 //! and brute force at 5,000 model points, and the whole MegaPose LM-O
-//! evaluation (ad, add, adi, mssd, mspd, proj, rete and all scores), reading
-//! included.
+//! evaluation as `run-eval` makes it (ad, add, adi, mssd, mspd, proj, rete
+//! and every score), reading and writing the run directory included.
 
 use std::path::Path;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{Rotation3, Vector3};
-use posebench::dataset::open_dataset;
-use posebench::estimates::read_bop_results;
-use posebench::evaluation::evaluate;
 use posebench::math::{Point3, Pose};
 use posebench::metrics::nearest::NearestVertexIndex;
 use posebench::metrics::pose_error::adds_gt_to_est;
 use posebench::progress::Silent;
-use posebench::protocol::Protocol;
+use posebench::run::{Backend, RunConfig, execute};
 use rand::{RngExt, SeedableRng};
 
 /// 5,000 points on an ellipsoid surface (a model-like distribution).
@@ -268,21 +265,18 @@ fn megapose_lmo(c: &mut Criterion) {
     group
         .sample_size(10)
         .measurement_time(Duration::from_secs(20));
-    group.bench_function("read_and_evaluate_bop_protocol", |b| {
+    // What `run-eval --backend poses:FILE` does, less argument parsing and
+    // the journal: read the dataset, models and estimates, compute every
+    // error and score, write the run directory.
+    let out = std::env::temp_dir().join(format!("posebench-bench-megapose-{}", std::process::id()));
+    let config = RunConfig::new(shared.join("lmo"), Backend::Poses { file: csv.clone() });
+    group.bench_function("run_eval_whole_run", |b| {
         b.iter(|| {
-            let dataset = open_dataset(&shared.join("lmo"), None).unwrap();
-            let estimates = read_bop_results(&csv).unwrap();
-            evaluate(
-                &dataset,
-                &estimates,
-                &csv,
-                &Protocol::BOP.settings(dataset.kind, 0),
-                &Silent,
-            )
-            .unwrap()
-            .ar_mssd
+            let results = execute(&config, &Silent).unwrap();
+            results.write(&out).unwrap().len()
         })
     });
+    let _ = std::fs::remove_dir_all(&out);
     group.finish();
 }
 

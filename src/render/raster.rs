@@ -408,12 +408,6 @@ fn setup(
 ) -> (Vec<ScreenTriangle>, Vec<TriangleShading>) {
     let planes = clip_planes(camera, near);
     let k_inverse = camera.k.try_inverse().unwrap_or_else(Matrix3::identity);
-    let view = View {
-        camera,
-        window,
-        k_inverse: &k_inverse,
-        planes: &planes,
-    };
     let mut triangles = Vec::new();
     let mut shading = Vec::new();
     for (index, object) in objects.iter().enumerate() {
@@ -423,6 +417,17 @@ fn setup(
             .iter()
             .map(|x| object.pose.transform_point(x))
             .collect();
+        // An object wholly inside the visible volume needs no clipping: its
+        // faces skip the per-plane tests.
+        let inside = positions
+            .iter()
+            .all(|p| planes.iter().all(|plane| plane.distance(p) >= 0.0));
+        let view = View {
+            camera,
+            window,
+            k_inverse: &k_inverse,
+            planes: if inside { &[] } else { &planes },
+        };
         let colour = |i: u32| -> [f64; 3] {
             let c = mesh
                 .colors
@@ -462,7 +467,8 @@ fn setup(
     (triangles, shading)
 }
 
-/// Fills one band of rows starting at `row0`.
+/// Fills one band of rows starting at `row0`; the pixels nothing covers
+/// get depth 0.
 fn fill_band(
     band: Band<'_>,
     row0: i64,
@@ -536,6 +542,11 @@ fn fill_band(
             }
         }
     }
+    for (d, &o) in band.z.iter_mut().zip(band.object.iter()) {
+        if o == 0 {
+            *d = 0.0;
+        }
+    }
 }
 
 /// Renders `objects` into the pixels of `window`; see [`super::render`].
@@ -596,11 +607,6 @@ pub(super) fn rasterize(
                 };
                 fill_band(band, (b * BAND_ROWS) as i64, &window, &scene, bin, options);
             });
-    }
-    for (d, &o) in z.iter_mut().zip(&object) {
-        if o == 0 {
-            *d = 0.0;
-        }
     }
     let rgb = options.shade.then(|| {
         colour
