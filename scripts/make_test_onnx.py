@@ -16,6 +16,20 @@ Files written into --out:
   wrong_shape.onnx    `points` is [B, N, 4]
   wrong_keypoints.onnx  output [B, N, 5, 3]
   reference.json      inputs (B = 3, N = 50) and onnxruntime's output of tiny.onnx
+
+and models of the refiner stage's contract (README, "The learned refiner"):
+inputs `points` [B,N,3] f32, `colors` [B,N,3] f32, `obj_index` [B] i64;
+outputs `rotation` [B,4] (w, x, y, z) and `translation` [B,3]. The test
+refiner's residual is known in closed form: the rotation is the constant
+quaternion REFINER_ROTATION (not normalised: the stage normalises it) and
+the translation the mean of the input points, so after any iteration the
+pose's translation is the centroid of the observed points and its rotation
+the start's times the constant's power (colours and obj_index are read,
+times zero).
+  refiner.onnx                 the contract, objects REFINER_OBJECTS in its metadata
+  refiner_no_objects.onnx      no `posebench.refiner_obj_ids` metadata
+  refiner_wrong_output.onnx    `translation` is [B, 4]
+  refiner_other_objects.onnx   trained on objects [1, 2] only
 """
 
 import argparse
@@ -100,6 +114,57 @@ def build(point_dims=3, keypoints=9, points_name="points", seed=0):
     return model
 
 
+#: The test refiner's constant rotation residual (w, x, y, z), not normalised.
+REFINER_ROTATION = (2.0, 0.1, -0.05, 0.02)
+#: The objects of the synthetic dataset, in obj_index order.
+REFINER_OBJECTS = [1, 5, 6, 8, 10, 11]
+
+
+def build_refiner(translation_width=3, objects=REFINER_OBJECTS):
+    """A refiner of the contract whose residual is known (see the module documentation)."""
+    init = [
+        numpy_helper.from_array(np.array(REFINER_ROTATION, dtype=np.float32), "q0"),
+        numpy_helper.from_array(np.array([1], dtype=np.int64), "axis1"),
+        numpy_helper.from_array(np.array([0.0], dtype=np.float32), "zero"),
+    ]
+    nodes = [
+        helper.make_node("ReduceMean", ["points"], ["centroid"], axes=[1], keepdims=0),
+        helper.make_node("ReduceMean", ["colors"], ["colour_mean"], axes=[1, 2], keepdims=1),
+        helper.make_node("Squeeze", ["colour_mean", "axis1"], ["colour_b1"]),
+        helper.make_node("Cast", ["obj_index"], ["obj_float"], to=TensorProto.FLOAT),
+        helper.make_node("Unsqueeze", ["obj_float", "axis1"], ["obj_b1"]),
+        helper.make_node("Add", ["colour_b1", "obj_b1"], ["read"]),
+        helper.make_node("Mul", ["read", "zero"], ["nothing"]),
+        helper.make_node("Add", ["q0", "nothing"], ["rotation"]),
+    ]
+    if translation_width == 3:
+        nodes.append(helper.make_node("Add", ["centroid", "nothing"], ["translation"]))
+    else:
+        nodes.append(helper.make_node("Concat", ["centroid", "nothing"], ["translation"], axis=1))
+    inputs = [
+        helper.make_tensor_value_info("points", TensorProto.FLOAT, ["B", "N", 3]),
+        helper.make_tensor_value_info("colors", TensorProto.FLOAT, ["B", "N", 3]),
+        helper.make_tensor_value_info("obj_index", TensorProto.INT64, ["B"]),
+    ]
+    outputs = [
+        helper.make_tensor_value_info("rotation", TensorProto.FLOAT, ["B", 4]),
+        helper.make_tensor_value_info("translation", TensorProto.FLOAT, ["B", translation_width]),
+    ]
+    graph = helper.make_graph(nodes, "posebench_test_refiner", inputs, outputs, init)
+    model = helper.make_model(
+        graph,
+        opset_imports=[helper.make_opsetid("", 17)],
+        producer_name="posebench scripts/make_test_onnx.py",
+    )
+    model.ir_version = 9
+    if objects is not None:
+        entry = model.metadata_props.add()
+        entry.key = "posebench.refiner_obj_ids"
+        entry.value = json.dumps(objects)
+    onnx.checker.check_model(model)
+    return model
+
+
 def reference_inputs(batch=3, points=50, seed=1):
     rng = np.random.default_rng(seed)
     xyz = rng.uniform(-0.1, 0.1, (batch, points, 3)) + np.array([0.0, 0.0, 0.7])
@@ -121,6 +186,10 @@ def main():
     onnx.save(build(points_name="xyz"), args.out / "wrong_names.onnx")
     onnx.save(build(point_dims=4), args.out / "wrong_shape.onnx")
     onnx.save(build(keypoints=5), args.out / "wrong_keypoints.onnx")
+    onnx.save(build_refiner(), args.out / "refiner.onnx")
+    onnx.save(build_refiner(objects=None), args.out / "refiner_no_objects.onnx")
+    onnx.save(build_refiner(translation_width=4), args.out / "refiner_wrong_output.onnx")
+    onnx.save(build_refiner(objects=[1, 2]), args.out / "refiner_other_objects.onnx")
 
     inputs = reference_inputs()
     session = ort.InferenceSession(
@@ -138,7 +207,7 @@ def main():
         },
     }
     (args.out / "reference.json").write_text(json.dumps(reference))
-    print(f"wrote {args.out}: 4 models, reference output {directions.shape}")
+    print(f"wrote {args.out}: 4 models and 4 refiners, reference output {directions.shape}")
 
 
 if __name__ == "__main__":

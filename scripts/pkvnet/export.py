@@ -1,5 +1,5 @@
-"""Export to ONNX with the contract of posebench's ONNX backend, checked
-against PyTorch through onnxruntime."""
+"""Export to ONNX with the contracts of posebench's ONNX backend and refiner
+stage, checked against PyTorch through onnxruntime."""
 
 import copy
 import json
@@ -57,7 +57,6 @@ def export(
     PyTorch over `example` (the five inputs, CPU tensors), at its batch size
     and at batch 1. The batch (B) and point (N) dimensions are dynamic; the
     crop is fixed at the model's crop size."""
-    model = model.cpu().eval()
     batch = torch.export.Dim("batch", min=1, max=4096)
     points = torch.export.Dim("points", min=4, max=65536)
     dynamic = {
@@ -67,6 +66,16 @@ def export(
         "rgb": {0: batch},
         "obj_index": {0: batch},
     }
+    return export_checked(model, path, example, (INPUTS, (OUTPUT,)), dynamic, metadata, tolerance)
+
+
+def export_checked(model, path: str, example: tuple, names: tuple, dynamic: dict, metadata: dict, tolerance: float) -> float:
+    """Exports `model` with the input and output `names` ((inputs, outputs))
+    and `dynamic` shapes, adds `metadata`, checks onnxruntime against PyTorch
+    on `example` (at its batch size and at batch 1) within `tolerance`, and
+    writes `path` atomically; returns the largest difference."""
+    model = model.cpu().eval()
+    inputs, outputs = names
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
@@ -76,8 +85,8 @@ def export(
             program = torch.onnx.export(
                 model,
                 example,
-                input_names=list(INPUTS),
-                output_names=[OUTPUT],
+                input_names=list(inputs),
+                output_names=list(outputs),
                 dynamic_shapes=dynamic,
                 dynamo=True,
                 external_data=False,
@@ -93,7 +102,7 @@ def export(
         checked = os.path.join(tmp, "model.onnx")
         onnx.save(graph, checked)
         onnx.checker.check_model(checked)
-        difference = max(compare(model, checked, example), compare(model, checked, tuple(t[:1] for t in example)))
+        difference = max(compare(model, checked, example, names), compare(model, checked, tuple(t[:1] for t in example), names))
         if not difference <= tolerance:
             raise ExportError(
                 f"{path}: onnxruntime differs from PyTorch by {difference:.3g} (> {tolerance:g}); PyTorch itself "
@@ -117,25 +126,36 @@ def strip_provenance(graph: onnx.ModelProto) -> None:
     graph.doc_string = ""
 
 
-def compare(model: PointKeypointVotingNet, onnx_path: str, inputs: tuple) -> float:
-    """Largest absolute difference between onnxruntime and PyTorch on `inputs`."""
+def compare(model, onnx_path: str, inputs: tuple, names: tuple = (INPUTS, (OUTPUT,))) -> float:
+    """Largest absolute difference between onnxruntime and PyTorch on
+    `inputs`, over every output; `names` are the (inputs, outputs) of the contract."""
+    input_names, output_names = names
     session = onnxruntime.InferenceSession(onnx_path, providers=["CPUExecutionProvider"])
-    names = [i.name for i in session.get_inputs()]
-    if names != list(INPUTS):
-        raise ExportError(f"{onnx_path}: inputs are {names}, the contract needs {list(INPUTS)}")
-    feed = {name: t.numpy() for name, t in zip(INPUTS, inputs, strict=True)}
-    (ours,) = session.run([OUTPUT], feed)
+    found = [i.name for i in session.get_inputs()]
+    if found != list(input_names):
+        raise ExportError(f"{onnx_path}: inputs are {found}, the contract needs {list(input_names)}")
+    feed = {name: t.numpy() for name, t in zip(input_names, inputs, strict=True)}
+    ours = session.run(list(output_names), feed)
     with torch.no_grad():
-        reference = model(*inputs).numpy()
-    if ours.shape != reference.shape:
-        raise ExportError(f"{onnx_path}: output shape {ours.shape}, PyTorch gives {reference.shape}")
-    return float(np.abs(ours - reference).max())
+        reference = _as_tuple(model(*inputs))
+    difference = 0.0
+    for name, got, want in zip(output_names, ours, reference, strict=True):
+        want = want.numpy()
+        if got.shape != want.shape:
+            raise ExportError(f"{onnx_path}: output '{name}' has shape {got.shape}, PyTorch gives {want.shape}")
+        difference = max(difference, float(np.abs(got - want).max()))
+    return difference
 
 
-def float64_difference(model: PointKeypointVotingNet, inputs: tuple) -> float:
+def _as_tuple(outputs) -> tuple:
+    return outputs if isinstance(outputs, tuple) else (outputs,)
+
+
+def float64_difference(model, inputs: tuple) -> float:
     """Largest difference between the model in float32 and in float64 on
     `inputs`: how sensitive the network is to float32 rounding."""
     wide = copy.deepcopy(model).double()
     wide_inputs = tuple(t.double() if t.is_floating_point() else t for t in inputs)
     with torch.no_grad():
-        return float((model(*inputs).double() - wide(*wide_inputs)).abs().max())
+        narrow_out, wide_out = _as_tuple(model(*inputs)), _as_tuple(wide(*wide_inputs))
+        return max(float((a.double() - b).abs().max()) for a, b in zip(narrow_out, wide_out, strict=True))

@@ -68,9 +68,7 @@ const OUTPUT: &str = "directions";
 /// A network in an ONNX file, checked against the contract.
 pub struct OnnxModel {
     path: PathBuf,
-    environment: ort::environment::Environment,
-    /// Idle sessions; one is taken per call, so calls run in parallel.
-    sessions: Mutex<Vec<Session>>,
+    sessions: SessionPool,
     keypoint_count: usize,
     crop: (usize, usize),
     batch: usize,
@@ -174,36 +172,48 @@ fn environment() -> Result<ort::environment::Environment> {
         .map_err(Error::Config)
 }
 
-impl OnnxModel {
-    /// Loads `path` and checks its inputs and output against the contract,
-    /// for `keypoint_count` (K + 1) keypoints and `points` points per
-    /// instance.
-    pub fn load(path: &Path, keypoint_count: usize, points: usize, batch: usize) -> Result<Self> {
+/// The sessions of one ONNX file: each call takes an idle one (or opens
+/// one), so calls from several threads run in parallel; each session has
+/// one intra-op thread (the callers run one per worker).
+pub(crate) struct SessionPool {
+    path: PathBuf,
+    idle: Mutex<Vec<Session>>,
+}
+
+impl SessionPool {
+    /// Opens `path` (which must exist) and returns the pool with a first
+    /// session, to check the model's contract on.
+    pub(crate) fn open(path: &Path) -> Result<(Self, Session)> {
         if !path.is_file() {
             return Err(Error::read(
                 path,
                 std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
             ));
         }
-        let environment = environment()?;
-        let mut model = OnnxModel {
+        let pool = SessionPool {
             path: path.to_path_buf(),
-            environment,
-            sessions: Mutex::new(Vec::new()),
-            keypoint_count,
-            crop: (DEFAULT_CROP_SIZE, DEFAULT_CROP_SIZE),
-            batch: batch.max(1),
-            trained_objects: None,
+            idle: Mutex::new(Vec::new()),
         };
-        let session = model.new_session()?;
-        model.crop = model.check_contract(&session, points)?;
-        model.trained_objects = model.read_trained_objects(&session)?;
-        model
-            .sessions
-            .get_mut()
-            .map_err(|_| poisoned())?
-            .push(session);
-        Ok(model)
+        let session = pool.new_session()?;
+        Ok((pool, session))
+    }
+
+    /// Gives `session` to the pool.
+    pub(crate) fn keep(&mut self, session: Session) -> Result<()> {
+        self.idle.get_mut().map_err(|_| poisoned())?.push(session);
+        Ok(())
+    }
+
+    /// Runs `f` on an idle session.
+    pub(crate) fn with_session<T>(&self, f: impl FnOnce(&mut Session) -> Result<T>) -> Result<T> {
+        let idle = self.idle.lock().map_err(|_| poisoned())?.pop();
+        let mut session = match idle {
+            Some(s) => s,
+            None => self.new_session()?,
+        };
+        let result = f(&mut session);
+        self.idle.lock().map_err(|_| poisoned())?.push(session);
+        result
     }
 
     fn new_session(&self) -> Result<Session> {
@@ -213,12 +223,58 @@ impl OnnxModel {
                 format!("ONNX Runtime cannot load the model: {e}"),
             )
         };
-        Session::builder(&self.environment)
+        let environment = environment()?;
+        Session::builder(&environment)
             .map_err(|e| fail(e.to_string()))?
             .with_intra_threads(1)
             .map_err(|e| fail(e.to_string()))?
             .commit_from_file(&self.path)
             .map_err(|e| fail(e.to_string()))
+    }
+}
+
+/// The model's metadata entry `key` as JSON of type `T`, when it has one.
+pub(crate) fn read_metadata<T: serde::de::DeserializeOwned>(
+    session: &Session,
+    path: &Path,
+    key: &str,
+    what: &str,
+) -> Result<Option<T>> {
+    let metadata = session
+        .metadata()
+        .map_err(|e| Error::data(path, format!("cannot read the model's metadata: {e}")))?;
+    metadata
+        .custom(key)
+        .map(|text| {
+            serde_json::from_str(&text).map_err(|e| {
+                Error::data(
+                    path,
+                    format!("metadata '{key}' is not {what} ({e}): {text}"),
+                )
+            })
+        })
+        .transpose()
+}
+
+impl OnnxModel {
+    /// Loads `path` and checks its inputs and output against the contract,
+    /// for `keypoint_count` (K + 1) keypoints and `points` points per
+    /// instance.
+    pub fn load(path: &Path, keypoint_count: usize, points: usize, batch: usize) -> Result<Self> {
+        let (sessions, session) = SessionPool::open(path)?;
+        let mut model = OnnxModel {
+            path: path.to_path_buf(),
+            sessions,
+            keypoint_count,
+            crop: (DEFAULT_CROP_SIZE, DEFAULT_CROP_SIZE),
+            batch: batch.max(1),
+            trained_objects: None,
+        };
+        model.crop = model.check_contract(&session, points)?;
+        model.trained_objects =
+            read_metadata(&session, path, OBJECT_IDS_KEY, "a list of object ids")?;
+        model.sessions.keep(session)?;
+        Ok(model)
     }
 
     /// The object ids the network was trained on, in `obj_index` order, when
@@ -239,25 +295,6 @@ impl OnnxModel {
             )),
             _ => Ok(()),
         }
-    }
-
-    fn read_trained_objects(&self, session: &Session) -> Result<Option<Vec<u32>>> {
-        let metadata = session.metadata().map_err(|e| {
-            Error::data(&self.path, format!("cannot read the model's metadata: {e}"))
-        })?;
-        metadata
-            .custom(OBJECT_IDS_KEY)
-            .map(|text| {
-                serde_json::from_str(&text).map_err(|e| {
-                    Error::data(
-                        &self.path,
-                        format!(
-                            "metadata '{OBJECT_IDS_KEY}' is not a list of object ids ({e}): {text}"
-                        ),
-                    )
-                })
-            })
-            .transpose()
     }
 
     /// Checks names, element types and shapes; returns the crop size.
@@ -409,7 +446,7 @@ impl OnnxModel {
 }
 
 /// The shape of a tensor type with the wanted element type.
-fn tensor_shape(
+pub(crate) fn tensor_shape(
     dtype: &ValueType,
     wanted: TensorElementType,
 ) -> std::result::Result<Vec<i64>, String> {
@@ -423,7 +460,7 @@ fn tensor_shape(
 }
 
 /// A shape as `[B, N, 3]`, dynamic dimensions as `?`.
-fn show_shape(shape: &[i64]) -> String {
+pub(crate) fn show_shape(shape: &[i64]) -> String {
     let dims: Vec<String> = shape
         .iter()
         .map(|&d| {
@@ -458,13 +495,7 @@ impl DirectionModel for OnnxModel {
         if batch.is_empty() {
             return Ok(Vec::new());
         }
-        let idle = self.sessions.lock().map_err(|_| poisoned())?.pop();
-        let mut session = match idle {
-            Some(s) => s,
-            None => self.new_session()?,
-        };
-        let result = self.run_batch(&mut session, batch);
-        self.sessions.lock().map_err(|_| poisoned())?.push(session);
-        result
+        self.sessions
+            .with_session(|session| self.run_batch(session, batch))
     }
 }

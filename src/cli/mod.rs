@@ -42,6 +42,8 @@ const SETTING_FLAGS: &[(&str, &str)] = &[
     ("allow mixed", "--allow-mixed"),
     ("strict protocol", "--strict-protocol"),
     ("targets", "--targets"),
+    ("refine", "--refine"),
+    ("refiner iterations", "--refine net:MODEL.onnx,iterations="),
 ];
 
 /// posebench: trusted, fast evaluation of 6D object pose estimation on

@@ -14,7 +14,7 @@ use posebench::evaluation::Criterion;
 use posebench::evaluation::criteria::ADD_OR_ADDS;
 use posebench::job::Shard;
 use posebench::job::journal::JOURNAL_FILE;
-use posebench::pipeline::Refiner;
+use posebench::pipeline::refine::parse_refiners;
 use posebench::pipeline::voting::{
     DEFAULT_CONFIDENCE, DEFAULT_HYPOTHESES, DEFAULT_THETA, VotingSettings,
 };
@@ -132,10 +132,15 @@ pub struct MethodArgs {
     /// Re-fit each voted keypoint by least squares over its voters.
     #[arg(long)]
     pub vote_refine: bool,
-    /// Pose refinement.
+    /// Pose refinement: none, icp, net:MODEL.onnx[,iterations=N], in order.
     ///
-    /// `icp` is point-to-point ICP against the observed points.
-    #[arg(long, value_name = "NAME", default_value = "none", value_parser = ["none", "icp"])]
+    /// Stages separated by commas, applied in order: `icp` is point-to-point
+    /// ICP against the observed points; `net:MODEL.onnx` is the paper's
+    /// learned iterative refiner (DenseFusion's refinement network, exported
+    /// by `scripts/train_refiner.py`), `iterations=N` after it sets its
+    /// iterations (default 2). `net:refiner.onnx,icp` runs the network, then
+    /// ICP.
+    #[arg(long, value_name = "STAGES", default_value = "none")]
     pub refine: String,
     /// Predicted masks instead of the dataset's visible masks.
     ///
@@ -229,13 +234,13 @@ impl MethodArgs {
     pub(super) fn backend(&self, spec: &str) -> anyhow::Result<Backend> {
         Ok(match BackendSpec::parse(spec)? {
             BackendSpec::Poses(file) => Backend::Poses { file },
-            BackendSpec::Model(model) => Backend::Method(Box::new(self.config(model))),
+            BackendSpec::Model(model) => Backend::Method(Box::new(self.config(model)?)),
         })
     }
 
     /// The method's config for `model` from the flags.
-    fn config(&self, model: ModelSpec) -> MethodConfig {
-        MethodConfig {
+    fn config(&self, model: ModelSpec) -> anyhow::Result<MethodConfig> {
+        Ok(MethodConfig {
             model,
             points: self.points,
             voting: VotingSettings {
@@ -244,15 +249,12 @@ impl MethodArgs {
                 confidence: self.ransac_confidence,
                 refine: self.vote_refine,
             },
-            refiners: match self.refine.as_str() {
-                "icp" => vec![Refiner::Icp(Default::default())],
-                _ => Vec::new(),
-            },
+            refiners: parse_refiners(&self.refine)?,
             masks: self.masks.clone(),
             keypoints: self.keypoints.clone(),
             batch_size: self.batch_size,
             omit_times: self.omit_times,
-        }
+        })
     }
 }
 

@@ -19,6 +19,7 @@
 pub mod icp;
 pub mod pose_fit;
 pub mod refine;
+pub mod refine_net;
 pub mod voting;
 
 pub use refine::Refiner;
@@ -338,7 +339,7 @@ impl<'a> Pipeline<'a> {
         let refiners = settings
             .refiners
             .iter()
-            .map(|r| r.build(dataset, &obj_ids))
+            .map(|r| r.build(dataset, &obj_ids, settings.points))
             .collect::<Result<_>>()?;
         Ok(Pipeline {
             dataset,
@@ -360,6 +361,8 @@ impl<'a> Pipeline<'a> {
         let start = Instant::now();
         let settings = self.solver.settings;
         let model = self.model;
+        let colours =
+            model.crop_size().is_some() || self.refiners.iter().any(|r| r.needs_colours());
         let observed: Vec<ObservedImage> = images
             .par_iter()
             .filter_map(|id| self.wanted.get(id).map(|list| (id, list)))
@@ -370,6 +373,7 @@ impl<'a> Pipeline<'a> {
                     list,
                     &self.object_rows,
                     model.crop_size(),
+                    colours,
                     settings,
                 )
             })
@@ -465,26 +469,30 @@ pub fn observe(
         list,
         &object_rows(keypoints),
         crop_size,
+        crop_size.is_some(),
         settings,
     )?;
     Ok(observed.observations.into_iter().map(|(o, _)| o).collect())
 }
 
-/// Decodes one image and samples its instances.
+/// Decodes one image and samples its instances: with an RGB crop of
+/// `crop_size` when given, with the colours at the points when `colours`.
 fn observe_image(
     id: ImageId,
     image: &ImageGt,
     wanted: &[(usize, u32)],
     object_rows: &BTreeMap<u32, usize>,
     crop_size: Option<(usize, usize)>,
+    colours: bool,
     settings: &PipelineSettings,
 ) -> Result<ObservedImage> {
     let t = Instant::now();
     let camera = &image.camera;
     let depth = image.read_depth(id)?;
-    let rgb = match crop_size {
-        Some(_) => Some(image.read_rgb(id)?),
-        None => None,
+    let rgb = if colours || crop_size.is_some() {
+        Some(image.read_rgb(id)?)
+    } else {
+        None
     };
     let mut failures = Vec::new();
     let mut masks = Vec::with_capacity(wanted.len());

@@ -20,6 +20,7 @@ mod prepare;
 mod protocols;
 mod published;
 mod readme;
+mod refiner;
 mod renderer;
 mod runs;
 mod voting_and_pose;

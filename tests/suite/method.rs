@@ -344,38 +344,6 @@ fn the_demo_runs_the_oracle_when_asked() {
     }
 }
 
-/// The models and reference outputs of `scripts/make_test_onnx.py`, made
-/// once with the project's Python environment; `None` (with a note) where
-/// it is missing outside CI.
-fn onnx_models() -> Option<&'static Path> {
-    static DIR: OnceLock<Option<(tempfile::TempDir, PathBuf)>> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let python = root.join(".venv/bin/python");
-        if !python.is_file() {
-            let in_ci = std::env::var("CI").is_ok_and(|v| v == "true");
-            assert!(
-                !in_ci,
-                "the .venv of scripts/setup_python.sh is required in CI"
-            );
-            eprintln!("skipping: no .venv (run bash scripts/setup_python.sh)");
-            return None;
-        }
-        let tmp = tempfile::tempdir().unwrap();
-        let out = tmp.path().join("onnx");
-        let status = std::process::Command::new(python)
-            .arg(root.join("scripts/make_test_onnx.py"))
-            .arg("--out")
-            .arg(&out)
-            .status()
-            .unwrap();
-        assert!(status.success(), "scripts/make_test_onnx.py failed");
-        Some((tmp, out))
-    })
-    .as_ref()
-    .map(|(_, p)| p.as_path())
-}
-
 fn json_values(v: &Value) -> (Vec<usize>, Vec<f64>) {
     let shape = v["shape"]
         .as_array()
@@ -394,7 +362,9 @@ fn json_values(v: &Value) -> (Vec<usize>, Vec<f64>) {
 
 #[test]
 fn the_onnx_backend_gives_what_onnxruntime_in_python_gives() {
-    let Some(dir) = onnx_models() else { return };
+    let Some(dir) = common::onnx_models() else {
+        return;
+    };
     let reference: Value =
         serde_json::from_slice(&std::fs::read(dir.join("reference.json")).unwrap()).unwrap();
     let input = |name: &str| json_values(&reference["inputs"][name]);
@@ -477,7 +447,9 @@ fn the_onnx_backend_gives_what_onnxruntime_in_python_gives() {
 
 #[test]
 fn run_eval_runs_an_onnx_model_and_refuses_one_that_breaks_the_contract() {
-    let Some(dir) = onnx_models() else { return };
+    let Some(dir) = common::onnx_models() else {
+        return;
+    };
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     let backend = format!("onnx:{}", dir.join("tiny.onnx").display());

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 /// The `shared/` folder beside the project, or `None` (with a note) when it
 /// is absent outside CI. In CI (`CI=true`) its absence fails the test.
@@ -163,4 +164,27 @@ pub fn official_pair_key(entry: &serde_json::Value, gt: &str) -> PairKey {
         gt.parse().unwrap(),
         entry["score"].as_f64().unwrap().to_bits(),
     )
+}
+
+/// The models and reference outputs of `scripts/make_test_onnx.py`, made
+/// once with the project's Python environment; `None` (with a note) where
+/// it is missing outside CI.
+pub fn onnx_models() -> Option<&'static Path> {
+    static DIR: OnceLock<Option<(tempfile::TempDir, PathBuf)>> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let python = project_python(None)?;
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("onnx");
+        let status = std::process::Command::new(python)
+            .arg(root.join("scripts/make_test_onnx.py"))
+            .arg("--out")
+            .arg(&out)
+            .status()
+            .unwrap();
+        assert!(status.success(), "scripts/make_test_onnx.py failed");
+        Some((tmp, out))
+    })
+    .as_ref()
+    .map(|(_, p)| p.as_path())
 }
