@@ -72,15 +72,15 @@ class Samples:
         )
 
 
-def _read_arrays(path: str) -> dict:
-    """The arrays of an `.npz`, each checked before it is read: its `.npy`
+def _read_arrays(path: str, names=REQUIRED) -> dict:
+    """The arrays `names` of an `.npz`, each checked before it is read: its `.npy`
     header must promise no more bytes than its member holds, so a header that
     claims a huge shape cannot make numpy allocate for it."""
     arrays = {}
     with zipfile.ZipFile(path) as archive:
         for info in archive.infolist():
             name = info.filename.removesuffix(".npy")
-            if name not in REQUIRED:
+            if name not in names:
                 continue
             with archive.open(info) as member:
                 version = np.lib.format.read_magic(member)
@@ -151,10 +151,11 @@ def _check(path: str, a: dict) -> None:
         fail(f"crop_choose is outside the {rgb.shape[2]} x {rgb.shape[3]} crop")
 
 
-def load(path: str) -> Samples:
-    """Reads a samples file; raises SamplesError naming the file and fault."""
+def _read_checked(path: str, names) -> dict:
+    """The arrays `names` of a samples file, all present; raises SamplesError
+    naming the file and fault."""
     try:
-        data = _read_arrays(path)
+        data = _read_arrays(path, names)
     except (
         OSError,
         ValueError,
@@ -168,11 +169,15 @@ def load(path: str) -> Samples:
         lzma.LZMAError,
     ) as e:
         raise SamplesError(f"{path}: cannot read the samples file: {e}") from e
-    missing = [name for name in REQUIRED if name not in data]
+    missing = [name for name in names if name not in data]
     if missing:
-        raise SamplesError(
-            f"{path}: missing arrays {', '.join(missing)} (write it with a posebench that has `prepare-data samples --crop-size`)"
-        )
+        raise SamplesError(f"{path}: missing arrays {', '.join(missing)} (write it again with this posebench's `prepare-data samples`)")
+    return data
+
+
+def load(path: str) -> Samples:
+    """Reads a samples file; raises SamplesError naming the file and fault."""
+    data = _read_checked(path, REQUIRED)
     _check(path, data)
     image = np.stack([data["scene_id"], data["im_id"]], axis=1)
     return Samples(
@@ -185,6 +190,22 @@ def load(path: str) -> Samples:
         image,
         [int(i) for i in data["keypoint_obj_ids"]],
         path,
+    )
+
+
+def concat(a: Samples, b: Samples) -> Samples:
+    """The instances of `a`, then those of `b` (same objects, keypoints, crop
+    size and pool; the caller checks)."""
+    return Samples(
+        torch.cat([a.points, b.points]),
+        torch.cat([a.colors, b.colors]),
+        torch.cat([a.choose, b.choose]),
+        torch.cat([a.rgb, b.rgb]),
+        torch.cat([a.directions, b.directions]),
+        torch.cat([a.obj_index, b.obj_index]),
+        np.concatenate([a.image, b.image]),
+        a.keypoint_obj_ids,
+        a.path,
     )
 
 
@@ -249,3 +270,93 @@ def batch(samples: Samples, rows: torch.Tensor, picks: torch.Tensor, jitter: tor
 def random_picks(count: int, pool: int, n: int, generator: torch.Generator) -> torch.Tensor:
     """`count` random subsets of n of `pool` points: [count, n]."""
     return torch.rand(count, pool, generator=generator).argsort(dim=1)[:, :n]
+
+
+REFINER_REQUIRED = ("points", "colors", "obj_index", "R", "t", "model_points", "symmetric", "keypoint_obj_ids", "scene_id", "im_id")
+
+
+@dataclass
+class RefinerSamples:
+    """What the refiner trains on: each instance's points and colours, its
+    ground-truth pose, and each object's model points."""
+
+    points: torch.Tensor  # [M, P, 3] f32, camera frame, m
+    colors: torch.Tensor  # [M, P, 3] f32
+    obj_index: torch.Tensor  # [M] i64
+    rotation: torch.Tensor  # [M, 3, 3] f32
+    translation: torch.Tensor  # [M, 3] f32, m
+    model_points: torch.Tensor  # [objects, Q, 3] f32, model frame, m
+    symmetric: torch.Tensor  # [objects] bool
+    image: np.ndarray  # [M, 2]
+    keypoint_obj_ids: list
+    path: str
+
+    @property
+    def count(self) -> int:
+        return self.points.shape[0]
+
+    @property
+    def pool(self) -> int:
+        return self.points.shape[1]
+
+    def subset(self, rows: np.ndarray) -> "RefinerSamples":
+        index = torch.from_numpy(rows)
+        return RefinerSamples(
+            self.points[index],
+            self.colors[index],
+            self.obj_index[index],
+            self.rotation[index],
+            self.translation[index],
+            self.model_points,
+            self.symmetric,
+            self.image[rows],
+            self.keypoint_obj_ids,
+            self.path,
+        )
+
+
+def load_refiner_samples(path: str) -> RefinerSamples:
+    """Reads what the refiner needs of a samples file; raises SamplesError
+    naming the file and fault."""
+    a = _read_checked(path, REFINER_REQUIRED)
+
+    def fail(message: str) -> None:
+        raise SamplesError(f"{path}: {message}")
+
+    points = a["points"]
+    if points.ndim != 3 or points.shape[2] != 3 or points.shape[0] == 0 or points.shape[1] == 0:
+        fail(f"points have shape {points.shape}, expected [M, P, 3] with M, P > 0")
+    m, p, _ = points.shape
+    objects = a["keypoint_obj_ids"].size
+    expected = {
+        "colors": (m, p, 3),
+        "obj_index": (m,),
+        "R": (m, 3, 3),
+        "t": (m, 3),
+        "symmetric": (objects,),
+        "scene_id": (m,),
+        "im_id": (m,),
+    }
+    for name, shape in expected.items():
+        if a[name].shape != shape:
+            fail(f"{name} has shape {a[name].shape}, expected {shape}")
+    mp = a["model_points"]
+    if mp.ndim != 3 or mp.shape[0] != objects or mp.shape[2] != 3 or mp.shape[1] == 0:
+        fail(f"model_points has shape {mp.shape}, expected [{objects}, Q, 3]")
+    for name in ("points", "colors", "R", "t", "model_points"):
+        if a[name].dtype.kind not in "fiu" or not np.isfinite(a[name]).all():
+            fail(f"{name} is not finite numbers")
+    if a["obj_index"].min() < 0 or a["obj_index"].max() >= objects:
+        fail(f"obj_index is outside the {objects} objects of keypoint_obj_ids")
+    return RefinerSamples(
+        torch.from_numpy(points.astype(np.float32)),
+        torch.from_numpy(a["colors"].astype(np.float32)),
+        torch.from_numpy(a["obj_index"].astype(np.int64)),
+        torch.from_numpy(a["R"].astype(np.float32)),
+        torch.from_numpy(a["t"].astype(np.float32)),
+        torch.from_numpy(mp.astype(np.float32)),
+        torch.from_numpy(a["symmetric"] != 0),
+        np.stack([a["scene_id"], a["im_id"]], axis=1),
+        [int(i) for i in a["keypoint_obj_ids"]],
+        path,
+    )

@@ -104,6 +104,13 @@ struct SampleArgs {
     /// Side of the RGB crops for the network (px).
     #[arg(long, value_name = "S", default_value_t = DEFAULT_CROP_SIZE)]
     crop_size: usize,
+    /// Only these scenes, comma-separated ids (default: all).
+    ///
+    /// `synth --fused-images` puts its fused training images in scenes 3
+    /// and 4: `--scenes 1,2` samples the plain ones, `--scenes 3,4` the
+    /// fused ones (`scripts/train.py --fused` mixes two such files).
+    #[arg(long, value_delimiter = ',', value_name = "IDS")]
+    scenes: Vec<u32>,
 }
 
 fn parse_split(s: &str) -> Result<Split, String> {
@@ -138,7 +145,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         Command::Samples(a) => {
-            let dataset = open_dataset_split(&a.dataset.dataset, a.dataset.dataset_kind, a.split)?;
+            let mut dataset =
+                open_dataset_split(&a.dataset.dataset, a.dataset.dataset_kind, a.split)?;
+            if !a.scenes.is_empty() {
+                dataset.retain_scenes(&a.scenes.iter().copied().collect());
+                anyhow::ensure!(
+                    !dataset.images.is_empty(),
+                    "{}: the {} split has none of the scenes {:?} (--scenes)",
+                    a.dataset.dataset.display(),
+                    a.split.name(),
+                    a.scenes
+                );
+            }
             let (keypoints, source) = match &a.keypoints {
                 Some(path) => (KeypointsFile::read(path)?, path.display().to_string()),
                 None => (

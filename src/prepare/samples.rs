@@ -26,7 +26,10 @@
 //! `scene_id`, `im_id`, `gt_id` `[M]` i64, `crop` `[M,4]` i64 (`x, y, w, h` of
 //! the visible mask's box, px), `R` `[M,3,3]` f32, `t` `[M,3]` f32 (m),
 //! `keypoints` `[objects,K+1,3]` f32 (m, model frame, the centre last),
-//! `keypoint_obj_ids` `[objects]` i64, `rgb` `[M,3,S,S]` u8 (the square RGB
+//! `keypoint_obj_ids` `[objects]` i64, `model_points` `[objects,Q,3]` f32 (m,
+//! model frame: [`MODEL_POINT_COUNT`] farthest-point vertices of each full
+//! model, what a refiner's loss measures poses on), `symmetric` `[objects]`
+//! i64 (1 where the models-info lists symmetries), `rgb` `[M,3,S,S]` u8 (the square RGB
 //! crop around the mask that the ONNX backend gives a network, planar, 0
 //! outside the image) and `crop_choose` `[M,N]` i64 (each point's cell in
 //! it, `row * S + column`): the network's `rgb` and `choose` inputs.
@@ -46,14 +49,19 @@ use serde::Serialize;
 
 use crate::dataset::{Dataset, ImageGt, ImageId};
 use crate::error::{Error, Result};
-use crate::keypoints::KeypointsFile;
+use crate::keypoints::{KeypointsFile, bounding_box_centre, farthest_point_sampling};
 use crate::math::{Point3, Pose, Vector3};
+use crate::mesh::load_mesh;
 use crate::metrics::symmetry::{BOP_MAX_SYM_DISC_STEP, symmetry_transformations};
 use crate::observation::{SquareCrop, instance_seed, sample_points};
 use crate::progress::Progress;
 
 /// Default number of points per instance (the paper's N).
 pub const DEFAULT_POINT_COUNT: usize = 500;
+
+/// Model points per object in `model_points` (DenseFusion's refiner loss
+/// uses 500 model points).
+pub const MODEL_POINT_COUNT: usize = 500;
 
 /// Settings of a samples run.
 #[derive(Clone, Debug)]
@@ -106,6 +114,8 @@ pub struct SamplesManifest {
     pub dataset: String,
     /// The split read.
     pub split: String,
+    /// The scenes sampled.
+    pub scenes: Vec<u32>,
     /// Where the dataset's depth comes from, when posebench made it.
     pub depth: Option<String>,
     /// Instances written (M).
@@ -207,6 +217,35 @@ fn sample_image(
         samples.push(s);
     }
     Ok((samples, failures))
+}
+
+/// [`MODEL_POINT_COUNT`] farthest-point vertices (m, f32) of the full model
+/// of each object of `obj_ids`, started from the bounding-box centre as the
+/// keypoints are; a model with fewer vertices repeats its list from the
+/// start.
+fn model_points(dataset: &Dataset, obj_ids: &[u32]) -> Result<Vec<Vec<[f32; 3]>>> {
+    obj_ids
+        .par_iter()
+        .map(|id| {
+            let object = dataset.objects.get(id).ok_or_else(|| {
+                Error::Config(format!(
+                    "the keypoints name object {id}, which the dataset lacks"
+                ))
+            })?;
+            let mesh = load_mesh(&object.full.path)?;
+            let centre = bounding_box_centre(&mesh.vertices);
+            let chosen = farthest_point_sampling(&mesh.vertices, &centre, MODEL_POINT_COUNT);
+            if chosen.is_empty() {
+                return Err(Error::data(&object.full.path, "the model has no vertices"));
+            }
+            Ok((0..MODEL_POINT_COUNT)
+                .map(|i| {
+                    let v = mesh.vertices[chosen[i % chosen.len()]];
+                    [v.x, v.y, v.z].map(|c| (c / 1000.0) as f32)
+                })
+                .collect())
+        })
+        .collect()
 }
 
 /// Of the poses `pose ∘ S` for the symmetry transformations `S` (the
@@ -462,6 +501,26 @@ pub fn write_samples(
         &[kp_ids.len() as u64],
         kp_ids.iter().map(|&i| i64::from(i)),
     )?;
+    let model_points = model_points(dataset, &kp_ids)?;
+    put_array(
+        &mut zip,
+        out,
+        "model_points",
+        &[kp_ids.len() as u64, MODEL_POINT_COUNT as u64, 3],
+        model_points.iter().flatten().flatten().copied(),
+    )?;
+    put_array(
+        &mut zip,
+        out,
+        "symmetric",
+        &[kp_ids.len() as u64],
+        kp_ids.iter().map(|id| {
+            let info = &dataset.objects[id].full.info;
+            i64::from(
+                !info.symmetries_discrete.is_empty() || !info.symmetries_continuous.is_empty(),
+            )
+        }),
+    )?;
     let writer = zip
         .finish()
         .map_err(|e| Error::write(out, std::io::Error::other(e)))?;
@@ -483,6 +542,11 @@ pub fn write_samples(
             .unwrap_or_default(),
         dataset: dataset.root.display().to_string(),
         split: dataset.split.name().to_string(),
+        scenes: {
+            let mut scenes: Vec<u32> = dataset.images.keys().map(|id| id.scene_id).collect();
+            scenes.dedup();
+            scenes
+        },
         depth: dataset.provenance.as_ref().map(|p| p.depth.clone()),
         instances: samples.len(),
         points_per_instance: settings.points,
@@ -525,6 +589,14 @@ pub fn write_samples(
                 "m, model frame, per object in keypoint_obj_ids order; the centre last",
             ),
             ("obj_index", "row of keypoints for each instance"),
+            (
+                "model_points",
+                "m, model frame, per object in keypoint_obj_ids order: farthest-point vertices of the full model, from the bounding-box centre",
+            ),
+            (
+                "symmetric",
+                "1 where the object's models-info lists symmetries (a refiner's loss is ADD-S there)",
+            ),
         ]),
         failures,
     };
