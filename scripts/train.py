@@ -18,7 +18,11 @@ the difference between predicted and ground-truth unit vectors, summed over
 components and keypoints, averaged over points and instances. Each
 iteration draws --points of each instance's stored points at random (the
 paper's spatial sampling; --no-spatial-sampling keeps one fixed subset per
-instance). Every random step is seeded by --seed.
+instance). With --fused FUSED.npz (the fused "cut and paste" images of
+`synth --fused-images`, sampled with `prepare-data samples --scenes 3,4`),
+every epoch takes each --samples instance once and mixes in enough fused
+instances to make --fused-ratio of it: the paper's fused training data.
+Every random step is seeded by --seed.
 """
 
 import argparse
@@ -52,6 +56,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate (cosine decay to 1/20 of it)")
     p.add_argument("--jitter", type=float, default=0.2, help="brightness augmentation: gain and offset up to this")
     p.add_argument("--train-instances", type=int, help="use only this many training instances (seeded)")
+    p.add_argument(
+        "--fused",
+        help="fused (cut and paste) training .npz (`synth --fused-images`, `prepare-data samples --scenes 3,4`), mixed in",
+    )
+    p.add_argument(
+        "--fused-ratio", type=float, default=0.5, help="share of fused instances in each epoch, with --fused (0 < R < 1)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--threads", type=int, help="CPU threads (default: all)")
@@ -162,12 +173,27 @@ def load_samples(args):
     if args.train_instances:
         rows = np.sort(np.random.default_rng(args.seed).permutation(train.count)[: args.train_instances])
         train = train.subset(rows)
+    fused = None
+    if args.fused:
+        if not 0 < args.fused_ratio < 1:
+            raise TrainingError(f"--fused-ratio {args.fused_ratio} must be between 0 and 1 (exclusive)")
+        try:
+            fused = samples_io.load(args.fused)
+        except samples_io.SamplesError as e:
+            raise TrainingError(str(e)) from e
+        if (fused.keypoint_obj_ids, fused.keypoints, fused.crop_size, fused.pool) != (
+            train.keypoint_obj_ids,
+            train.keypoints,
+            train.crop_size,
+            train.pool,
+        ):
+            raise TrainingError(f"{fused.path}: its objects, keypoints, crop size or points differ from {train.path}'s")
     for name, s in (("training", train), ("held-out", val)):
         if s is not None and s.pool < args.points:
             raise TrainingError(f"{s.path}: {name} instances hold {s.pool} points, fewer than --points {args.points}")
     if val is not None and (val.keypoint_obj_ids != train.keypoint_obj_ids or val.keypoints != train.keypoints):
         raise TrainingError(f"{val.path}: its objects or keypoints differ from {train.path}'s")
-    return train, val
+    return train, val, fused
 
 
 def network_config(args, train) -> NetworkConfig:
@@ -197,11 +223,29 @@ def brightness_jitter(args, count: int, generator: torch.Generator):
     )
 
 
-def train_network(args, model, train, val, device):
+def epoch_rows(plain: int, fused: int, ratio: float, generator: torch.Generator) -> torch.Tensor:
+    """One epoch's instance order over `plain` plain rows followed by `fused`
+    fused rows: every plain row once and round(plain * ratio / (1 - ratio))
+    fused rows (each once per pass over them, passes reshuffled), shuffled."""
+    wanted = round(plain * ratio / (1 - ratio)) if fused else 0
+    passes = [torch.randperm(fused, generator=generator) for _ in range(math.ceil(wanted / fused))] if wanted else []
+    picked = torch.cat(passes)[:wanted] + plain if passes else torch.zeros(0, dtype=torch.int64)
+    rows = torch.cat([torch.arange(plain), picked])
+    return rows[torch.randperm(len(rows), generator=generator)]
+
+
+def train_network(args, model, train, val, device, fused=None):
     """The training loop: returns the per-epoch log rows, the iterations run, the picks
-    of the fixed subsets (training, held-out) and the seconds taken."""
+    of the fixed subsets (training, held-out) and the seconds taken. With `fused`,
+    each epoch mixes its instances in at --fused-ratio."""
+    plain_count = train.count
+    if fused is not None:
+        train = samples_io.concat(train, fused)
+    fused_count = train.count - plain_count
+    ratio = args.fused_ratio if fused is not None else 0.0
     optimiser = torch.optim.Adam(model.parameters(), lr=args.lr)
-    per_epoch = math.ceil(train.count / args.batch_size)
+    epoch_size = plain_count + (round(plain_count * ratio / (1 - ratio)) if fused_count else 0)
+    per_epoch = math.ceil(epoch_size / args.batch_size)
     total = args.epochs * per_epoch
     if args.max_iterations:
         total = min(total, args.max_iterations)
@@ -216,7 +260,9 @@ def train_network(args, model, train, val, device):
     parameters = sum(p.numel() for p in model.parameters())
     config = model.config
     print(
-        f"training on {train.count} instances ({train.path}), {val.count if val else 0} held out; "
+        f"training on {plain_count} instances ({train.path})"
+        + (f" and {fused_count} fused ({fused.path}, {ratio:g} of each epoch)" if fused is not None else "")
+        + f", {val.count if val else 0} held out; "
         f"{config.objects} objects, {config.keypoints} keypoints, crop {config.crop_size}; {parameters} parameters; "
         f"{per_epoch} iterations per epoch; spatial sampling {'off' if args.no_spatial_sampling else 'on'}; device {device}",
         flush=True,
@@ -226,9 +272,9 @@ def train_network(args, model, train, val, device):
     iteration = 0
     for epoch in range(1, args.epochs + 1):
         model.train()
-        order = torch.randperm(train.count, generator=generator)
+        order = epoch_rows(plain_count, fused_count, ratio, generator)
         running, seen = 0.0, 0
-        for start in range(0, train.count, args.batch_size):
+        for start in range(0, len(order), args.batch_size):
             if iteration >= total:
                 break
             rows = order[start : start + args.batch_size]
@@ -307,13 +353,13 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     try:
         device = configure_torch(args)
-        train, val = load_samples(args)
+        train, val, fused = load_samples(args)
     except TrainingError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     config = network_config(args, train)
     model = PointKeypointVotingNet(config).to(device)
-    log_rows, iterations, fixed_picks, seconds = train_network(args, model, train, val, device)
+    log_rows, iterations, fixed_picks, seconds = train_network(args, model, train, val, device, fused)
     write_training_log(os.path.join(args.out, "training_log.csv"), log_rows)
     try:
         _, difference = save_and_export(args, model, train, val, fixed_picks)
@@ -326,6 +372,8 @@ def main(argv=None) -> int:
         "samples": args.samples,
         "val": args.val or f"{args.val_fraction} of the training images",
         "training_instances": train.count,
+        "fused": args.fused,
+        "fused_instances": fused.count if fused is not None else 0,
         "held_out_instances": val.count if val else 0,
         "settings": {k: v for k, v in vars(args).items() if k not in ("samples", "out", "val")},
         "network": config.to_dict(),

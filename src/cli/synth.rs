@@ -28,6 +28,15 @@ pub struct Args {
     /// The training split (`train/`) has the same two scenes.
     #[arg(long, value_name = "N", default_value_t = 0)]
     train_images: usize,
+    /// Fused ("cut and paste") images per fused training scene (0: none).
+    ///
+    /// Training scenes 3 (lm-style) and 4 (lmo-style): the objects over
+    /// procedural backgrounds (noise, stripes or checks, with a clutter of
+    /// shapes), under random light, partly hidden by pasted occluders; the
+    /// paper's fused training data. `prepare-data samples --scenes 1,2`
+    /// leaves them out, `--scenes 3,4` takes them alone.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    fused_images: usize,
 }
 
 /// Runs `synth`.
@@ -36,6 +45,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
         test_images: args.images,
         train_images: args.train_images,
+        fused_images: args.fused_images,
     };
     let summary = generate(&args.out, &config, &progress_bar())?;
     println!(

@@ -53,6 +53,28 @@ pub struct RenderOptions {
     pub far: f64,
     /// Whether to shade an RGB image from the vertex colours.
     pub shade: bool,
+    /// The light of the shading.
+    pub light: Light,
+}
+
+/// Lambertian shading with the light at the camera: a pixel's colour is
+/// its vertex colour times `ambient + diffuse * |cos|`, the cosine between
+/// the surface normal and the viewing ray ([`Render::incidence`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Light {
+    /// Light reaching every surface.
+    pub ambient: f32,
+    /// Light reaching a surface that faces the camera, on top.
+    pub diffuse: f32,
+}
+
+impl Default for Light {
+    fn default() -> Self {
+        Light {
+            ambient: 0.35,
+            diffuse: 0.65,
+        }
+    }
 }
 
 impl Default for RenderOptions {
@@ -61,6 +83,7 @@ impl Default for RenderOptions {
             near: 10.0,
             far: 10_000.0,
             shade: false,
+            light: Light::default(),
         }
     }
 }

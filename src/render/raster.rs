@@ -613,8 +613,7 @@ pub(super) fn rasterize(
             .iter()
             .zip(&incidence)
             .map(|(c, &cos)| {
-                // Lambertian shading with a light at the camera.
-                let shade = 0.35 + 0.65 * cos;
+                let shade = options.light.ambient + options.light.diffuse * cos;
                 c.map(|v| (v * shade).round().clamp(0.0, 255.0) as u8)
             })
             .collect()

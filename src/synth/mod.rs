@@ -12,10 +12,15 @@
 //! [`DROPOUT`] fraction of random pixels. The ground-truth annotations
 //! (`scene_gt_info.json`, masks) come from the exact renders.
 //!
+//! With `--fused-images`, the training split also holds fused scenes
+//! (`000003`, `000004`): the same two styles in the paper's "cut and paste"
+//! manner ([`fused`]).
+//!
 //! The output is byte-identical for the same seed and image count, at any
 //! thread count: every random draw comes from a generator seeded by the
 //! seed and the image's scene and id.
 
+pub mod fused;
 pub mod shapes;
 
 use std::collections::BTreeMap;
@@ -34,7 +39,9 @@ use crate::error::{Error, Result};
 use crate::image_io::{write_mask_png, write_png_u16, write_rgb_png};
 use crate::math::{Camera, Matrix3, Pose, Vector3};
 use crate::progress::Progress;
-use crate::render::{RenderObject, RenderOptions, depth_to_u16, mask_bbox, render, render_depth};
+use crate::render::{
+    Light, RenderObject, RenderOptions, depth_to_u16, mask_bbox, render, render_depth,
+};
 
 pub use shapes::{SynthObject, synthetic_objects};
 
@@ -44,6 +51,10 @@ pub const GRAZING_LIMIT_DEG: f64 = 80.0;
 pub const DROPOUT: f64 = 0.002;
 /// Default number of images per scene.
 pub const DEFAULT_IMAGES_PER_SCENE: usize = 30;
+/// Chance that a target of a fused lm-style image gets an occluder.
+pub const FUSED_OCCLUSION_SINGLE: f64 = 0.6;
+/// Chance that each instance of a fused lmo-style image gets an occluder.
+pub const FUSED_OCCLUSION_CLUTTERED: f64 = 0.3;
 /// Minimum visible fraction of an instance to be an evaluation target (the
 /// BOP rule for valid ground truth).
 pub const MIN_TARGET_VISIBILITY: f64 = 0.1;
@@ -58,6 +69,9 @@ pub struct SynthConfig {
     /// Images per training scene (`train/000001`, `train/000002`); 0 for no
     /// training split.
     pub train_images: usize,
+    /// Fused ("cut and paste") images per fused training scene
+    /// (`train/000003` lm-style, `train/000004` lmo-style; [`fused`]).
+    pub fused_images: usize,
 }
 
 impl Default for SynthConfig {
@@ -66,6 +80,7 @@ impl Default for SynthConfig {
             seed: 0,
             test_images: DEFAULT_IMAGES_PER_SCENE,
             train_images: 0,
+            fused_images: 0,
         }
     }
 }
@@ -229,12 +244,22 @@ struct ImageOutput {
     info: Vec<SceneGtInfoEntry>,
 }
 
+/// What is behind the objects of an image.
+#[derive(Clone, Copy)]
+enum Backdrop<'a> {
+    /// The table mesh, rendered with the objects under the default light.
+    Table(&'a crate::mesh::Mesh),
+    /// A fused image ([`fused`]): a procedural background, random light and
+    /// pasted occluders.
+    Fused,
+}
+
 /// Renders and writes one image; returns its annotations.
 fn write_image(
     dir: &Path,
     camera: &Camera,
     objects: &[SynthObject],
-    table: &crate::mesh::Mesh,
+    backdrop: Backdrop<'_>,
     plan: &ImagePlan,
 ) -> Result<ImageOutput> {
     let mut scene: Vec<RenderObject> = plan
@@ -246,24 +271,102 @@ fn write_image(
             pose,
         })
         .collect();
-    scene.push(RenderObject {
-        mesh: table,
-        pose: plan.table,
-    });
-    let options = RenderOptions {
-        shade: true,
-        ..RenderOptions::default()
-    };
-    let frame = render(camera, &scene, &options);
     let (w, h) = (camera.width, camera.height);
+    // The composition's draws come from their own stream, so the sensor
+    // noise below is drawn as for a plain image.
+    let mut composition = ChaCha8Rng::seed_from_u64(plan.noise_seed ^ 0x9e37_79b9_7f4a_7c15);
+    let frame_of = |scene: &[RenderObject], light| {
+        let options = RenderOptions {
+            shade: true,
+            light,
+            ..RenderOptions::default()
+        };
+        render(camera, scene, &options)
+    };
+    let (frame, composite) = match backdrop {
+        Backdrop::Table(table) => {
+            scene.push(RenderObject {
+                mesh: table,
+                pose: plan.table,
+            });
+            let frame = frame_of(&scene, Light::default());
+            let composite = fused::Composite {
+                rgb: frame.rgb.clone().unwrap_or_default(),
+                depth: frame.depth.clone(),
+                incidence: frame.incidence.clone(),
+                occluded: vec![false; frame.depth.len()],
+            };
+            (frame, composite)
+        }
+        Backdrop::Fused => {
+            let lighting = fused::Lighting::random(&mut composition);
+            let frame = frame_of(&scene, lighting.light);
+            let (wu, hu) = (w as usize, h as usize);
+            let background = fused::background(&mut composition, wu, hu);
+            let farthest = frame.depth.iter().copied().fold(0.0f32, f32::max);
+            let z0 = farthest + composition.random_range(100.0..500.0f32);
+            let plane = fused::background_depth(&mut composition, wu, hu, z0);
+            let rendered = frame.rgb.as_deref().unwrap_or_default();
+            let mut composite = fused::Composite {
+                rgb: (0..wu * hu)
+                    .map(|i| {
+                        if frame.object[i] != 0 {
+                            lighting.apply(rendered[i], i % wu, i / wu, wu, hu)
+                        } else {
+                            background[i].map(|c| c.round().clamp(0.0, 255.0) as u8)
+                        }
+                    })
+                    .collect(),
+                depth: (0..wu * hu)
+                    .map(|i| {
+                        if frame.object[i] != 0 {
+                            frame.depth[i]
+                        } else {
+                            plane[i]
+                        }
+                    })
+                    .collect(),
+                incidence: (0..wu * hu)
+                    .map(|i| {
+                        if frame.object[i] != 0 {
+                            frame.incidence[i]
+                        } else {
+                            1.0
+                        }
+                    })
+                    .collect(),
+                occluded: vec![false; wu * hu],
+            };
+            let instance_pixels: Vec<Vec<usize>> = (0..plan.instances.len())
+                .map(|gt_id| {
+                    let id = gt_id as u16 + 1;
+                    (0..wu * hu).filter(|&i| frame.object[i] == id).collect()
+                })
+                .collect();
+            let chance = if plan.instances.len() == 1 {
+                FUSED_OCCLUSION_SINGLE
+            } else {
+                FUSED_OCCLUSION_CLUTTERED
+            };
+            fused::paste_occluders(
+                &mut composition,
+                &mut composite,
+                wu,
+                hu,
+                &instance_pixels,
+                chance,
+            );
+            (frame, composite)
+        }
+    };
 
     // Sensor model.
     let mut rng = ChaCha8Rng::seed_from_u64(plan.noise_seed);
     let grazing = GRAZING_LIMIT_DEG.to_radians().cos() as f32;
-    let noisy: Vec<f32> = frame
+    let noisy: Vec<f32> = composite
         .depth
         .iter()
-        .zip(&frame.incidence)
+        .zip(&composite.incidence)
         .map(|(&z, &cos)| {
             // Draws only where a surface is seen: the stream stays seeded
             // and ordered, without two draws per background pixel.
@@ -278,8 +381,12 @@ fn write_image(
         .collect();
 
     let name = format!("{:06}", plan.im_id);
-    let rgb = frame.rgb.as_deref().unwrap_or_default();
-    write_rgb_png(&dir.join("rgb").join(format!("{name}.png")), w, h, rgb)?;
+    write_rgb_png(
+        &dir.join("rgb").join(format!("{name}.png")),
+        w,
+        h,
+        &composite.rgb,
+    )?;
     write_png_u16(
         &dir.join("depth").join(format!("{name}.png")),
         w,
@@ -292,7 +399,10 @@ fn write_image(
     for (gt_id, &(k, pose)) in plan.instances.iter().enumerate() {
         let alone = render_depth(camera, &objects[k].mesh, &pose);
         let full: Vec<bool> = alone.depth.iter().map(|&z| z > 0.0).collect();
-        let visible = frame.visible_mask(gt_id);
+        let mut visible = frame.visible_mask(gt_id);
+        for (v, &hidden) in visible.iter_mut().zip(&composite.occluded) {
+            *v &= !hidden;
+        }
         let all = full.iter().filter(|&&m| m).count() as u64;
         let visib = visible.iter().filter(|&&m| m).count() as u64;
         let valid = full
@@ -320,13 +430,15 @@ fn write_image(
     Ok(ImageOutput { gt, info })
 }
 
-/// Writes one scene folder; returns its targets and image and instance counts.
+/// Writes one scene folder (fused images when `fused`); returns its
+/// targets and its instance count.
 #[allow(clippy::too_many_arguments)]
 fn write_scene(
     root: &Path,
     split: &str,
     scene_id: u32,
     style: SceneStyle,
+    fused: bool,
     images: usize,
     objects: &[SynthObject],
     rng: &mut ChaCha8Rng,
@@ -340,10 +452,15 @@ fn write_scene(
     }
     let plans = plan_scene(style, images, objects, rng);
     let table = shapes::table(600.0);
+    let backdrop = if fused {
+        Backdrop::Fused
+    } else {
+        Backdrop::Table(&table)
+    };
     let outputs: Vec<ImageOutput> = plans
         .par_iter()
         .map(|plan| {
-            let out = write_image(&dir, &camera, objects, &table, plan);
+            let out = write_image(&dir, &camera, objects, backdrop, plan);
             progress.advance(1);
             out
         })
@@ -402,23 +519,35 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
         &CameraFile::new(&Camera::linemod()),
     )?;
 
-    let total = 2 * (config.test_images + config.train_images);
+    let total = 2 * (config.test_images + config.train_images + config.fused_images);
     progress.begin("rendering images", total as u64);
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut targets = Vec::new();
     let mut instances = 0;
-    for (split, images) in [("test", config.test_images), ("train", config.train_images)] {
+    let scenes = [
+        ("test", 1, SceneStyle::Single, false, config.test_images),
+        ("test", 2, SceneStyle::Cluttered, false, config.test_images),
+        ("train", 1, SceneStyle::Single, false, config.train_images),
+        (
+            "train",
+            2,
+            SceneStyle::Cluttered,
+            false,
+            config.train_images,
+        ),
+        ("train", 3, SceneStyle::Single, true, config.fused_images),
+        ("train", 4, SceneStyle::Cluttered, true, config.fused_images),
+    ];
+    for (split, scene_id, style, fused, images) in scenes {
         if images == 0 {
             continue;
         }
-        for (scene_id, style) in [(1, SceneStyle::Single), (2, SceneStyle::Cluttered)] {
-            let (t, n) = write_scene(
-                &root, split, scene_id, style, images, &objects, &mut rng, progress,
-            )?;
-            instances += n;
-            if split == "test" {
-                targets.extend(t);
-            }
+        let (t, n) = write_scene(
+            &root, split, scene_id, style, fused, images, &objects, &mut rng, progress,
+        )?;
+        instances += n;
+        if split == "test" {
+            targets.extend(t);
         }
     }
     progress.end();
@@ -426,11 +555,12 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
     write_json(&root.join(TARGETS_FILE), &targets)?;
     let provenance = Provenance {
         generator: format!(
-            "posebench {} synth --seed {} --images {} --train-images {}",
+            "posebench {} synth --seed {} --images {} --train-images {} --fused-images {}",
             env!("CARGO_PKG_VERSION"),
             config.seed,
             config.test_images,
-            config.train_images
+            config.train_images,
+            config.fused_images
         ),
         kind: Some("lm".to_string()),
         depth: "synthetic: rendered from the ground truth with a seeded sensor-noise model"
@@ -446,7 +576,19 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
                 "000002".to_string(),
                 "lmo-style: all six objects in every image, occluding each other".to_string(),
             ),
-        ]),
+        ])
+        .into_iter()
+        .chain((config.fused_images > 0).then(|| [
+            (
+                "000003".to_string(),
+                "train only, fused (cut and paste): scene 1's style over procedural backgrounds, random light, pasted occluders".to_string(),
+            ),
+            (
+                "000004".to_string(),
+                "train only, fused (cut and paste): scene 2's style over procedural backgrounds, random light, pasted occluders".to_string(),
+            ),
+        ]).into_iter().flatten())
+        .collect(),
     };
     write_json(&root.join(PROVENANCE_FILE), &provenance)?;
 

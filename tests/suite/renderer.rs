@@ -218,7 +218,7 @@ fn near_and_far_planes_clip() {
     let options = RenderOptions {
         near: 800.0,
         far: 1200.0,
-        shade: false,
+        ..RenderOptions::default()
     };
     let clipped = render(&camera, &[RenderObject { mesh: &plane, pose }], &options);
     for (a, b) in open.depth.iter().zip(&clipped.depth) {
