@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use posebench::compare::{
-    CompareSettings, HtmlReport, JsonReport, Metric, RunDirectory, TABLE_FORMATS, compare, read_run,
+    CompareSettings, HtmlReport, JsonReport, Metric, RunDirectory, TABLE_FORMATS, TableKind,
+    ablation, compare, read_run,
 };
 use posebench::dataset::TargetSet;
 use posebench::dataset::{Dataset, DatasetKind, open_dataset};
@@ -29,6 +30,16 @@ pub struct Args {
     /// scored here on `--dataset`. NAME labels its column.
     #[arg(long = "run", value_name = "NAME=DIR", value_parser = parse_run_arg)]
     runs: Vec<(String, PathBuf)>,
+    /// A variant of an ablation study: NAME=DIR or NAME=FILE.csv (repeat).
+    ///
+    /// The variants make the ablation tables (like the paper's table II):
+    /// ablation_linemod.{md,csv,tex} and ablation_occlusion.{md,csv,tex},
+    /// a section each of index.html and report.json, with intervals and
+    /// paired tests between every two variants, and no published columns.
+    /// NAME says what the variant leaves out, as in `--ablation "w/o
+    /// refine=results/no-refine"`.
+    #[arg(long = "ablation", value_name = "NAME=DIR", value_parser = parse_run_arg)]
+    ablation: Vec<(String, PathBuf)>,
     /// Dataset to score results files (and --rescore) on.
     ///
     /// Without it, --rescore scores each run on the dataset its
@@ -149,8 +160,9 @@ fn parse_metric(s: &str) -> Result<Metric, String> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.resamples > 0, "--resamples must be at least 1");
     anyhow::ensure!(
-        !args.runs.is_empty(),
-        "no runs to compare: give at least one --run NAME=DIR (a run directory of run-eval) or NAME=FILE.csv"
+        !args.runs.is_empty() || !args.ablation.is_empty(),
+        "no runs to compare: give at least one --run NAME=DIR (a run directory of run-eval) or NAME=FILE.csv, \
+         or --ablation NAME=DIR"
     );
     let published = match &args.published {
         Some(path) => parse_published(path, &posebench::error::read_text(path)?)?,
@@ -161,49 +173,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         targets: args.targets.as_ref(),
         misses: args.misses,
     };
-    let mut runs = Vec::new();
     // Each dataset is read once, however many runs it scores.
     let mut datasets: BTreeMap<PathBuf, Dataset> = BTreeMap::new();
-    let mut dataset_at = |root: &Path, kind: Option<DatasetKind>| -> anyhow::Result<Dataset> {
-        if !datasets.contains_key(root) {
-            datasets.insert(root.to_path_buf(), open_dataset(root, kind)?);
-        }
-        Ok(datasets[root].clone())
-    };
-    for (name, path) in &args.runs {
-        anyhow::ensure!(
-            runs.iter().all(|r: &RunDirectory| &r.name != name),
-            "--run {name}= is given twice"
-        );
-        if path.is_file() {
-            let root = args.dataset.as_ref().with_context(|| {
-                format!(
-                    "--run {name}={} is a results file: --dataset is needed to score it",
-                    path.display()
-                )
-            })?;
-            let dataset = dataset_at(root, args.dataset_kind)?;
-            runs.push(score_results_file(name, path, dataset, &scoring)?);
-        } else if args.rescore {
-            let run = read_run(name, path)?;
-            let poses = run.poses_file();
-            anyhow::ensure!(
-                poses.is_file(),
-                "{}: --rescore needs the run's poses, {}, which is missing",
-                path.display(),
-                poses.display()
-            );
-            let root =
-                args.dataset.clone().or(run.dataset_root).with_context(|| {
-                    format!("{}: summary.json names no dataset", path.display())
-                })?;
-            let dataset = dataset_at(&root, args.dataset_kind.or(Some(run.kind)))
-                .with_context(|| format!("--rescore of {name}: its dataset"))?;
-            runs.push(score_results_file(name, &poses, dataset, &scoring)?);
-        } else {
-            runs.push(read_run(name, path)?);
-        }
-    }
+    let runs = load_runs("--run", &args.runs, &args, &scoring, &mut datasets)?;
+    let variants = load_runs("--ablation", &args.ablation, &args, &scoring, &mut datasets)?;
     let settings = CompareSettings {
         metric: args.metric,
         resamples: args.resamples,
@@ -211,11 +184,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         allow_mixed: args.allow_mixed,
         strict_protocol: args.strict_protocol,
     };
-    let tables = compare(&published, &runs, &settings)?;
+    let mut tables = compare(&published, &runs, &settings)?;
+    tables.extend(ablation(&variants, &settings)?);
     let mut files = Vec::new();
     for table in &tables {
         for format in TABLE_FORMATS {
-            let name = format!("{}.{}", table.benchmark.name(), format.extension());
+            let name = format!("{}.{}", table.file_stem(), format.extension());
             files.push((args.out.join(name), format.render(table)));
         }
     }
@@ -232,13 +206,73 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .iter()
             .filter(|c| matches!(c.kind, posebench::compare::ColumnKind::Run { .. }))
             .count();
-        println!(
-            "{}: {} published columns, {runs} runs, {} checks of the published numbers",
-            table.benchmark.name(),
-            table.columns.len() - runs,
-            table.findings.len()
-        );
+        match table.kind {
+            TableKind::Comparison => println!(
+                "{}: {} published columns, {runs} runs, {} checks of the published numbers",
+                table.benchmark.name(),
+                table.columns.len() - runs,
+                table.findings.len()
+            ),
+            TableKind::Ablation => println!(
+                "{}: {runs} variants, {} paired tests",
+                table.file_stem(),
+                table.pairs.len()
+            ),
+        }
     }
     println!("wrote {}", args.out.display());
     Ok(())
+}
+
+/// Reads the runs of `flag` (run directories, or results files scored on
+/// `--dataset`), their names unique.
+fn load_runs(
+    flag: &str,
+    list: &[(String, PathBuf)],
+    args: &Args,
+    scoring: &Scoring,
+    datasets: &mut BTreeMap<PathBuf, Dataset>,
+) -> anyhow::Result<Vec<RunDirectory>> {
+    let mut dataset_at = |root: &Path, kind: Option<DatasetKind>| -> anyhow::Result<Dataset> {
+        if !datasets.contains_key(root) {
+            datasets.insert(root.to_path_buf(), open_dataset(root, kind)?);
+        }
+        Ok(datasets[root].clone())
+    };
+    let mut runs = Vec::new();
+    for (name, path) in list {
+        anyhow::ensure!(
+            runs.iter().all(|r: &RunDirectory| &r.name != name),
+            "{flag} {name}= is given twice"
+        );
+        if path.is_file() {
+            let root = args.dataset.as_ref().with_context(|| {
+                format!(
+                    "{flag} {name}={} is a results file: --dataset is needed to score it",
+                    path.display()
+                )
+            })?;
+            let dataset = dataset_at(root, args.dataset_kind)?;
+            runs.push(score_results_file(name, path, dataset, scoring)?);
+        } else if args.rescore {
+            let run = read_run(name, path)?;
+            let poses = run.poses_file();
+            anyhow::ensure!(
+                poses.is_file(),
+                "{}: --rescore needs the run's poses, {}, which is missing",
+                path.display(),
+                poses.display()
+            );
+            let root =
+                args.dataset.clone().or(run.dataset_root).with_context(|| {
+                    format!("{}: summary.json names no dataset", path.display())
+                })?;
+            let dataset = dataset_at(&root, args.dataset_kind.or(Some(run.kind)))
+                .with_context(|| format!("--rescore of {name}: its dataset"))?;
+            runs.push(score_results_file(name, &poses, dataset, scoring)?);
+        } else {
+            runs.push(read_run(name, path)?);
+        }
+    }
+    Ok(runs)
 }

@@ -5,7 +5,7 @@ use std::fmt::Write;
 
 use serde_json::{Value, json};
 
-use super::{ColumnKind, Metric, Table};
+use super::{ColumnKind, Metric, Table, TableKind};
 
 /// A per-table file format.
 pub trait ReportFormat: Sync {
@@ -36,7 +36,13 @@ fn title(table: &Table) -> String {
     } else {
         "score"
     };
-    format!("{bench}: {} {what} (%)", metric_label(table.metric))
+    match table.kind {
+        TableKind::Comparison => format!("{bench}: {} {what} (%)", metric_label(table.metric)),
+        TableKind::Ablation => format!(
+            "Ablation, {bench}: {} {what} (%) of each variant",
+            metric_label(table.metric)
+        ),
+    }
 }
 
 /// The table's caption after its title: whether every column was scored
@@ -460,6 +466,11 @@ impl JsonReport {
                     })
                     .collect();
                 json!({
+                    "kind": match t.kind {
+                        TableKind::Comparison => "comparison",
+                        TableKind::Ablation => "ablation",
+                    },
+                    "file": t.file_stem(),
                     "benchmark": t.benchmark.name(),
                     "caption": caption(t),
                     "mixes_protocols": t.unlike_published || t.mixed_runs,

@@ -119,7 +119,7 @@ impl HtmlReport {
             .find(|f| f.extension() == "md")
             .copied();
         for table in tables {
-            let _ = writeln!(out, "<section id=\"{}\">", table.benchmark.name());
+            let _ = writeln!(out, "<section id=\"{}\">", table.file_stem());
             if let Some(md) = markdown {
                 out.push_str(&markdown_to_html(&md.render(table)));
             }

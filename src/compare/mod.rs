@@ -3,6 +3,9 @@
 //! baselines ([`crate::published`]) and the project's run directories, with
 //! bootstrap intervals and paired McNemar tests between runs.
 //!
+//! [`ablation`] builds the paper's table II the same way: runs of one
+//! method, each labelled by what it leaves out, without published columns.
+//!
 //! A run goes into the table of its dataset kind (`lm` to LINEMOD, `lmo` to
 //! Occlusion). Runs in one table must share the protocol, its settings and
 //! the scored scenes; otherwise they are refused, or with `allow_mixed`
@@ -175,9 +178,22 @@ pub struct PairComparison {
     pub per_object: BTreeMap<u32, PairedTest>,
 }
 
+/// What a table is for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TableKind {
+    /// Methods side by side with the published baselines (the paper's
+    /// tables I and III).
+    Comparison,
+    /// Runs of one method labelled by what they leave out, without
+    /// published columns (the paper's table II).
+    Ablation,
+}
+
 /// One table of the report.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Table {
+    /// A comparison or an ablation.
+    pub kind: TableKind,
     /// LINEMOD or Occlusion.
     pub benchmark: Benchmark,
     /// What is compared.
@@ -205,6 +221,15 @@ pub struct Table {
 }
 
 impl Table {
+    /// The name of its files (`linemod`, `ablation_occlusion`) and of its
+    /// section of the page.
+    pub fn file_stem(&self) -> String {
+        match self.kind {
+            TableKind::Comparison => self.benchmark.name().to_string(),
+            TableKind::Ablation => format!("ablation_{}", self.benchmark.name()),
+        }
+    }
+
     /// The best value of a row, for bold type.
     pub fn best(&self, obj_id: u32) -> Option<f64> {
         self.columns
@@ -241,6 +266,26 @@ pub fn benchmark_of(kind: DatasetKind) -> Benchmark {
     }
 }
 
+/// The ablation tables of `runs` (each labelled by what it leaves out, as
+/// the paper's "w/o refine", "w/o fuse data", "with both"): one per
+/// benchmark that has such runs, the runs in the given order, with their
+/// intervals and the paired tests between every two of them, and no
+/// published columns. The runs of a table must be scored under the same
+/// rules, as in [`compare`].
+pub fn ablation(runs: &[RunDirectory], settings: &CompareSettings) -> Result<Vec<Table>> {
+    [Benchmark::Linemod, Benchmark::Occlusion]
+        .into_iter()
+        .filter_map(|benchmark| {
+            let runs: Vec<&RunDirectory> = runs
+                .iter()
+                .filter(|r| benchmark_of(r.kind) == benchmark)
+                .collect();
+            (!runs.is_empty())
+                .then(|| build_table(TableKind::Ablation, benchmark, &[], &[], &runs, settings))
+        })
+        .collect()
+}
+
 /// Builds both tables from the published columns and the runs.
 pub fn compare(
     published: &[PublishedColumn],
@@ -255,19 +300,32 @@ pub fn compare(
                 .iter()
                 .filter(|r| benchmark_of(r.kind) == benchmark)
                 .collect();
-            build_table(benchmark, published, &findings, &runs, settings)
+            build_table(
+                TableKind::Comparison,
+                benchmark,
+                published,
+                &findings,
+                &runs,
+                settings,
+            )
         })
         .collect()
 }
 
+/// A table of `kind`: a comparison has a row for every object of the
+/// benchmark, an ablation only for its runs' objects.
 fn build_table(
+    kind: TableKind,
     benchmark: Benchmark,
     published: &[PublishedColumn],
     findings: &[Finding],
     runs: &[&RunDirectory],
     settings: &CompareSettings,
 ) -> Result<Table> {
-    let mut rows: Vec<u32> = benchmark.object_ids().to_vec();
+    let mut rows: Vec<u32> = match kind {
+        TableKind::Comparison => benchmark.object_ids().to_vec(),
+        TableKind::Ablation => Vec::new(),
+    };
     for r in runs {
         for id in r.outcomes.keys() {
             if !rows.contains(id) {
@@ -348,7 +406,7 @@ fn build_table(
             .iter()
             .filter(|id| !r.outcomes.contains_key(id))
             .count();
-        if lacking > 0 {
+        if lacking > 0 && kind == TableKind::Comparison {
             notes.push(format!(
                 "{} has no targets of {lacking} of the table's {} objects: its means are over its own objects",
                 r.name,
@@ -396,6 +454,7 @@ fn build_table(
         .iter()
         .any(|c| matches!(&c.kind, ColumnKind::Run { mixed: true, .. }));
     Ok(Table {
+        kind,
         benchmark,
         metric: settings.metric,
         rows,

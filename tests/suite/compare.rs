@@ -644,3 +644,66 @@ fn the_plots_keep_a_colour_per_method_mark_mean_only_columns_and_name_coinciding
         "coinciding lines"
     );
 }
+
+#[test]
+fn ablation_variants_make_their_own_tables_with_intervals_and_paired_tests() {
+    let tmp = tempfile::tempdir().unwrap();
+    let args: Vec<String> = [
+        format!("--ablation=w/o refine={}", fixture("lm-a")),
+        format!("--ablation=with both={}", fixture("lm-b")),
+        "--resamples=200".to_string(),
+        "--seed=1".to_string(),
+    ]
+    .to_vec();
+    let out = compare(tmp.path(), &args);
+    for file in [
+        "ablation_linemod.md",
+        "ablation_linemod.csv",
+        "ablation_linemod.tex",
+    ] {
+        assert!(out.join(file).is_file(), "{file}");
+    }
+    // Both variants are LINEMOD runs: no Occlusion ablation.
+    assert!(!out.join("ablation_occlusion.md").exists());
+    let report: Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let ablation: Vec<&Value> = report["tables"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| t["kind"] == "ablation")
+        .collect();
+    assert_eq!(ablation.len(), 1);
+    let table = ablation[0];
+    assert_eq!(table["file"], "ablation_linemod");
+    let labels: Vec<&str> = table["columns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["label"].as_str().unwrap())
+        .collect();
+    // No published columns, the variants in the given order.
+    assert_eq!(labels, ["w/o refine", "with both"]);
+    // Only the variants' objects have rows.
+    let rows = table["rows"].as_array().unwrap();
+    let a = &table["columns"][0];
+    assert_eq!(rows.len(), a["values"].as_object().unwrap().len());
+    assert!(a["intervals_95"]["1"].is_array());
+    // The same known test as the comparison table's (A misses ape images
+    // 0, 5, 10, 15; B misses image 19).
+    let test = &table["paired_tests"][0]["per_object"]["1"];
+    assert_eq!(
+        (test["only_first"].as_u64(), test["only_second"].as_u64()),
+        (Some(1), Some(4))
+    );
+    let md = std::fs::read_to_string(out.join("ablation_linemod.md")).unwrap();
+    assert!(md.starts_with("# Ablation, LINEMOD: ADD(-S) accuracy (%) of each variant"));
+    assert!(md.contains("| Object | w/o refine | with both |"));
+    assert!(md.contains("## 95 % bootstrap intervals") && md.contains("w/o refine vs with both"));
+    assert!(!md.contains("has no targets of"), "{md}");
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(html.contains("<section id=\"ablation_linemod\">"));
+    assert!(html.contains("Ablation, LINEMOD"));
+    // The comparison tables are still there, with their published columns.
+    assert!(out.join("linemod.md").is_file());
+}
