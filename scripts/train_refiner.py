@@ -12,8 +12,9 @@ Writes to --out:
     refiner.onnx       the export, with the refiner stage's contract (checked
                        against PyTorch through onnxruntime, within 1e-4)
     training_log.csv   per epoch: loss, and on the held-out instances the
-                       median rotation and translation errors and the mean
-                       ADD(-S) before and after refinement, time
+                       median rotation error (objects without symmetries)
+                       and translation error and the mean ADD(-S) before
+                       and after refinement, time
     training.json      settings, data, seed, time and the final figures
 
 Training poses: the ground truth perturbed by a rotation about a random axis
@@ -117,18 +118,22 @@ def gather_points(samples, rows, picks) -> tuple:
 
 
 def pose_errors(samples, obj, rotation, translation, gt_rotation, gt_translation) -> tuple:
-    """Per instance: rotation error (deg), translation error (mm), ADD(-S) (mm)."""
+    """Per instance: rotation error (deg; NaN for a symmetric object, whose
+    rotation the ADD-S loss leaves free about its symmetries), translation
+    error (mm), ADD(-S) (mm)."""
+    rotation_error = rotation_error_deg(rotation, gt_rotation)
+    rotation_error[samples.symmetric[obj]] = float("nan")
     return (
-        rotation_error_deg(rotation, gt_rotation),
+        rotation_error,
         (translation - gt_translation).norm(dim=1) * 1000,
         pose_distances(samples.model_points[obj], samples.symmetric[obj], rotation, translation, gt_rotation, gt_translation) * 1000,
     )
 
 
 def evaluate(refiner, samples, fixed, args, device) -> dict:
-    """Median rotation (deg) and translation (mm) errors and mean ADD(-S) (mm)
-    of the held-out instances' fixed perturbed poses, before and after
-    --iterations refinement steps."""
+    """Median rotation (deg, objects without symmetries) and translation (mm)
+    errors and mean ADD(-S) (mm) of the held-out instances' fixed perturbed
+    poses, before and after --iterations refinement steps."""
     picks, start_rotation, start_translation = fixed
     refiner.eval()
     before, after = [], []
@@ -149,8 +154,8 @@ def evaluate(refiner, samples, fixed, args, device) -> dict:
         return torch.cat([p[i] for p in parts])
 
     return {
-        "rotation_median_deg_before": joined(before, 0).median().item(),
-        "rotation_median_deg_after": joined(after, 0).median().item(),
+        "rotation_median_deg_before": joined(before, 0).nanmedian().item(),
+        "rotation_median_deg_after": joined(after, 0).nanmedian().item(),
         "translation_median_mm_before": joined(before, 1).median().item(),
         "translation_median_mm_after": joined(after, 1).median().item(),
         "add_mean_mm_before": joined(before, 2).mean().item(),

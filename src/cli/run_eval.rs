@@ -132,7 +132,7 @@ pub struct MethodArgs {
     /// Re-fit each voted keypoint by least squares over its voters.
     #[arg(long)]
     pub vote_refine: bool,
-    /// Pose refinement: none, icp, net:MODEL.onnx[,iterations=N], in order.
+    /// Refiners in order: icp, net:MODEL.onnx[,iterations=N].
     ///
     /// Stages separated by commas, applied in order: `icp` is point-to-point
     /// ICP against the observed points; `net:MODEL.onnx` is the paper's

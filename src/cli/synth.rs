@@ -28,7 +28,7 @@ pub struct Args {
     /// The training split (`train/`) has the same two scenes.
     #[arg(long, value_name = "N", default_value_t = 0)]
     train_images: usize,
-    /// Fused ("cut and paste") images per fused training scene (0: none).
+    /// Fused ("cut and paste") images per fused training scene.
     ///
     /// Training scenes 3 (lm-style) and 4 (lmo-style): the objects over
     /// procedural backgrounds (noise, stripes or checks, with a clutter of

@@ -430,11 +430,14 @@ fn the_shipped_refiner_reduces_the_error_of_perturbed_ground_truth_poses() {
         })
         .collect();
     let refined = refiner.refine(&batch).unwrap();
+    // The rotation of a symmetric object (10, 11) is free about its
+    // symmetries under the ADD-S loss: its rotation error says nothing.
     let errors = |poses: &[Pose]| {
         let rotation = median(
             poses
                 .iter()
                 .zip(&observed)
+                .filter(|(_, (o, _))| ![10, 11].contains(&o.obj_id))
                 .map(|(p, (_, gt))| rotation_error_deg(p, gt))
                 .collect(),
         );
