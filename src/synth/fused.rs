@@ -262,9 +262,10 @@ pub(super) struct Composite {
 
 /// Pastes occluders over the instances whose visible pixels are
 /// `instance_pixels` (indices into the image): each instance, with
-/// probability `chance`, gets one shape of 25-60 % of its box's size,
-/// centred inside the box, at 20-80 mm in front of the instance's nearest
-/// visible depth, in a random flat colour with noise.
+/// probability `chance`, gets one shape that reaches up to 25-60 % of its
+/// box's size from a centre in the middle 80 % of the box, at 20-80 mm in
+/// front of the instance's nearest visible depth, in a random flat colour
+/// with noise.
 pub(super) fn paste_occluders(
     rng: &mut ChaCha8Rng,
     frame: &mut Composite,
@@ -286,10 +287,10 @@ pub(super) fn paste_occluders(
         }
         let (bw, bh) = ((x1 - x0 + 1) as f32, (y1 - y0 + 1) as f32);
         let centre = [
-            x0 as f32 + bw * rng.random_range(0.0..1.0f32),
-            y0 as f32 + bh * rng.random_range(0.0..1.0f32),
+            x0 as f32 + bw * rng.random_range(0.1..0.9f32),
+            y0 as f32 + bh * rng.random_range(0.1..0.9f32),
         ];
-        let size = 0.5 * bw.max(bh) * rng.random_range(0.25..0.6f32);
+        let size = bw.max(bh) * rng.random_range(0.25..0.6f32);
         let shape = Shape::random(rng, centre, size);
         let colour = random_colour(rng);
         let z = nearest - rng.random_range(20.0..80.0f32);

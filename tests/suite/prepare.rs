@@ -244,6 +244,8 @@ fn the_same_seed_gives_identical_files_at_any_thread_count() {
                 "synth",
                 "--images",
                 "3",
+                "--fused-images",
+                "2",
                 "--seed",
                 seed,
                 "--out",
@@ -272,6 +274,79 @@ fn the_same_seed_gives_identical_files_at_any_thread_count() {
         .assert()
         .code(2)
         .stderr(predicates::str::contains("already exists"));
+}
+
+#[test]
+fn fused_training_images_show_the_objects_over_backgrounds_partly_occluded() {
+    let (_tmp, root) = common::generate_synth(&[
+        "--images",
+        "1",
+        "--train-images",
+        "2",
+        "--fused-images",
+        "12",
+    ]);
+    let provenance = common::json(&root.join("posebench.json"));
+    assert!(
+        provenance["generator"]
+            .as_str()
+            .unwrap()
+            .contains("--fused-images 12")
+    );
+    assert!(
+        provenance["scenes"]["000003"]
+            .as_str()
+            .unwrap()
+            .contains("fused")
+    );
+    let dataset =
+        posebench::dataset::open_dataset_split(&root, None, posebench::dataset::Split::Train)
+            .unwrap();
+    let scenes: std::collections::BTreeSet<u32> =
+        dataset.images.keys().map(|id| id.scene_id).collect();
+    assert_eq!(scenes, [1, 2, 3, 4].into());
+    let mut occluded = 0;
+    for (id, image) in dataset.images.iter().filter(|(id, _)| id.scene_id >= 3) {
+        let rgb = image.read_rgb(*id).unwrap();
+        let depth = image.read_depth(*id).unwrap();
+        let mut anything = vec![false; depth.len()];
+        for (gt_id, instance) in image.instances.iter().enumerate() {
+            let visible = image.read_visible_mask(*id, gt_id).unwrap();
+            let full_path = root.join(format!(
+                "train/{:06}/mask/{:06}_{gt_id:06}.png",
+                id.scene_id, id.im_id
+            ));
+            let full = posebench::image_io::read_mask_png(&full_path, None).unwrap();
+            // What is visible is part of the object.
+            assert!(visible.iter().zip(&full).all(|(&v, &f)| !v || f));
+            for (a, &f) in anything.iter_mut().zip(&full) {
+                *a |= f;
+            }
+            if id.scene_id == 3 && instance.visib_fract.unwrap() < 0.97 {
+                occluded += 1;
+            }
+        }
+        // The background is a texture with depth behind the objects, not a
+        // flat colour.
+        let background: Vec<[u8; 3]> = rgb
+            .pixels
+            .iter()
+            .zip(&anything)
+            .filter(|(_, a)| !**a)
+            .map(|(p, _)| *p)
+            .collect();
+        let distinct: std::collections::BTreeSet<[u8; 3]> = background.iter().copied().collect();
+        assert!(distinct.len() > 1000, "{id:?}: {} colours", distinct.len());
+        let with_depth = depth
+            .iter()
+            .zip(&anything)
+            .filter(|(z, a)| !**a && **z > 0.0)
+            .count();
+        assert!(with_depth * 10 > background.len() * 9, "{id:?}");
+    }
+    // Scene 3 has one target per image, alone but for its distractor: the
+    // pasted occluders (60 % of them) hide part of it.
+    assert!(occluded >= 3, "{occluded} of 12 scene-3 targets occluded");
 }
 
 fn ray_cast_depth(camera: &Camera, mesh: &Mesh, pose: &Pose) -> Vec<f64> {
