@@ -103,13 +103,21 @@ def build(point_dims=3, keypoints=9, points_name="points", seed=0):
             "directions", TensorProto.FLOAT, ["B", "N", keypoints, 3]
         )
     ]
-    graph = helper.make_graph(nodes, "posebench_test_mlp", inputs, outputs, init)
+    return finish(helper.make_graph(nodes, "posebench_test_mlp", inputs, outputs, init))
+
+
+def finish(graph, metadata=None):
+    """The checked model of `graph` (opset 17, IR 9), with `metadata` entries."""
     model = helper.make_model(
         graph,
         opset_imports=[helper.make_opsetid("", 17)],
         producer_name="posebench scripts/make_test_onnx.py",
     )
     model.ir_version = 9
+    for key, value in (metadata or {}).items():
+        entry = model.metadata_props.add()
+        entry.key = key
+        entry.value = value
     onnx.checker.check_model(model)
     return model
 
@@ -151,18 +159,7 @@ def build_refiner(translation_width=3, objects=REFINER_OBJECTS):
         helper.make_tensor_value_info("translation", TensorProto.FLOAT, ["B", translation_width]),
     ]
     graph = helper.make_graph(nodes, "posebench_test_refiner", inputs, outputs, init)
-    model = helper.make_model(
-        graph,
-        opset_imports=[helper.make_opsetid("", 17)],
-        producer_name="posebench scripts/make_test_onnx.py",
-    )
-    model.ir_version = 9
-    if objects is not None:
-        entry = model.metadata_props.add()
-        entry.key = "posebench.refiner_obj_ids"
-        entry.value = json.dumps(objects)
-    onnx.checker.check_model(model)
-    return model
+    return finish(graph, None if objects is None else {"posebench.refiner_obj_ids": json.dumps(objects)})
 
 
 def reference_inputs(batch=3, points=50, seed=1):

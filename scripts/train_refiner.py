@@ -29,8 +29,6 @@ does). Every random step is seeded by --seed.
 """
 
 import argparse
-import csv
-import io
 import json
 import math
 import os
@@ -42,7 +40,7 @@ import torch
 from pkvnet import data as samples_io
 from pkvnet.export import ExportError, export_checked
 from pkvnet.refiner import INPUTS, OUTPUTS, PoseRefiner, RefinerConfig, refine_step, to_model_frame
-from train import TrainingError, configure_torch, write_atomic, write_text
+from train import TrainingError, configure_torch, write_atomic, write_text, write_training_log
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -106,10 +104,6 @@ def rotation_error_deg(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return torch.rad2deg(torch.acos(cos))
 
 
-def picks_for(count: int, pool: int, n: int, generator: torch.Generator) -> torch.Tensor:
-    return torch.rand(count, pool, generator=generator).argsort(dim=1)[:, :n]
-
-
 def gather_points(samples, rows, picks) -> tuple:
     def gather3(t):
         return torch.gather(t[rows], 1, picks.unsqueeze(-1).expand(-1, -1, 3))
@@ -165,7 +159,7 @@ def evaluate(refiner, samples, fixed, args, device) -> dict:
 
 def fixed_perturbations(samples, args, seed: int) -> tuple:
     generator = torch.Generator().manual_seed(seed)
-    picks = picks_for(samples.count, samples.pool, args.points, generator)
+    picks = samples_io.random_picks(samples.count, samples.pool, args.points, generator)
     rotation, translation = perturb(samples.rotation, samples.translation, args, generator)
     return picks, rotation, translation
 
@@ -188,7 +182,7 @@ def train(args, refiner, train_set, val, device) -> tuple:
             if iteration >= total:
                 break
             rows = order[start : start + args.batch_size]
-            picks = picks_for(len(rows), train_set.pool, args.points, generator)
+            picks = samples_io.random_picks(len(rows), train_set.pool, args.points, generator)
             points, colors = gather_points(train_set, rows, picks)
             obj = train_set.obj_index[rows]
             gt_r, gt_t = train_set.rotation[rows], train_set.translation[rows]
@@ -252,12 +246,7 @@ def main(argv=None) -> int:
     config = RefinerConfig(objects=len(train_set.keypoint_obj_ids), width=args.width, global_width=args.global_width)
     refiner = PoseRefiner(config).to(device)
     log_rows, iterations, fixed_val, seconds = train(args, refiner, train_set, val, device)
-    log = io.StringIO(newline="")
-    writer = csv.DictWriter(log, fieldnames=list(log_rows[0]) if log_rows else ["epoch"])
-    writer.writeheader()
-    for row in log_rows:
-        writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-    write_text(os.path.join(args.out, "training_log.csv"), log.getvalue())
+    write_training_log(os.path.join(args.out, "training_log.csv"), log_rows)
 
     refiner = refiner.cpu().eval()
     checkpoint = {
@@ -273,7 +262,7 @@ def main(argv=None) -> int:
     source = val if val is not None else train_set
     rows = torch.arange(min(4, source.count))
     generator = torch.Generator().manual_seed(args.seed + 2)
-    points, colors = gather_points(source, rows, picks_for(len(rows), source.pool, args.points, generator))
+    points, colors = gather_points(source, rows, samples_io.random_picks(len(rows), source.pool, args.points, generator))
     r, t = perturb(source.rotation[rows], source.translation[rows], args, generator)
     example = (to_model_frame(points, r, t), colors, source.obj_index[rows])
     metadata = {

@@ -300,15 +300,8 @@ impl OnnxModel {
     /// Checks names, element types and shapes; returns the crop size.
     fn check_contract(&self, session: &Session, points: usize) -> Result<(usize, usize)> {
         let fault = |m: String| Error::data(&self.path, m);
-        let names: Vec<&str> = session.inputs().iter().map(|i| i.name()).collect();
         let expected: Vec<&str> = INPUTS.iter().map(|i| i.0).collect();
-        if names.len() != expected.len() || expected.iter().any(|e| !names.contains(e)) {
-            return Err(fault(format!(
-                "the model's inputs are [{}], the contract's are [{}]",
-                names.join(", "),
-                expected.join(", ")
-            )));
-        }
+        check_input_names(session, &self.path, &expected, "the model", "the contract")?;
         let mut shapes = std::collections::BTreeMap::new();
         for input in session.inputs() {
             let (_, ty, rank) = INPUTS
@@ -350,12 +343,7 @@ impl OnnxModel {
             .ok_or_else(|| {
                 fault(format!(
                     "the model has no output '{OUTPUT}' (its outputs: {})",
-                    session
-                        .outputs()
-                        .iter()
-                        .map(|o| o.name())
-                        .collect::<Vec<_>>()
-                        .join(", ")
+                    output_names(session)
                 ))
             })?;
         let out_shape = tensor_shape(output.dtype(), TensorElementType::Float32)
@@ -443,6 +431,40 @@ impl OnnxModel {
             })
             .collect())
     }
+}
+
+/// Checks that the model at `path` has exactly the inputs `expected`, in
+/// any order; `who` and `contract` name the model and its contract in the
+/// message ("the model", "the contract").
+pub(crate) fn check_input_names(
+    session: &Session,
+    path: &Path,
+    expected: &[&str],
+    who: &str,
+    contract: &str,
+) -> Result<()> {
+    let names: Vec<&str> = session.inputs().iter().map(|i| i.name()).collect();
+    if names.len() != expected.len() || expected.iter().any(|e| !names.contains(e)) {
+        return Err(Error::data(
+            path,
+            format!(
+                "{who}'s inputs are [{}], {contract}'s are [{}]",
+                names.join(", "),
+                expected.join(", ")
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The names of a model's outputs, comma-separated, for messages.
+pub(crate) fn output_names(session: &Session) -> String {
+    session
+        .outputs()
+        .iter()
+        .map(|o| o.name())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// The shape of a tensor type with the wanted element type.

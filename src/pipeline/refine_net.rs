@@ -31,7 +31,9 @@ use ort::value::{Tensor, TensorElementType};
 use serde::{Deserialize, Serialize};
 
 use super::refine::{PoseRefiner, RefineInput, Refined};
-use crate::backend::onnx::{SessionPool, read_metadata, show_shape, tensor_shape};
+use crate::backend::onnx::{
+    SessionPool, check_input_names, output_names, read_metadata, show_shape, tensor_shape,
+};
 use crate::error::{Error, Result};
 use crate::math::{Pose, Vector3};
 
@@ -248,15 +250,14 @@ impl PoseRefiner for NetRefiner {
 /// Checks the refiner's inputs and outputs against the contract.
 fn check_contract(session: &Session, path: &Path, points: usize) -> Result<()> {
     let fault = |m: String| Error::data(path, m);
-    let names: Vec<&str> = session.inputs().iter().map(|i| i.name()).collect();
     let expected: Vec<&str> = INPUTS.iter().map(|i| i.0).collect();
-    if names.len() != expected.len() || expected.iter().any(|e| !names.contains(e)) {
-        return Err(fault(format!(
-            "the refiner's inputs are [{}], the refiner contract's are [{}]",
-            names.join(", "),
-            expected.join(", ")
-        )));
-    }
+    check_input_names(
+        session,
+        path,
+        &expected,
+        "the refiner",
+        "the refiner contract",
+    )?;
     for input in session.inputs() {
         let Some(&(name, ty, rank)) = INPUTS.iter().find(|i| i.0 == input.name()) else {
             continue;
@@ -286,12 +287,7 @@ fn check_contract(session: &Session, path: &Path, points: usize) -> Result<()> {
             .ok_or_else(|| {
                 fault(format!(
                     "the refiner has no output '{name}' (its outputs: {}); the refiner contract's are rotation [B, 4] and translation [B, 3]",
-                    session
-                        .outputs()
-                        .iter()
-                        .map(|o| o.name())
-                        .collect::<Vec<_>>()
-                        .join(", ")
+                    output_names(session)
                 ))
             })?;
         let shape = tensor_shape(output.dtype(), TensorElementType::Float32)

@@ -289,12 +289,14 @@ fn write_image(
                 mesh: table,
                 pose: plan.table,
             });
-            let frame = frame_of(&scene, Light::default());
+            let mut frame = frame_of(&scene, Light::default());
+            // The frame's images move into the composite; the masks below
+            // read only `frame.object`.
             let composite = fused::Composite {
-                rgb: frame.rgb.clone().unwrap_or_default(),
-                depth: frame.depth.clone(),
-                incidence: frame.incidence.clone(),
+                rgb: frame.rgb.take().unwrap_or_default(),
                 occluded: vec![false; frame.depth.len()],
+                depth: std::mem::take(&mut frame.depth),
+                incidence: std::mem::take(&mut frame.incidence),
             };
             (frame, composite)
         }
@@ -337,12 +339,14 @@ fn write_image(
                     .collect(),
                 occluded: vec![false; wu * hu],
             };
-            let instance_pixels: Vec<Vec<usize>> = (0..plan.instances.len())
-                .map(|gt_id| {
-                    let id = gt_id as u16 + 1;
-                    (0..wu * hu).filter(|&i| frame.object[i] == id).collect()
-                })
-                .collect();
+            // The annotated instances come first in the scene: object ids
+            // 1..=instances.
+            let mut instance_pixels = vec![Vec::new(); plan.instances.len()];
+            for (i, &o) in frame.object.iter().enumerate() {
+                if let Some(pixels) = instance_pixels.get_mut(usize::from(o).wrapping_sub(1)) {
+                    pixels.push(i);
+                }
+            }
             let chance = if plan.instances.len() == 1 {
                 FUSED_OCCLUSION_SINGLE
             } else {

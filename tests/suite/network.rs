@@ -141,15 +141,9 @@ fn the_shipped_model_scores_what_its_model_card_says() {
     }
 }
 
-/// Runs `scripts/train.py ARGS` with the project's Python.
+/// Runs `scripts/train.py ARGS --out OUT` with the project's Python.
 fn train(python: &Path, args: &[&str], out: &Path) -> std::process::Output {
-    std::process::Command::new(python)
-        .arg(root().join("scripts/train.py"))
-        .args(args)
-        .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap()
+    common::run_script(python, "scripts/train.py", args, out)
 }
 
 #[test]

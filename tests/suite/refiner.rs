@@ -76,6 +76,18 @@ fn perturbed(pose: &Pose, rng: &mut rand_chacha::ChaCha8Rng, max_deg: f64, max_m
     }
 }
 
+/// The refiner's batch: each observation at its start pose.
+fn refine_inputs<'a>(observed: &'a [(Observation, Pose)], starts: &[Pose]) -> Vec<RefineInput<'a>> {
+    observed
+        .iter()
+        .zip(starts)
+        .map(|((o, _), &pose)| RefineInput {
+            observation: o,
+            pose,
+        })
+        .collect()
+}
+
 fn rotation_error_deg(a: &Pose, b: &Pose) -> f64 {
     let cos = 0.5 * ((a.rotation * b.rotation.transpose()).trace() - 1.0);
     cos.clamp(-1.0, 1.0).acos().to_degrees()
@@ -110,14 +122,7 @@ fn the_refiner_stage_composes_its_residuals_as_the_contract_says() {
         .iter()
         .map(|(_, gt)| perturbed(gt, &mut rng, 20.0, 30.0))
         .collect();
-    let batch: Vec<RefineInput> = observed
-        .iter()
-        .zip(&starts)
-        .map(|((o, _), &pose)| RefineInput {
-            observation: o,
-            pose,
-        })
-        .collect();
+    let batch = refine_inputs(&observed, &starts);
     let refined = refiner.refine(&batch).unwrap();
     assert_eq!(refined.len(), batch.len());
     // The test refiner's residual: rotation the constant quaternion (2, 0.1,
@@ -248,17 +253,6 @@ fn run_eval_runs_the_learned_refiner_then_icp() {
     );
 }
 
-/// Runs `scripts/train_refiner.py ARGS --out OUT` with the project's Python.
-fn train_refiner(python: &Path, args: &[&str], out: &Path) -> std::process::Output {
-    std::process::Command::new(python)
-        .arg(root().join("scripts/train_refiner.py"))
-        .args(args)
-        .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap()
-}
-
 #[test]
 fn the_refiner_training_script_exports_what_pytorch_refines() {
     let Some(python) = common::project_python(Some("torch")) else {
@@ -295,7 +289,7 @@ fn the_refiner_training_script_exports_what_pytorch_refines() {
         "--seed",
         "2",
     ];
-    let output = train_refiner(&python, &args, &out);
+    let output = common::run_script(&python, "scripts/train_refiner.py", &args, &out);
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(
         output.status.success(),
@@ -368,14 +362,7 @@ print(json.dumps({"R": r.reshape(-1, 9).tolist(), "t": (t * 1000).tolist()}))
         iterations: 2,
     };
     let refiner = NetRefiner::load(&spec, 64, &synth_objects()).unwrap();
-    let batch: Vec<RefineInput> = observed
-        .iter()
-        .zip(&starts)
-        .map(|((o, _), &pose)| RefineInput {
-            observation: o,
-            pose,
-        })
-        .collect();
+    let batch = refine_inputs(&observed, &starts);
     let refined = refiner.refine(&batch).unwrap();
     for (i, r) in refined.iter().enumerate() {
         let rotation = r.pose.rotation_row_major();
@@ -421,14 +408,7 @@ fn the_shipped_refiner_reduces_the_error_of_perturbed_ground_truth_poses() {
         .iter()
         .map(|(_, gt)| perturbed(gt, &mut rng, 10.0, 10.0))
         .collect();
-    let batch: Vec<RefineInput> = observed
-        .iter()
-        .zip(&starts)
-        .map(|((o, _), &pose)| RefineInput {
-            observation: o,
-            pose,
-        })
-        .collect();
+    let batch = refine_inputs(&observed, &starts);
     let refined = refiner.refine(&batch).unwrap();
     // The rotation of a symmetric object (10, 11) is free about its
     // symmetries under the ADD-S loss: its rotation error says nothing.

@@ -188,3 +188,15 @@ pub fn onnx_models() -> Option<&'static Path> {
     .as_ref()
     .map(|(_, p)| p.as_path())
 }
+
+/// Runs the project's Python script `script` (relative to the checkout)
+/// with `args` and `--out out`, and returns what it printed.
+pub fn run_script(python: &Path, script: &str, args: &[&str], out: &Path) -> std::process::Output {
+    std::process::Command::new(python)
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join(script))
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}
