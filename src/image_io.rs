@@ -129,6 +129,21 @@ fn encode(path: &Path, image: DynamicImage) -> Result<Vec<u8>> {
     Ok(bytes)
 }
 
+/// An 8-bit RGB image as PNG bytes, compressed for speed rather than size
+/// (pictures written by the dozen, as `visualize` does); `name` names the
+/// picture in errors.
+pub fn rgb_png_bytes(name: &Path, image: &RgbImage) -> Result<Vec<u8>> {
+    let raw = image.pixels.iter().flatten().copied().collect();
+    let buffer = ImageBuffer::<Rgb<u8>, _>::from_raw(image.width, image.height, raw)
+        .ok_or_else(|| size_error(name))?;
+    let mut bytes = Vec::new();
+    let encoder = PngEncoder::new_with_quality(&mut bytes, CompressionType::Fast, FilterType::Sub);
+    DynamicImage::ImageRgb8(buffer)
+        .write_with_encoder(encoder)
+        .map_err(|e| Error::data(name, format!("cannot encode PNG: {e}")))?;
+    Ok(bytes)
+}
+
 fn write(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::write(path, bytes).map_err(|e| Error::write(path, e))
 }

@@ -35,5 +35,6 @@ pub mod report;
 pub mod run;
 pub mod stats;
 pub mod synth;
+pub mod visualize;
 
 pub use error::{Error, Result};

@@ -5,9 +5,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use posebench::compare::gallery::{DrawRequest, DrawnGallery, draw_gallery, has_rgb};
 use posebench::compare::{
     CompareSettings, HtmlReport, JsonReport, Metric, RunDirectory, TABLE_FORMATS, TableKind,
-    ablation, compare, read_run,
+    ablation, compare, read_run, visibility,
 };
 use posebench::dataset::TargetSet;
 use posebench::dataset::{Dataset, DatasetKind, open_dataset};
@@ -18,6 +19,7 @@ use posebench::output::write_atomic;
 use posebench::protocol::{MissRule, Protocol};
 use posebench::published::{built_in, parse_published};
 use posebench::run::run_warnings;
+use posebench::visualize::Selection;
 
 use super::progress::progress_bar;
 
@@ -82,8 +84,10 @@ pub struct Args {
     strict_protocol: bool,
     /// Output folder of the tables and the report.
     ///
-    /// It gets linemod.{md,csv,tex}, occlusion.{md,csv,tex}, report.json and
-    /// index.html.
+    /// It gets linemod.{md,csv,tex}, occlusion.{md,csv,tex}, report.json,
+    /// index.html with its plots/ (each plot as SVG) and gallery/ (the
+    /// pictures of the galleries), and linemod_visibility.csv and
+    /// occlusion_visibility.csv (accuracy against the visible fraction).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// The criterion compared (a column of targets.csv).
@@ -103,6 +107,14 @@ pub struct Args {
     /// Seed of the bootstrap.
     #[arg(long, value_name = "N", default_value_t = 0)]
     seed: u64,
+    /// Leave out the galleries (pictures of each run's poses).
+    ///
+    /// Without it, each run directory whose dataset has RGB images gets a
+    /// gallery in index.html: per object its best, median and worst
+    /// estimate by ADD(-S) / diameter, drawn over the image, as thumbnails
+    /// that open full size (files under gallery/).
+    #[arg(long)]
+    no_gallery: bool,
     /// Published table instead of the built-in one.
     ///
     /// A CSV in the format of the built-in data/published/adds.csv.
@@ -193,12 +205,45 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             files.push((args.out.join(name), format.render(table)));
         }
     }
+    for table in tables
+        .iter()
+        .filter(|t| !visibility::runs_with_bins(t).is_empty())
+    {
+        let name = format!("{}_visibility.csv", table.file_stem());
+        files.push((args.out.join(name), visibility::csv(table)));
+    }
     files.push((args.out.join("report.json"), JsonReport.render(&tables)));
-    files.push((args.out.join("index.html"), HtmlReport.render(&tables)?));
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    for (path, text) in &files {
-        write_atomic(path, text.as_bytes())?;
+    let mut pictures = Vec::new();
+    let mut galleries = Vec::new();
+    if !args.no_gallery {
+        let all: Vec<&RunDirectory> = runs.iter().chain(&variants).collect();
+        for (i, run) in all.iter().enumerate() {
+            match gallery_of(run, i, &args, &mut datasets)? {
+                Ok(drawn) => {
+                    pictures.extend(drawn.files);
+                    galleries.push(drawn.gallery);
+                }
+                Err(why) => eprintln!("note: no gallery of {}: {why}", run.name),
+            }
+        }
+    }
+    let page = HtmlReport.render_page(&tables, &galleries)?;
+    files.push((args.out.join("index.html"), page.html));
+    files.extend(
+        page.svg_files
+            .into_iter()
+            .map(|(name, svg)| (args.out.join(name), svg)),
+    );
+    for (path, text) in files.iter().map(|(p, t)| (p.clone(), t.as_bytes())).chain(
+        pictures
+            .iter()
+            .map(|(name, b)| (args.out.join(name), b.as_slice())),
+    ) {
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent)
+                .with_context(|| format!("cannot create {}", parent.display()))?;
+        }
+        write_atomic(&path, text)?;
     }
     for table in &tables {
         let runs = table
@@ -222,6 +267,65 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     println!("wrote {}", args.out.display());
     Ok(())
+}
+
+/// The gallery of the `index`-th run (best, median and worst target of
+/// each object), or why it has none.
+fn gallery_of(
+    run: &RunDirectory,
+    index: usize,
+    args: &Args,
+    datasets: &mut BTreeMap<PathBuf, Dataset>,
+) -> anyhow::Result<Result<DrawnGallery, String>> {
+    if !run.dir.is_dir() {
+        return Ok(Err(
+            "a results file scored here (run-eval makes a run directory that has one)".into(),
+        ));
+    }
+    if args.rescore {
+        return Ok(Err("its poses were scored again here (--rescore)".into()));
+    }
+    let Some(root) = args.dataset.clone().or_else(|| run.dataset_root.clone()) else {
+        return Ok(Err("its summary.json names no dataset".into()));
+    };
+    if !root.is_dir() {
+        return Ok(Err(format!(
+            "its dataset {} is not there (pass --dataset)",
+            root.display()
+        )));
+    }
+    if !datasets.contains_key(&root) {
+        datasets.insert(root.clone(), open_dataset(&root, Some(run.kind))?);
+    }
+    let dataset = &datasets[&root];
+    if !has_rgb(dataset) {
+        return Ok(Err(format!(
+            "its dataset {} has no RGB images",
+            root.display()
+        )));
+    }
+    let slug: String = run
+        .name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    let request = DrawRequest {
+        selections: vec![
+            Selection::Best(1),
+            Selection::Median(1),
+            Selection::Worst(1),
+        ],
+        objects: None,
+        images: None,
+        folder: format!("gallery/{index}-{slug}"),
+    };
+    Ok(Ok(draw_gallery(run, dataset, &request, &progress_bar())?))
 }
 
 /// Reads the runs of `flag` (run directories, or results files scored on

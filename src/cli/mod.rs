@@ -19,6 +19,7 @@ mod prepare_data;
 mod progress;
 mod run_eval;
 mod synth;
+mod visualize;
 
 use std::process::ExitCode;
 
@@ -122,6 +123,19 @@ enum Command {
     /// tests use.
     #[command(after_help = "Example:\n  posebench synth --out results/synthetic --images 30")]
     Synth(synth::Args),
+    /// Draw a run's poses over the RGB images: overlays, contours, captions, a page.
+    ///
+    /// The model at the estimated pose is blended over the image with its
+    /// contour, the ground truth's contour in a second colour, and the
+    /// object, the image, ADD(-S) / diameter and pass or fail in a caption.
+    #[command(
+        after_help = "Example:\n  posebench visualize --run results/megapose-lmo --out results/megapose-pictures",
+        after_long_help = "Examples:\n  \
+            posebench visualize --run results/megapose-lmo --out results/megapose-pictures\n  \
+            posebench visualize --run results/demo/lmo --select best:3 --objects 1,5 --out results/lmo-best\n  \
+            posebench visualize --run results/megapose-lmo --images 2/3,2/8 --select all --out results/two-images"
+    )]
+    Visualize(visualize::Args),
 }
 
 /// Parses the command line, runs the subcommand and returns the exit code.
@@ -202,6 +216,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::CompareMethods(args) => compare_methods::run(args),
         Command::PrepareData(args) => prepare_data::run(args),
         Command::Synth(args) => synth::run(args),
+        Command::Visualize(args) => visualize::run(args),
     }
 }
 

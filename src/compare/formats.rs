@@ -238,6 +238,7 @@ impl ReportFormat for MarkdownTable {
                 )
             });
         }
+        out.push_str(&super::visibility::markdown_section(table));
         if !table.findings.is_empty() {
             let _ = writeln!(out, "\n## Checks of the published numbers\n");
             for f in &table.findings {
@@ -295,7 +296,7 @@ fn p_text(p: f64) -> String {
 }
 
 /// Quotes a CSV field when it needs it.
-fn csv_field(s: &str) -> String {
+pub(super) fn csv_field(s: &str) -> String {
     if s.contains([',', '"', '\n']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
@@ -442,6 +443,8 @@ impl JsonReport {
                                 intervals,
                                 mixed,
                                 curve,
+                                visibility,
+                                ..
                             } => {
                                 v["kind"] = json!("run");
                                 v["dir"] = json!(dir);
@@ -460,6 +463,20 @@ impl JsonReport {
                                     "thresholds": c.thresholds,
                                     "per_object": c.per_object,
                                 })));
+                                v["visibility"] = json!(visibility.as_ref().map(|b| {
+                                    let bins = |row: &[super::visibility::Bin]| -> Vec<Value> {
+                                        row.iter()
+                                            .map(|bin| json!({"targets": bin.targets, "sums": bin.sums}))
+                                            .collect()
+                                    };
+                                    json!({
+                                        "criteria": b.criteria,
+                                        "bins": super::visibility::VISIBILITY_BINS,
+                                        "per_object": b.per_object.iter().map(|(k, row)| (k.to_string(), json!(bins(row)))).collect::<serde_json::Map<_, _>>(),
+                                        "overall": bins(&b.overall),
+                                        "unknown": b.unknown,
+                                    })
+                                }));
                             }
                         }
                         v

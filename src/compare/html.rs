@@ -5,9 +5,168 @@
 use std::fmt::Write;
 
 use super::formats::{TABLE_FORMATS, metric_label};
-use super::plots::{Colours, bar_plot, mean_only, threshold_plot};
+use super::gallery::Gallery;
+use super::plots::{
+    Colours, HISTOGRAM_BIN, HISTOGRAM_MAX, bar_plot, histogram_plot, mean_only, threshold_plot,
+    visibility_plot,
+};
+use super::visibility::{VISIBILITY_CRITERIA, criterion_label, runs_with_bins};
 use super::{Column, ColumnKind, Table};
 use crate::error::Result;
+
+/// The folder of the SVG files beside the page.
+pub const PLOTS_FOLDER: &str = "plots";
+
+/// A page and the files it links to: each plot as an SVG file too (for a
+/// paper), under [`PLOTS_FOLDER`].
+pub struct Page {
+    /// The HTML.
+    pub html: String,
+    /// `(path relative to the page, SVG)`.
+    pub svg_files: Vec<(String, String)>,
+}
+
+/// A figure of the page: the plot inline, a link to its SVG file, and its
+/// file recorded in `files`.
+fn figure(
+    out: &mut String,
+    files: &mut Vec<(String, String)>,
+    name: &str,
+    svg: String,
+    caption: &str,
+) {
+    let path = format!("{PLOTS_FOLDER}/{name}.svg");
+    let _ = writeln!(
+        out,
+        "<figure>{svg}<figcaption>{} <a href=\"{path}\">SVG</a></figcaption></figure>",
+        esc(caption)
+    );
+    files.push((path, svg));
+}
+
+/// The section of accuracy against the visible fraction: all objects under
+/// each tallied criterion, then ADD(-S) per object.
+fn visibility_section(
+    out: &mut String,
+    files: &mut Vec<(String, String)>,
+    table: &Table,
+    colours: &Colours,
+) -> Result<()> {
+    let runs = runs_with_bins(table);
+    if runs.is_empty() {
+        return Ok(());
+    }
+    let _ = writeln!(
+        out,
+        "<section class=\"visibility\"><h3>Accuracy against the visible fraction</h3>\n<p>Targets in bins of 0.1 of their visible fraction (BOP's <code>visib_fract</code>); each marker is a bin's value at its middle; the Markdown table gives each bin's targets.</p>"
+    );
+    out.push_str("<div class=\"plots\">\n");
+    let stem = table.file_stem();
+    for criterion in VISIBILITY_CRITERIA {
+        if let Some(svg) = visibility_plot(table, None, criterion, colours)? {
+            let caption = format!(
+                "{} against the visible fraction, all objects.",
+                criterion_label(criterion)
+            );
+            figure(
+                out,
+                files,
+                &format!("{stem}_visibility_{criterion}_all"),
+                svg,
+                &caption,
+            );
+        }
+    }
+    for &id in &table.rows {
+        if let Some(svg) = visibility_plot(table, Some(id), "ad", colours)? {
+            let caption = format!(
+                "ADD(-S) accuracy against the visible fraction, {}.",
+                table.object_label(id)
+            );
+            figure(
+                out,
+                files,
+                &format!("{stem}_visibility_ad_{id}"),
+                svg,
+                &caption,
+            );
+        }
+    }
+    out.push_str("</div></section>\n");
+    Ok(())
+}
+
+/// The section of error histograms, one per object.
+fn histogram_section(
+    out: &mut String,
+    files: &mut Vec<(String, String)>,
+    table: &Table,
+    colours: &Colours,
+) -> Result<()> {
+    let mut plots = String::new();
+    let stem = table.file_stem();
+    for &id in &table.rows {
+        if let Some(svg) = histogram_plot(table, id, colours)? {
+            let caption = format!(
+                "ADD(-S) / diameter of the targets of {}.",
+                table.object_label(id)
+            );
+            figure(
+                &mut plots,
+                files,
+                &format!("{stem}_errors_{id}"),
+                svg,
+                &caption,
+            );
+        }
+    }
+    if plots.is_empty() {
+        return Ok(());
+    }
+    let _ = writeln!(
+        out,
+        "<section class=\"histograms\"><h3>Error distributions: ADD(-S) / diameter</h3>\n<p>Each target's ADD(-S) error over the object's diameter, in bins of {HISTOGRAM_BIN}; the dashed line is the 0.1 threshold; the legend counts the targets over {HISTOGRAM_MAX} or without an estimate.</p>\n<div class=\"plots\">\n{plots}</div></section>"
+    );
+    Ok(())
+}
+
+/// A gallery: per object, its drawn targets as thumbnails that open the
+/// full-size pictures.
+fn gallery_section(out: &mut String, gallery: &Gallery) {
+    let _ = writeln!(
+        out,
+        "<section class=\"gallery\"><h3>Gallery: {}</h3>\n<p>The model at the estimated pose over the image (blue, with its contour) and the ground truth's contour (vermillion). Click a picture for its full size.</p>",
+        esc(&gallery.run)
+    );
+    if let Some(skipped) = gallery.skipped_text() {
+        let _ = writeln!(out, "<p class=\"note\">{}.</p>", esc(&skipped));
+    }
+    if gallery.is_empty() {
+        out.push_str("<p class=\"note\">Nothing drawn: none of the run's targets is in an image with RGB.</p>\n");
+    }
+    for (id, items) in &gallery.items {
+        let name = items
+            .first()
+            .map_or_else(String::new, |i| i.object_name.clone());
+        let _ = writeln!(
+            out,
+            "<h4>{} (object {id})</h4>\n<div class=\"thumbs\">",
+            esc(&name)
+        );
+        for item in items {
+            let _ = writeln!(
+                out,
+                "<figure><a href=\"{}\"><img src=\"{}\" width=\"160\" height=\"160\" alt=\"{}\"></a><figcaption>{}</figcaption></figure>",
+                esc(&item.picture),
+                esc(&item.thumbnail),
+                esc(&format!("{name}, {}", item.describe())),
+                esc(&item.describe())
+            );
+        }
+        out.push_str("</div>\n");
+    }
+    out.push_str("</section>\n");
+}
 
 /// Escapes text for HTML.
 fn esc(s: &str) -> String {
@@ -92,14 +251,8 @@ fn legend<'a>(columns: impl Iterator<Item = &'a Column>, colours: &Colours) -> S
     out
 }
 
-/// The report page.
-pub struct HtmlReport;
-
-impl HtmlReport {
-    /// Renders the page for `tables`.
-    pub fn render(&self, tables: &[Table]) -> Result<String> {
-        let mut out = String::from(
-            "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>posebench comparison</title>\n<style>\n\
+/// The page's style sheet.
+const STYLE: &str = "\
              body { font-family: sans-serif; margin: 2em; color: #222; }\n\
              table { border-collapse: collapse; margin: 1em 0; }\n\
              th, td { border-bottom: 1px solid #ccc; padding: 0.2em 0.6em; text-align: right; }\n\
@@ -111,8 +264,33 @@ impl HtmlReport {
              figure { margin: 0; }\n\
              figcaption { font-size: 0.9em; color: #444; max-width: 380px; }\n\
              .legend i { display: inline-block; width: 0.8em; height: 0.8em; margin-right: 0.3em; }\n\
-             </style>\n</head>\n<body>\n<h1>posebench comparison</h1>\n",
-        );
+             .thumbs { display: flex; flex-wrap: wrap; gap: 0.6em; }\n\
+             .thumbs figcaption { max-width: 160px; font-size: 0.8em; }\n\
+             p.note { color: #555; }\n";
+
+/// The page's head and the opening of its body, titled `title`.
+fn page_head(title: &str) -> String {
+    format!(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>{}</title>\n<style>\n{STYLE}</style>\n</head>\n<body>\n<h1>{}</h1>\n",
+        esc(title),
+        esc(title)
+    )
+}
+
+/// The report page.
+pub struct HtmlReport;
+
+impl HtmlReport {
+    /// Renders the page for `tables` (without galleries or SVG files).
+    pub fn render(&self, tables: &[Table]) -> Result<String> {
+        Ok(self.render_page(tables, &[])?.html)
+    }
+
+    /// Renders the page for `tables` with the galleries of their runs
+    /// (matched by label), and the SVG files of its plots.
+    pub fn render_page(&self, tables: &[Table], galleries: &[Gallery]) -> Result<Page> {
+        let mut out = page_head("posebench comparison");
+        let mut svg_files = Vec::new();
         let colours = Colours::of(tables);
         let markdown = TABLE_FORMATS
             .iter()
@@ -160,9 +338,42 @@ impl HtmlReport {
                 }
                 out.push_str("</div>\n");
             }
+            visibility_section(&mut out, &mut svg_files, table, &colours)?;
+            histogram_section(&mut out, &mut svg_files, table, &colours)?;
+            for column in &table.columns {
+                if let Some(g) = galleries
+                    .iter()
+                    .find(|g| column.label.trim_end_matches(" †") == g.run)
+                {
+                    gallery_section(&mut out, g);
+                }
+            }
             out.push_str("</section>\n");
         }
         out.push_str("</body>\n</html>\n");
-        Ok(out)
+        Ok(Page {
+            html: out,
+            svg_files,
+        })
+    }
+
+    /// The page of one run (`visualize`): its drawn targets, its accuracy
+    /// against the visible fraction and its error histograms; `table` is
+    /// the run's table (an ablation of it alone).
+    pub fn run_page(&self, table: &Table, gallery: &Gallery) -> Result<Page> {
+        let mut out = page_head(&format!("posebench: {}", gallery.run));
+        let mut svg_files = Vec::new();
+        let colours = Colours::of(std::slice::from_ref(table));
+        if let Some(reference) = &table.reference {
+            let _ = writeln!(out, "<p>Protocol: {}.</p>", esc(reference));
+        }
+        gallery_section(&mut out, gallery);
+        visibility_section(&mut out, &mut svg_files, table, &colours)?;
+        histogram_section(&mut out, &mut svg_files, table, &colours)?;
+        out.push_str("</body>\n</html>\n");
+        Ok(Page {
+            html: out,
+            svg_files,
+        })
     }
 }

@@ -13,13 +13,16 @@
 //! columns.
 
 mod formats;
+pub mod gallery;
 mod html;
 mod plots;
 mod runs;
+pub mod visibility;
 
 pub use formats::{CsvTable, JsonReport, LatexTable, MarkdownTable, ReportFormat, TABLE_FORMATS};
-pub use html::HtmlReport;
-pub use runs::{RunDirectory, parse_run, read_run};
+pub use html::{HtmlReport, PLOTS_FOLDER, Page};
+pub use runs::{RunDirectory, TargetOutcome, parse_run, read_run};
+pub use visibility::VisibilityBins;
 
 use std::collections::BTreeMap;
 
@@ -138,6 +141,11 @@ pub enum ColumnKind {
         /// ADD(-S) accuracy (%) against the threshold (fraction of the
         /// diameter), per object; for the ADD(-S) metric only.
         curve: Option<AccuracyCurve>,
+        /// Its targets by visible fraction, when it recorded them.
+        visibility: Option<Box<VisibilityBins>>,
+        /// Each target's ADD(-S) / diameter, per object (the error
+        /// histograms); empty when the run lacks them.
+        add_s_fractions: BTreeMap<u32, Vec<f64>>,
     },
 }
 
@@ -589,6 +597,8 @@ fn run_column(
                     .map(|(&id, v)| (id, v.iter().map(|x| 100.0 * x).collect()))
                     .collect(),
             }),
+            visibility: VisibilityBins::of(r).map(Box::new),
+            add_s_fractions: visibility::add_s_fractions(r),
         },
     })
 }

@@ -20,6 +20,10 @@ use crate::protocol::Protocol;
 pub struct TargetOutcome {
     /// `(scene_id, im_id, gt_id)`.
     pub target: (u32, u32, usize),
+    /// The target's visible fraction; `None` where the dataset does not
+    /// give it or the run's `targets.csv` has no such column (a run of an
+    /// older posebench).
+    pub visib_fract: Option<f64>,
     /// The value under each criterion, in [`CRITERIA`] order; `None` for a
     /// criterion the run's `targets.csv` has no column of (a run of an
     /// older posebench).
@@ -49,6 +53,9 @@ pub struct RunDirectory {
     pub targets: BTreeMap<u32, u64>,
     /// Missed targets per object.
     pub missed: BTreeMap<u32, u64>,
+    /// Each object's diameter (mm) under the run's protocol; empty for a
+    /// run whose `summary.json` does not list its models.
+    pub diameters: BTreeMap<u32, f64>,
     /// Outcomes per object, in file order.
     pub outcomes: BTreeMap<u32, Vec<TargetOutcome>>,
     /// ADD(-S) recall (0 to 1) against the threshold.
@@ -190,6 +197,32 @@ fn parse_value(criterion: &dyn Criterion, cell: &str) -> std::result::Result<f64
     }
 }
 
+/// A `visib_fract` cell: empty (not given) or a fraction from 0 to 1.
+fn parse_visib_fract(cell: &str) -> std::result::Result<Option<f64>, String> {
+    if cell.is_empty() {
+        return Ok(None);
+    }
+    match cell.parse::<f64>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(Some(v)),
+        _ => Err(format!(
+            "visib_fract '{cell}' is not a fraction from 0 to 1"
+        )),
+    }
+}
+
+/// The diameters of the models `summary.json` lists (`models.ID.diameter_mm`).
+fn diameters(summary: &Value) -> BTreeMap<u32, f64> {
+    summary["models"]
+        .as_object()
+        .map(|models| {
+            models
+                .iter()
+                .filter_map(|(k, v)| Some((k.parse().ok()?, v["diameter_mm"].as_f64()?)))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 fn counts(path: &Path, summary: &Value, key: &str) -> Result<BTreeMap<u32, u64>> {
     let object = summary[key]
         .as_object()
@@ -229,6 +262,7 @@ impl RunDirectory {
         for (i, t) in evaluation.target_list.iter().enumerate() {
             outcomes.entry(t.obj_id).or_default().push(TargetOutcome {
                 target: (t.image.scene_id, t.image.im_id, t.gt_id),
+                visib_fract: dataset.images[&t.image].instances[t.gt_id].visib_fract,
                 values: columns.iter().map(|c| c.map(|v| v[i])).collect(),
             });
         }
@@ -244,6 +278,11 @@ impl RunDirectory {
             scenes: scenes.into_iter().collect(),
             targets: evaluation.targets.clone(),
             missed: evaluation.missed.clone(),
+            diameters: evaluation
+                .models
+                .iter()
+                .map(|(&id, m)| (id, m.diameter))
+                .collect(),
             outcomes,
             ad_curve: AccuracyCurve {
                 thresholds: ad_curve_thresholds(),
@@ -324,6 +363,7 @@ pub fn parse_run(name: &str, dir: &Path, summary: &[u8], targets: &[u8]) -> Resu
             format!("line 1: no column {}", missing.0.name()),
         ));
     }
+    let visib_column = header.iter().position(|h| h == "visib_fract");
     let mut outcomes: BTreeMap<u32, Vec<TargetOutcome>> = BTreeMap::new();
     for (i, record) in reader.records().enumerate() {
         let line = i + 2;
@@ -341,8 +381,14 @@ pub fn parse_run(name: &str, dir: &Path, summary: &[u8], targets: &[u8]) -> Resu
             })
             .collect::<std::result::Result<Vec<_>, String>>()
             .map_err(|e| Error::data(&targets_path, format!("line {line}: {e}")))?;
+        let visib_fract = visib_column
+            .map(|at| parse_visib_fract(record.get(at).unwrap_or_default()))
+            .transpose()
+            .map_err(|e| Error::data(&targets_path, format!("line {line}: {e}")))?
+            .flatten();
         outcomes.entry(ids.obj_id).or_default().push(TargetOutcome {
             target: (ids.scene_id, ids.im_id, ids.gt_id),
+            visib_fract,
             values,
         });
     }
@@ -390,6 +436,7 @@ pub fn parse_run(name: &str, dir: &Path, summary: &[u8], targets: &[u8]) -> Resu
         protocol_settings: field("/protocol_settings")?.clone(),
         scenes,
         missed: counts(&summary_path, &summary, "per_object_missed")?,
+        diameters: diameters(&summary),
         targets,
         outcomes,
     })

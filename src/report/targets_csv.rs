@@ -1,4 +1,5 @@
-//! `targets.csv`: one row per target (valid ground truth) with its value
+//! `targets.csv`: one row per target (valid ground truth): its ids, its
+//! visible fraction (empty where the dataset does not give it), and its value
 //! under each criterion of [`CRITERIA`], in that order: the outcome of a
 //! binary criterion (1 = matched by a correct estimate, 0 = not), its share
 //! of the BOP'19 MSSD and MSPD thresholds it is matched at (`ar_mssd`,
@@ -33,17 +34,22 @@ impl RunReport for TargetsCsv {
                     .ok_or_else(|| Error::Internal(format!("no target values of {}", c.name())))
             })
             .collect::<Result<_>>()?;
-        let mut out = String::from("scene_id,im_id,obj_id,gt_id");
+        let mut out = String::from("scene_id,im_id,obj_id,gt_id,visib_fract");
         for c in CRITERIA {
             out.push(',');
             out.push_str(c.name());
         }
         out.push('\n');
         for (i, t) in ev.target_list.iter().enumerate() {
+            let visib = run.dataset.images[&t.image].instances[t.gt_id].visib_fract;
             let _ = write!(
                 out,
-                "{},{},{},{}",
-                t.image.scene_id, t.image.im_id, t.obj_id, t.gt_id
+                "{},{},{},{},{}",
+                t.image.scene_id,
+                t.image.im_id,
+                t.obj_id,
+                t.gt_id,
+                csv_float(visib)
             );
             for (c, values) in CRITERIA.iter().zip(&columns) {
                 let value = values[i];

@@ -419,52 +419,14 @@ fn bad_input_names_the_file() {
     }
 }
 
-/// Debian's Chromium, or `None` (with a note) outside CI when it is missing.
-fn chromium() -> Option<PathBuf> {
-    let path = Path::new("/usr/bin/chromium");
-    if path.is_file() {
-        return Some(path.to_path_buf());
-    }
-    let in_ci = std::env::var("CI").is_ok_and(|v| v == "true");
-    assert!(
-        !in_ci,
-        "chromium is required in CI (.ci/run installs Debian's package)"
-    );
-    eprintln!("skipping: no /usr/bin/chromium (apt-get install chromium)");
-    None
-}
-
 #[test]
 fn the_html_page_renders_in_headless_chromium_with_its_tables_and_plots() {
-    let Some(chromium) = chromium() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let out = fixed_report(tmp.path());
-    let page = out.join("index.html").canonicalize().unwrap();
-    let output = std::process::Command::new(chromium)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-        ])
-        .arg(format!(
-            "--user-data-dir={}",
-            tmp.path().join("profile").display()
-        ))
-        .arg("--dump-dom")
-        .arg(format!("file://{}", page.display()))
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let dom = String::from_utf8(output.stdout).unwrap();
+    let Some(dom) = common::chromium_dom(&out.join("index.html"), &tmp.path().join("profile"))
+    else {
+        return;
+    };
     // The rendered DOM (after parsing) has both tables, their rows and the plots.
     assert!(dom.contains("<h2>LINEMOD: ADD(-S) accuracy (%)</h2>"));
     assert!(dom.contains("<h2>Occlusion LINEMOD: ADD(-S) accuracy (%)</h2>"));

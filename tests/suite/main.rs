@@ -23,4 +23,5 @@ mod readme;
 mod refiner;
 mod renderer;
 mod runs;
+mod visualize;
 mod voting_and_pose;

@@ -200,3 +200,61 @@ pub fn run_script(python: &Path, script: &str, args: &[&str], out: &Path) -> std
         .output()
         .unwrap()
 }
+
+/// Debian's Chromium, or `None` (with a note) outside CI when it is missing.
+pub fn chromium() -> Option<PathBuf> {
+    let path = Path::new("/usr/bin/chromium");
+    if path.is_file() {
+        return Some(path.to_path_buf());
+    }
+    let in_ci = std::env::var("CI").is_ok_and(|v| v == "true");
+    assert!(
+        !in_ci,
+        "chromium is required in CI (.ci/run installs Debian's package)"
+    );
+    eprintln!("skipping: no /usr/bin/chromium (apt-get install chromium)");
+    None
+}
+
+/// The DOM of `page` as headless Chromium renders it (its profile in
+/// `profile`), or `None` where Chromium is missing outside CI.
+pub fn chromium_dom(page: &Path, profile: &Path) -> Option<String> {
+    let chromium = chromium()?;
+    let page = page.canonicalize().unwrap();
+    let output = std::process::Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg("--dump-dom")
+        .arg(format!("file://{}", page.display()))
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    Some(String::from_utf8(output.stdout).unwrap())
+}
+
+/// `posebench run-eval --dataset DATASET --backend poses:CSV --out OUT`, which must succeed.
+pub fn run_eval_poses(dataset: &Path, csv: &Path, out: &Path) {
+    assert_cmd::Command::cargo_bin("posebench")
+        .unwrap()
+        .arg("run-eval")
+        .arg("--dataset")
+        .arg(dataset)
+        .arg(format!("--backend=poses:{}", csv.display()))
+        .arg("--out")
+        .arg(out)
+        .assert()
+        .success();
+}
