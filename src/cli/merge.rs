@@ -20,6 +20,11 @@ pub struct Args {
     /// Output run directory (created; existing files are replaced).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Also write the BOP toolkit's error files and scores_bop19.json.
+    ///
+    /// As run-eval --bop-layout does, for the whole run.
+    #[arg(long)]
+    pub bop_layout: bool,
 }
 
 /// Runs `merge` and prints the summary of the whole run.
@@ -28,6 +33,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     results
         .write(&args.out)
         .with_context(|| format!("writing the run directory {}", args.out.display()))?;
+    if args.bop_layout {
+        results
+            .write_bop_layout(&args.out)
+            .context("--bop-layout")?;
+    }
     print_summary(&results);
     println!("wrote {}", args.out.display());
     Ok(())

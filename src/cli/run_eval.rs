@@ -47,6 +47,15 @@ pub struct Args {
     /// Output run directory (created; existing files are replaced).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Also write the BOP toolkit's error files and scores_bop19.json.
+    ///
+    /// Into --out: RESULT/error=TYPE_ntop=-1/errors_SCENE.json for ad, add,
+    /// adi, mssd, mspd, proj, re, te, rete (and vsd per tau with depth), and
+    /// RESULT/scores_bop19.json, RESULT being the results file's name (or
+    /// posebench_DATASET-SPLIT), as the toolkit's scripts read them. The bop
+    /// protocol only.
+    #[arg(long)]
+    pub bop_layout: bool,
     /// Protocol: bop, densefusion, pvn3d or pvnet.
     ///
     /// Each is its reference's rules (README, "Protocols"): `bop` (the BOP
@@ -205,6 +214,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     results
         .write(&args.out)
         .with_context(|| format!("writing the run directory {}", args.out.display()))?;
+    if args.bop_layout {
+        results
+            .write_bop_layout(&args.out)
+            .context("--bop-layout")?;
+    }
     print_summary(&results);
     println!("wrote {}", args.out.display());
     Ok(())

@@ -4,6 +4,7 @@
 //! writes each to a temporary name and renames it, so a failed or
 //! interrupted run leaves no partial file.
 
+mod bop_layout;
 mod errors_csv;
 mod pipeline_files;
 mod summary_json;
@@ -11,6 +12,7 @@ mod table_md;
 mod targets_csv;
 mod vertex_draws_csv;
 
+pub use bop_layout::{bop_layout_files, python_float, result_name};
 pub use errors_csv::ErrorsCsv;
 pub use pipeline_files::{FailuresCsv, KeypointsCsv, PipelineContext, PosesCsv, TimingsJson};
 pub use summary_json::SummaryJson;

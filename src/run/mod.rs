@@ -47,10 +47,13 @@ use crate::job::journal::{
 };
 use crate::job::{BlockRecord, Shard, assemble, owned_blocks, plan_blocks, run_blocks};
 use crate::keypoints::{DEFAULT_KEYPOINT_COUNT, KeypointsFile};
+use crate::output::write_atomic;
 use crate::pipeline::{MaskSource, Pipeline, PipelineRun, PipelineSettings};
 use crate::progress::Progress;
-use crate::protocol::ProtocolSettings;
-use crate::report::{PipelineContext, RunContext, write_run};
+use crate::protocol::{Protocol, ProtocolSettings};
+use crate::report::{
+    PipelineContext, PosesCsv, RunContext, RunReport, bop_layout_files, write_run,
+};
 
 /// Target instances per block of a run over saved poses.
 pub const BLOCK_INSTANCES: usize = 64;
@@ -114,6 +117,36 @@ impl RunResults {
     /// each file atomically. Returns the paths written.
     pub fn write(&self, out: &Path) -> Result<Vec<PathBuf>> {
         write_run(out, &self.context())
+    }
+
+    /// Writes the BOP toolkit's error files and `scores_bop19.json` of the
+    /// run into `out` ([`bop_layout_files`]), each atomically; only for runs
+    /// under the `bop` protocol, whose candidates are the toolkit's.
+    /// Returns the paths written.
+    pub fn write_bop_layout(&self, out: &Path) -> Result<Vec<PathBuf>> {
+        if self.evaluation.settings.protocol != Protocol::BOP {
+            return Err(Error::Config(format!(
+                "the BOP toolkit's layout needs the bop protocol (its estimates per target and its \
+                 rules); this run is {}",
+                self.evaluation.settings.protocol.name()
+            )));
+        }
+        let context = self.context();
+        let (path, bytes) = match &self.config.backend {
+            Backend::Poses { file } => (file.clone(), crate::error::read_file(file)?),
+            Backend::Method(_) => (out.join(PosesCsv.file_name()), PosesCsv.render(&context)?),
+        };
+        let files = bop_layout_files(&context, &path, &bytes)?;
+        let mut written = Vec::new();
+        for (relative, bytes) in files {
+            let target = out.join(relative);
+            if let Some(parent) = target.parent() {
+                std::fs::create_dir_all(parent).map_err(|e| Error::write(parent, e))?;
+            }
+            write_atomic(&target, &bytes)?;
+            written.push(target);
+        }
+        Ok(written)
     }
 }
 

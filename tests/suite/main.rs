@@ -4,6 +4,7 @@
 mod common;
 
 mod bad_input;
+mod bop_layout;
 mod cli;
 mod compare;
 mod fuzz_corpus;

@@ -16,15 +16,15 @@ use posebench::progress::Silent;
 use posebench::protocol::Protocol;
 
 /// The official AR_VSD of MegaPose on the rendered depth (the folder's README).
-const OFFICIAL_AR_VSD: f64 = 0.40674740484429067;
+pub const OFFICIAL_AR_VSD: f64 = 0.40674740484429067;
 
-fn rendered_depth(shared: &Path) -> PathBuf {
+pub fn rendered_depth(shared: &Path) -> PathBuf {
     shared.join("peer/bop_toolkit_lmo/rendered_depth")
 }
 
 /// A BOP folder `lmo` holding everything of `../shared/lmo` (linked) and
 /// the official renderer's depth as `test/000002/depth`.
-fn lmo_with_official_depth(shared: &Path, tmp: &Path) -> PathBuf {
+pub fn lmo_with_official_depth(shared: &Path, tmp: &Path) -> PathBuf {
     let lmo = shared.join("lmo");
     let root = tmp.join("lmo");
     let scene = root.join("test/000002");
