@@ -6,10 +6,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo fmt --check
-cargo clippy --all-targets -- -D warnings
+PYO3_PYTHON="${PYO3_PYTHON:-python3}" cargo clippy --workspace --all-targets -- -D warnings
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --quiet
 if [ ! -x .venv/bin/ruff ]; then
     echo "lint: .venv/bin/ruff is missing: run bash scripts/setup_python.sh" >&2
     exit 2
 fi
-.venv/bin/ruff check --config scripts/pyproject.toml scripts fuzz/npz
+.venv/bin/ruff check --config scripts/pyproject.toml scripts fuzz/npz python

@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Creates the project's Python environment in .venv (from PyPI only).
-#   bash scripts/setup_python.sh          numpy, onnxruntime, onnx, ruff (requirements.txt):
-#                                         what run-eval's onnx backend and the tests need;
-#                                         and the project's package pkvnet (scripts/pyproject.toml)
+#   bash scripts/setup_python.sh          numpy, onnxruntime, onnx, ruff, maturin, pytest
+#                                         (requirements.txt): what run-eval's onnx backend and
+#                                         the tests need; the project's package pkvnet
+#                                         (scripts/pyproject.toml); and the posebench package
+#                                         built from python/ (PyO3, maturin)
 #   bash scripts/setup_python.sh --train  also PyTorch (requirements-train.txt) for
 #                                         scripts/train.py; about 5 GB, mostly CUDA libraries
 # Safe to run again: it only installs what is missing.
@@ -39,4 +41,11 @@ print(os.path.realpath(spec.origin) if spec else '')")"
 if [ "$installed" != "$(realpath scripts/pkvnet/__init__.py)" ]; then
     .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e scripts
 fi
+# The posebench package (python/: the crate's PyO3 bindings), built as one
+# abi3 wheel by maturin (cargo, release; nothing to do when unchanged) and
+# installed into .venv.
+PYO3_PYTHON="$PWD/.venv/bin/python" .venv/bin/maturin build --release --quiet \
+    --manifest-path python/Cargo.toml --out target/wheels >&2
+.venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --force-reinstall \
+    target/wheels/posebench-0.1.0-cp39-abi3-*.whl
 echo "setup_python: .venv is ready" >&2

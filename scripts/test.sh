@@ -3,7 +3,7 @@
 # .npz samples, onnxruntime runs the ONNX models, PyTorch runs the training
 # smoke test, ruff lints the Python), the checks before the tests
 # (scripts/lint.sh: formatting, clippy, docs, ruff), then every Rust test in
-# release mode.
+# release mode and the Python package's tests (pytest).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # In CI the HTML report test must run: Debian's Chromium (apt) if missing.
@@ -14,3 +14,4 @@ fi
 bash scripts/setup_python.sh --train
 bash scripts/lint.sh
 cargo test --release
+.venv/bin/python -m pytest -q python/tests

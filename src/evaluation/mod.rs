@@ -74,6 +74,17 @@ impl<'a> Scoring<'a> {
     pub fn new(dataset: &'a Dataset, settings: &ProtocolSettings) -> Result<Self> {
         let obj_ids: BTreeSet<u32> = dataset.targets.iter().map(|t| t.obj_id).collect();
         let models = load_eval_models(dataset, settings, &obj_ids)?;
+        Self::with_models(dataset, settings, models)
+    }
+
+    /// Scoring of `dataset` under `settings` with the models of its target
+    /// objects already loaded ([`load_eval_models`]): what a scorer that
+    /// scores many sets of estimates on one dataset builds each time.
+    pub fn with_models(
+        dataset: &'a Dataset,
+        settings: &ProtocolSettings,
+        models: BTreeMap<u32, EvalModel>,
+    ) -> Result<Self> {
         let with_depth = dataset
             .targets
             .iter()

@@ -16,6 +16,7 @@ use crate::metrics::symmetry::{BOP_MAX_SYM_DISC_STEP, symmetry_transformations};
 use crate::protocol::{PointSelection, ProtocolSettings};
 
 /// One object's model, prepared for the metrics.
+#[derive(Clone)]
 pub struct EvalModel {
     /// The mesh file read.
     pub path: PathBuf,

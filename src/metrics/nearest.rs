@@ -13,6 +13,7 @@ use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy, BvhNode};
 use crate::math::Point3;
 
 /// A search structure over the vertices of one model.
+#[derive(Clone)]
 pub struct NearestVertexIndex {
     points: Vec<PVec>,
     bvh: Bvh,
