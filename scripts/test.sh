@@ -15,3 +15,7 @@ bash scripts/setup_python.sh --train
 bash scripts/lint.sh
 cargo test --release
 .venv/bin/python -m pytest -q python/tests
+# In CI, the README's Slurm recipe on a one-node Slurm cluster (root, apt).
+if [ "${CI:-}" = "true" ]; then
+    bash scripts/slurm_check.sh
+fi
