@@ -186,7 +186,7 @@ def test_on_the_megapose_pairs_the_errors_equal_the_official_ones_and_posebenchs
             mine = getattr(pose_error, kind)(R[est], t[est], R_g, t_g, *args)
             for key, value in zip(keys, mine, strict=False):
                 assert value == pytest.approx(official[key], rel=1e-9), (kind, key)
-                assert pairs[column][ours[key]] == pytest.approx(value, rel=1e-12), (kind, key)
+                assert pairs[column][ours[key]] == value, (kind, key)
             compared += len(keys)
     assert compared > 2000
 
@@ -205,3 +205,10 @@ def toolkit_syms(info):
     if info.get("symmetries_continuous"):
         pytest.skip("continuous symmetries are not transcribed here")
     return syms
+
+
+def test_the_docstring_examples_run():
+    import doctest
+
+    failures, tried = doctest.testmod(pose_error)
+    assert tried >= 2 and failures == 0
