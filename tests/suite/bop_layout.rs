@@ -85,20 +85,12 @@ fn the_bop_layout_error_files_equal_the_official_ones() {
     };
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
-    assert_cmd::Command::cargo_bin("posebench")
-        .unwrap()
-        .arg("run-eval")
-        .arg("--dataset")
-        .arg(shared.join("lmo"))
-        .arg(format!(
-            "--backend=poses:{}",
-            common::megapose_csv(&shared).display()
-        ))
-        .arg("--bop-layout")
-        .arg("--out")
-        .arg(&run)
-        .assert()
-        .success();
+    common::run_eval_poses(
+        &shared.join("lmo"),
+        &common::megapose_csv(&shared),
+        &run,
+        &["--bop-layout"],
+    );
     let official = shared.join("peer/bop_toolkit_lmo/official_errors");
     for error in ["ad", "add", "adi", "mssd", "mspd"] {
         compare_error_files(
@@ -173,20 +165,12 @@ fn with_depth_the_bop_layout_has_the_vsd_files_and_the_ar() {
     let tmp = tempfile::tempdir().unwrap();
     let root = lmo_with_official_depth(&shared, tmp.path());
     let run = tmp.path().join("run");
-    assert_cmd::Command::cargo_bin("posebench")
-        .unwrap()
-        .arg("run-eval")
-        .arg("--dataset")
-        .arg(&root)
-        .arg(format!(
-            "--backend=poses:{}",
-            common::megapose_csv(&shared).display()
-        ))
-        .arg("--bop-layout")
-        .arg("--out")
-        .arg(&run)
-        .assert()
-        .success();
+    common::run_eval_poses(
+        &root,
+        &common::megapose_csv(&shared),
+        &run,
+        &["--bop-layout"],
+    );
     for tau in posebench::metrics::vsd::bop19_vsd_taus() {
         compare_error_files(
             &run.join(RESULT).join(format!(

@@ -19,7 +19,7 @@ fn posebench() -> Command {
 
 /// `run-eval` of the MegaPose estimates on LM-O into `out`.
 fn megapose_run(shared: &Path, out: &Path) -> PathBuf {
-    common::run_eval_poses(&shared.join("lmo"), &common::megapose_csv(shared), out);
+    common::run_eval_poses(&shared.join("lmo"), &common::megapose_csv(shared), out, &[]);
     out.to_path_buf()
 }
 
@@ -225,7 +225,7 @@ fn visualize_on_a_dataset_without_rgb_exits_2_with_one_line() {
     common::copy_tree(&shared.join("lmo"), &dataset);
     std::fs::remove_dir_all(dataset.join("test/000002/rgb")).unwrap();
     let run = tmp.path().join("run");
-    common::run_eval_poses(&dataset, &common::ground_truth_csv(&shared), &run);
+    common::run_eval_poses(&dataset, &common::ground_truth_csv(&shared), &run, &[]);
     let output = posebench()
         .arg("visualize")
         .arg("--run")

@@ -245,14 +245,15 @@ pub fn chromium_dom(page: &Path, profile: &Path) -> Option<String> {
     Some(String::from_utf8(output.stdout).unwrap())
 }
 
-/// `posebench run-eval --dataset DATASET --backend poses:CSV --out OUT`, which must succeed.
-pub fn run_eval_poses(dataset: &Path, csv: &Path, out: &Path) {
+/// `posebench run-eval --dataset DATASET --backend poses:CSV EXTRA... --out OUT`, which must succeed.
+pub fn run_eval_poses(dataset: &Path, csv: &Path, out: &Path, extra: &[&str]) {
     assert_cmd::Command::cargo_bin("posebench")
         .unwrap()
         .arg("run-eval")
         .arg("--dataset")
         .arg(dataset)
         .arg(format!("--backend=poses:{}", csv.display()))
+        .args(extra)
         .arg("--out")
         .arg(out)
         .assert()
