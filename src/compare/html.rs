@@ -10,7 +10,7 @@ use super::plots::{
     Colours, HISTOGRAM_BIN, HISTOGRAM_MAX, bar_plot, histogram_plot, mean_only, threshold_plot,
     visibility_plot,
 };
-use super::visibility::{VISIBILITY_CRITERIA, criterion_label, runs_with_bins};
+use super::visibility::{VISIBILITY_CRITERIA, criterion_label, markdown_section, runs_with_bins};
 use super::{Column, ColumnKind, Table};
 use crate::error::Result;
 
@@ -45,12 +45,15 @@ fn figure(
 }
 
 /// The section of accuracy against the visible fraction: all objects under
-/// each tallied criterion, then ADD(-S) per object.
+/// each tallied criterion, then ADD(-S) per object; with `counts`, the
+/// tables of each bin's targets after them (a page without the Markdown
+/// report, which has them).
 fn visibility_section(
     out: &mut String,
     files: &mut Vec<(String, String)>,
     table: &Table,
     colours: &Colours,
+    counts: bool,
 ) -> Result<()> {
     let runs = runs_with_bins(table);
     if runs.is_empty() {
@@ -58,7 +61,7 @@ fn visibility_section(
     }
     let _ = writeln!(
         out,
-        "<section class=\"visibility\"><h3>Accuracy against the visible fraction</h3>\n<p>Targets in bins of 0.1 of their visible fraction (BOP's <code>visib_fract</code>); each marker is a bin's value at its middle; the Markdown table gives each bin's targets.</p>"
+        "<section class=\"visibility\"><h3>Accuracy against the visible fraction</h3>\n<p>Targets in bins of 0.1 of their visible fraction (BOP's <code>visib_fract</code>); each marker is a bin's value at its middle; the ADD(-S) tables give each bin's targets.</p>"
     );
     out.push_str("<div class=\"plots\">\n");
     let stem = table.file_stem();
@@ -92,7 +95,11 @@ fn visibility_section(
             );
         }
     }
-    out.push_str("</div></section>\n");
+    out.push_str("</div>\n");
+    if counts {
+        out.push_str(&markdown_to_html(&markdown_section(table)));
+    }
+    out.push_str("</section>\n");
     Ok(())
 }
 
@@ -219,7 +226,9 @@ fn markdown_to_html(markdown: &str) -> String {
             out.push_str(&markdown_table(&lines[start..i]));
             continue;
         }
-        if let Some(h) = line.strip_prefix("## ") {
+        if let Some(h) = line.strip_prefix("### ") {
+            let _ = writeln!(out, "<h4>{}</h4>", esc(h));
+        } else if let Some(h) = line.strip_prefix("## ") {
             let _ = writeln!(out, "<h3>{}</h3>", esc(h));
         } else if let Some(h) = line.strip_prefix("# ") {
             let _ = writeln!(out, "<h2>{}</h2>", esc(h));
@@ -338,7 +347,7 @@ impl HtmlReport {
                 }
                 out.push_str("</div>\n");
             }
-            visibility_section(&mut out, &mut svg_files, table, &colours)?;
+            visibility_section(&mut out, &mut svg_files, table, &colours, false)?;
             histogram_section(&mut out, &mut svg_files, table, &colours)?;
             for column in &table.columns {
                 if let Some(g) = galleries
@@ -368,7 +377,7 @@ impl HtmlReport {
             let _ = writeln!(out, "<p>Protocol: {}.</p>", esc(reference));
         }
         gallery_section(&mut out, gallery);
-        visibility_section(&mut out, &mut svg_files, table, &colours)?;
+        visibility_section(&mut out, &mut svg_files, table, &colours, true)?;
         histogram_section(&mut out, &mut svg_files, table, &colours)?;
         out.push_str("</body>\n</html>\n");
         Ok(Page {

@@ -204,6 +204,13 @@ fn visualize_draws_a_runs_worst_targets_and_names_the_images_it_skipped() {
     }
     let page = std::fs::read_to_string(out.join("index.html")).unwrap();
     assert!(page.contains("Gallery: run") && page.contains("thumbs/scene000002_"));
+    // A run's page has no Markdown report beside it: it gives each bin's
+    // targets itself, under the plots.
+    let plots = page.find("Accuracy against the visible fraction").unwrap();
+    let counts = page
+        .find("<h3>ADD(-S) accuracy against the visible fraction</h3>")
+        .unwrap();
+    assert!(plots < counts && page[counts..].contains("<th>Object</th>"));
     // The pictures do not depend on the thread count.
     let single = tmp.path().join("single");
     draw("1", &single);
