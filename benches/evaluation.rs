@@ -1,5 +1,7 @@
-//! Benchmarks: ADD-S with the parry3d index against a purpose-built kd-tree
-//! and brute force at 5,000 model points, and the whole MegaPose LM-O
+//! Benchmarks: ADD-S through the Delaunay walk (the product's search)
+//! against parry3d's hierarchy alone, a purpose-built kd-tree and brute
+//! force at 5,000 model points; the Delaunay graph's build on the LM-O
+//! driller against the hierarchy's; and the whole MegaPose LM-O
 //! evaluation as `run-eval` makes it (ad, add, adi, mssd, mspd, proj, rete
 //! and every score), reading and writing the run directory included.
 
@@ -234,8 +236,11 @@ fn adds(c: &mut Criterion) {
     group
         .sample_size(10)
         .measurement_time(Duration::from_secs(3));
-    group.bench_function("parry3d_bvh", |b| {
+    group.bench_function("delaunay_walk", |b| {
         b.iter(|| adds_gt_to_est(&points, &index, &est, &gt))
+    });
+    group.bench_function("parry3d_bvh", |b| {
+        b.iter(|| adds_by_bvh(&points, &index, &est, &gt))
     });
     group.bench_function("purpose_built_kdtree", |b| {
         b.iter(|| kdtree::adds_gt_to_est(&points, index.coherent_order(), &tree, &est, &gt))
@@ -244,14 +249,56 @@ fn adds(c: &mut Criterion) {
         b.iter(|| brute_force_adds(&points, &est, &gt))
     });
     group.finish();
-    // The three agree (up to the order of the sum).
-    let parry = adds_gt_to_est(&points, &index, &est, &gt);
+    // The four agree (up to the order of the sum).
+    let walk = adds_gt_to_est(&points, &index, &est, &gt);
+    let parry = adds_by_bvh(&points, &index, &est, &gt);
     let kd = kdtree::adds_gt_to_est(&points, index.coherent_order(), &tree, &est, &gt);
     let brute = brute_force_adds(&points, &est, &gt);
     assert!(
-        (parry - kd).abs() < 1e-9 && (parry - brute).abs() < 1e-9,
-        "{parry} {kd} {brute}"
+        walk == parry && (parry - kd).abs() < 1e-9 && (parry - brute).abs() < 1e-9,
+        "{walk} {parry} {kd} {brute}"
     );
+}
+
+/// ADD-S as the product computes it, with parry3d's hierarchy alone for
+/// the search (what the Delaunay walk replaced).
+fn adds_by_bvh(points: &[Point3], index: &NearestVertexIndex, est: &Pose, gt: &Pose) -> f64 {
+    let to_model = est.inverse();
+    let mut d = vec![0.0; points.len()];
+    let mut previous = 0;
+    for &i in index.coherent_order() {
+        let y = gt.transform_point(&points[i]);
+        let (_, nearest) = index.nearest_by_bvh(&to_model.transform_point(&y), &[i, previous]);
+        d[i] = (y - est.transform_point(&points[nearest])).norm();
+        previous = nearest;
+    }
+    posebench::metrics::numpy_mean(&d)
+}
+
+/// The per-model cost of each search: the Delaunay graph over the 10,215
+/// vertices of the LM-O driller's evaluation model, and the hierarchy alone.
+fn delaunay_graph(c: &mut Criterion) {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/lmo/models_eval/obj_000008.ply");
+    if !path.is_file() {
+        eprintln!("skipping the Delaunay graph benchmark: ../shared not found");
+        return;
+    }
+    let vertices = posebench::mesh::load_mesh(&path).unwrap().vertices;
+    let mut group = c.benchmark_group("delaunay_graph");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(5));
+    group.bench_function("build_driller_graph", |b| {
+        b.iter(|| NearestVertexIndex::new(&vertices))
+    });
+    group.bench_function("build_driller_bvh", |b| {
+        b.iter(|| {
+            let index = NearestVertexIndex::for_queries(&vertices, 1);
+            index.nearest(&vertices[0], &[1]).1
+        })
+    });
+    group.finish();
 }
 
 fn megapose_lmo(c: &mut Criterion) {
@@ -280,5 +327,5 @@ fn megapose_lmo(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, adds, megapose_lmo);
+criterion_group!(benches, adds, delaunay_graph, megapose_lmo);
 criterion_main!(benches);

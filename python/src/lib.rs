@@ -171,7 +171,7 @@ fn pose_errors<'py>(
                 .map(|(e, g)| pose_error::add(&pts, e, g))
                 .collect(),
             "adi" => {
-                let index = NearestVertexIndex::new(&pts);
+                let index = NearestVertexIndex::for_queries(&pts, pairs.len() * pts.len());
                 pairs
                     .par_iter()
                     .map(|(e, g)| pose_error::adds_gt_to_est(&pts, &index, e, g))

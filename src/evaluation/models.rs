@@ -139,7 +139,8 @@ impl EvalModel {
         let indices = self.frame_indices(count, seed, im_id, obj_id);
         let points: Vec<Point3> = indices.iter().map(|&i| self.points[i]).collect();
         FramePoints {
-            index: NearestVertexIndex::new(&points),
+            // One frame's estimates query it: too few for a Delaunay graph.
+            index: NearestVertexIndex::for_queries(&points, points.len()),
             points,
         }
     }

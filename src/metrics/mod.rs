@@ -11,6 +11,7 @@
 //!
 //! All distances are in millimetres, projections in pixels, angles in degrees.
 
+pub mod delaunay;
 pub mod matching;
 pub mod nearest;
 pub mod pose_error;

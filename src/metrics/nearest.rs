@@ -1,4 +1,13 @@
-//! Nearest-vertex queries with a `parry3d` bounding-volume hierarchy.
+//! Nearest-vertex queries: a walk on the Delaunay graph of the vertices,
+//! with a `parry3d` bounding-volume hierarchy for queries beyond the graph's
+//! range.
+//!
+//! A walk moves from a hinted vertex to ever nearer Delaunay neighbours and
+//! stops where none is nearer; that vertex is the nearest, exactly (see
+//! [`super::delaunay`]). Its cost does not grow with the query's distance
+//! from the surface, where the hierarchy's does: a query far from the model
+//! must rule out every box that reaches nearer than its answer, and the
+//! queries of ADD-S on a bad estimate are mostly far.
 //!
 //! One [`NearestVertexIndex`] is built per model, once, in the model frame.
 //! Distances are invariant under rigid motions, so a query point given in the
@@ -10,29 +19,63 @@ use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::math::Vector as PVec;
 use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy, BvhNode};
 
+use std::sync::OnceLock;
+
+use super::delaunay::{DelaunayGraph, WalkEnd};
 use crate::math::Point3;
+
+/// Below this many queries per vertex, building the Delaunay graph costs
+/// more than its walks save over the hierarchy: the build takes about 16 us
+/// a vertex (LM-O driller), a walk saves about 0.6 us a query (ADD-S at
+/// 5,000 points): the `delaunay_graph` and `adds_5000_points` benchmarks.
+const GRAPH_MIN_QUERIES_PER_VERTEX: usize = 25;
 
 /// A search structure over the vertices of one model.
 #[derive(Clone)]
 pub struct NearestVertexIndex {
     points: Vec<PVec>,
-    bvh: Bvh,
+    /// The Delaunay graph; `None` for an index built for few queries, which
+    /// the hierarchy answers.
+    graph: Option<DelaunayGraph>,
+    /// Built at the first query the graph does not answer (all of them
+    /// without a graph; beyond a thousand model extents with one).
+    bvh: OnceLock<Bvh>,
     coherent_order: Vec<usize>,
 }
 
 impl NearestVertexIndex {
-    /// Builds the index over `vertices` (model frame). One zero-size box per
-    /// vertex; the leaf index is the vertex index.
+    /// Builds the index over `vertices` (model frame) for many queries (a
+    /// model's, over every estimate of a run): their Delaunay graph, laid
+    /// out in Z-order.
     pub fn new(vertices: &[Point3]) -> Self {
+        Self::for_queries(vertices, usize::MAX)
+    }
+
+    /// Builds the index over `vertices` for about `queries` queries: the
+    /// Delaunay graph where they pay for it, the hierarchy alone otherwise
+    /// (one frame's drawn points, one pose's ADD-S). The answers are the
+    /// same either way.
+    pub fn for_queries(vertices: &[Point3], queries: usize) -> Self {
         let points: Vec<PVec> = vertices.iter().map(|v| PVec::new(v.x, v.y, v.z)).collect();
-        let leaves: Vec<Aabb> = points.iter().map(|&p| Aabb::new(p, p)).collect();
-        let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
         let coherent_order = morton_order(vertices);
+        let graph = (queries / GRAPH_MIN_QUERIES_PER_VERTEX >= vertices.len()).then(|| {
+            DelaunayGraph::new(vertices, &coherent_order, &insertion_order(&coherent_order))
+        });
         NearestVertexIndex {
+            graph,
             points,
-            bvh,
+            bvh: OnceLock::new(),
             coherent_order,
         }
+    }
+
+    /// The bounding-volume hierarchy: one zero-size box per vertex, the leaf
+    /// index the vertex index.
+    fn bvh(&self) -> &Bvh {
+        self.bvh.get_or_init(|| {
+            let leaves: Vec<Aabb> = self.points.iter().map(|&p| Aabb::new(p, p)).collect();
+            Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves)
+        })
     }
 
     /// The vertex indices in Z-order (Morton order of a 2^16 grid over the
@@ -44,13 +87,42 @@ impl NearestVertexIndex {
 
     /// The nearest vertex to `query` (model frame): its distance and index.
     ///
-    /// `hints` are vertex indices (at least one); the nearest of them bounds
-    /// the search from above (best-first search prunes every box farther than
-    /// the best so far). For ADD-S the hints are the query's own vertex, whose
-    /// distance is the ADD residual, and the previous query's answer, which is
-    /// close when consecutive queries are close. The answer does not depend
-    /// on the hints, except which of several equidistant vertices is named.
+    /// `hints` are vertex indices (at least one); the walk starts from the
+    /// nearest of them, so a near hint makes a short walk. For ADD-S the
+    /// hints are the query's own vertex, whose distance is the ADD residual,
+    /// and the previous query's answer, which is close when consecutive
+    /// queries are close. The answer does not depend on the hints, except
+    /// which of several equidistant vertices is named (distances are
+    /// compared in float64: of two whose squared distances differ only by
+    /// rounding, either may be).
     pub fn nearest(&self, query: &Point3, hints: &[usize]) -> (f64, usize) {
+        let (best_sq, best_index) = self.nearest_hint(query, hints);
+        if best_sq == 0.0 {
+            return (0.0, best_index);
+        }
+        match self
+            .graph
+            .as_ref()
+            .map(|g| g.walk(query, best_index, best_sq))
+        {
+            Some(WalkEnd::Nearest(index, d_sq)) => (d_sq.sqrt(), index),
+            Some(WalkEnd::OutOfRange) | None => self.search_bvh(query, best_sq, best_index),
+        }
+    }
+
+    /// The nearest vertex to `query` found by the bounding-volume hierarchy
+    /// alone, the search the walk replaced (for the benchmark that compares
+    /// them).
+    pub fn nearest_by_bvh(&self, query: &Point3, hints: &[usize]) -> (f64, usize) {
+        let (best_sq, best_index) = self.nearest_hint(query, hints);
+        if best_sq == 0.0 {
+            return (0.0, best_index);
+        }
+        self.search_bvh(query, best_sq, best_index)
+    }
+
+    /// The nearest of the hinted vertices: its squared distance and index.
+    fn nearest_hint(&self, query: &Point3, hints: &[usize]) -> (f64, usize) {
         let q = PVec::new(query.x, query.y, query.z);
         let (mut best_sq, mut best_index) = (f64::INFINITY, usize::MAX);
         for &h in hints {
@@ -59,21 +131,44 @@ impl NearestVertexIndex {
                 (best_sq, best_index) = (d, h);
             }
         }
-        if best_sq > 0.0 {
-            let found = self.bvh.find_best(
-                best_sq,
-                |node: &BvhNode, _| {
-                    let d = (node.mins() - q).max(q - node.maxs()).max(PVec::ZERO);
-                    d.length_squared()
-                },
-                |leaf, _| Some(self.points[leaf as usize].distance_squared(q)),
-            );
-            if let Some((leaf, d_sq)) = found {
-                (best_sq, best_index) = (d_sq, leaf as usize);
-            }
-        }
-        (best_sq.sqrt(), best_index)
+        (best_sq, best_index)
     }
+
+    /// Best-first search of the hierarchy, bounded by the vertex found so
+    /// far (every box farther is pruned): the nearest vertex's distance and
+    /// index.
+    fn search_bvh(&self, query: &Point3, best_sq: f64, best_index: usize) -> (f64, usize) {
+        let q = PVec::new(query.x, query.y, query.z);
+        let found = self.bvh().find_best(
+            best_sq,
+            |node: &BvhNode, _| {
+                let d = (node.mins() - q).max(q - node.maxs()).max(PVec::ZERO);
+                d.length_squared()
+            },
+            |leaf, _| Some(self.points[leaf as usize].distance_squared(q)),
+        );
+        match found {
+            Some((leaf, d_sq)) => (d_sq.sqrt(), leaf as usize),
+            None => (best_sq.sqrt(), best_index),
+        }
+    }
+}
+
+/// A biased randomised insertion order: rounds of doubling size, each in
+/// Z-order, so that the points inserted early spread over the whole model
+/// (the triangulation stays well shaped, the cavities small) and each round
+/// is spatially coherent (point location stays short). Each vertex's round
+/// comes from a hash of its index: the order is the same on every run.
+fn insertion_order(coherent_order: &[usize]) -> Vec<usize> {
+    let round = |i: usize| {
+        let mut h = (i as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+        h = (h ^ (h >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        (h ^ (h >> 31)).leading_zeros()
+    };
+    let mut order = coherent_order.to_vec();
+    order.sort_by_key(|&i| std::cmp::Reverse(round(i)));
+    order
 }
 
 /// Vertex indices sorted by the Morton code of their cell in a 2^16 grid
@@ -98,7 +193,7 @@ fn morton_order(vertices: &[Point3]) -> Vec<usize> {
         m
     };
     let mut order: Vec<usize> = (0..vertices.len()).collect();
-    order.sort_by_key(|&i| (code(&vertices[i]), i));
+    order.sort_by_cached_key(|&i| (code(&vertices[i]), i));
     order
 }
 
@@ -106,6 +201,33 @@ fn morton_order(vertices: &[Point3]) -> Vec<usize> {
 mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn nearest_on_a_grid_equals_brute_force() {
+        // Degenerate: cospherical vertices everywhere, and equidistant ones.
+        let mut vertices = Vec::new();
+        for x in 0..12 {
+            for y in 0..12 {
+                vertices.push(Point3::new(x as f64, y as f64, 0.25 * ((x + y) % 2) as f64));
+            }
+        }
+        let index = NearestVertexIndex::new(&vertices);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..2000 {
+            let q = Point3::new(
+                rng.random_range(-30.0..40.0),
+                rng.random_range(-30.0..40.0),
+                rng.random_range(-30.0..30.0),
+            );
+            let brute = vertices
+                .iter()
+                .map(|v| (v - q).norm_squared())
+                .fold(f64::INFINITY, f64::min)
+                .sqrt();
+            let hint = rng.random_range(0..vertices.len());
+            assert_eq!(index.nearest(&q, &[hint]).0, brute);
+        }
+    }
 
     #[test]
     fn nearest_distance_equals_brute_force_for_any_hint() {
@@ -120,6 +242,8 @@ mod tests {
             })
             .collect();
         let index = NearestVertexIndex::new(&vertices);
+        let hierarchy = NearestVertexIndex::for_queries(&vertices, 1);
+        assert!(index.graph.is_some() && hierarchy.graph.is_none());
         for _ in 0..500 {
             let q = Point3::new(
                 rng.random_range(-80.0..80.0),
@@ -137,8 +261,17 @@ mod tests {
             ];
             let (d, i) = index.nearest(&q, &hints);
             assert_eq!(d, brute);
+            assert_eq!(hierarchy.nearest(&q, &hints).0, brute);
             assert_eq!((vertices[i] - q).norm(), brute);
         }
         assert_eq!(index.nearest(&vertices[3], &[3]), (0.0, 3));
+        // Far beyond the graph's range, the hierarchy answers.
+        let far = Point3::new(3.0e6, -2.0e6, 1.0e6);
+        let brute = vertices
+            .iter()
+            .map(|v| (v - far).norm())
+            .fold(f64::INFINITY, f64::min);
+        assert_eq!(index.nearest(&far, &[0]).0, brute);
+        assert_eq!(index.nearest_by_bvh(&far, &[0]).0, brute);
     }
 }
