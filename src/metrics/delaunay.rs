@@ -170,7 +170,8 @@ impl DelaunayGraph {
                 minima[lane] = minima[lane].min(distance_sq(v));
             }
             let nearest_sq = minima[0].min(minima[1]).min(minima[2].min(minima[3]));
-            if nearest_sq >= at_sq {
+            // (A NaN query ends here too.)
+            if nearest_sq >= at_sq || at_sq.is_nan() {
                 return WalkEnd::Nearest(self.original[at] as usize, at_sq);
             }
             let next = *ids

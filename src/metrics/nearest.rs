@@ -100,6 +100,10 @@ impl NearestVertexIndex {
         if best_sq == 0.0 {
             return (0.0, best_index);
         }
+        if best_index == usize::MAX {
+            // No hint at a finite distance: the hierarchy decides.
+            return self.search_bvh(query, best_sq, best_index);
+        }
         match self
             .graph
             .as_ref()
