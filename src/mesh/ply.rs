@@ -3,8 +3,8 @@
 use std::io::BufReader;
 use std::path::Path;
 
-use ply_rs_bw::parser::Parser;
-use ply_rs_bw::ply::{DefaultElement, Property};
+use ply_rs_bw::parser::{Parser, Reader};
+use ply_rs_bw::ply::{DefaultElement, Header, Property, PropertyAccess, PropertyAccessResult};
 
 use super::{Mesh, MeshFormat, push_fan};
 use crate::error::{Error, Result};
@@ -20,83 +20,83 @@ impl MeshFormat for PlyFormat {
 
     fn read(&self, path: &Path) -> Result<Mesh> {
         let file = std::fs::File::open(path).map_err(|e| Error::read(path, e))?;
-        let mut reader = BufReader::new(file);
-        let ply = Parser::<DefaultElement>::new()
-            .read_ply(&mut reader)
-            .map_err(|e| Error::data(path, format!("malformed PLY: {e}")))?;
-        let vertices = ply
-            .payload
-            .get("vertex")
-            .ok_or_else(|| Error::data(path, "PLY has no 'vertex' element"))?;
-        let declared = ply
-            .header
-            .elements
-            .get("vertex")
-            .map(|e| e.count)
-            .unwrap_or(0);
-        if vertices.len() != declared {
-            return Err(Error::data(
-                path,
-                format!(
-                    "PLY is truncated: header declares {declared} vertices, file has {}",
-                    vertices.len()
-                ),
-            ));
+        let malformed =
+            |e: ply_rs_bw::parser::ParseError| Error::data(path, format!("malformed PLY: {e}"));
+        let mut reader = Reader::new(BufReader::new(file));
+        let header = Parser::<PlyVertex>::new()
+            .read_header(&mut reader)
+            .map_err(malformed)?;
+        let (mut vertices, mut faces) = (None, None);
+        for element in header.elements.values() {
+            match element.name.as_str() {
+                "vertex" => {
+                    vertices = Some(
+                        Parser::<PlyVertex>::new()
+                            .read_payload_for_element(&mut reader, element, &header)
+                            .map_err(malformed)?,
+                    );
+                }
+                "face" => {
+                    faces = Some(
+                        Parser::<PlyFace>::new()
+                            .read_payload_for_element(&mut reader, element, &header)
+                            .map_err(malformed)?,
+                    );
+                }
+                _ => {
+                    // Read past elements the mesh has no use for.
+                    Parser::<DefaultElement>::new()
+                        .read_payload_for_element(&mut reader, element, &header)
+                        .map_err(malformed)?;
+                }
+            }
         }
+        let vertices = vertices.ok_or_else(|| Error::data(path, "PLY has no 'vertex' element"))?;
+        check_count(path, &header, "vertex", "vertices", vertices.len())?;
+        let declares = |name: &str| header.elements["vertex"].properties.contains_key(name);
+        let with_normals = declares("nx") && declares("ny") && declares("nz");
+        let with_colors = declares("red") && declares("green") && declares("blue");
         let mut mesh = Mesh::default();
-        let has = |name: &str| vertices.first().is_some_and(|v| v.contains_key(name));
-        let with_normals = has("nx") && has("ny") && has("nz");
-        let with_colors = has("red") && has("green") && has("blue");
+        mesh.vertices.reserve(vertices.len());
         let mut normals = Vec::new();
         let mut colors = Vec::new();
         for (i, v) in vertices.iter().enumerate() {
-            let coord = |name: &str| {
-                v.get(name).and_then(scalar).ok_or_else(|| {
+            let coord = |value: Option<f64>, name: &str| {
+                value.ok_or_else(|| {
                     Error::data(path, format!("vertex {i} has no numeric '{name}' property"))
                 })
             };
-            mesh.vertices
-                .push(Point3::new(coord("x")?, coord("y")?, coord("z")?));
+            mesh.vertices.push(Point3::new(
+                coord(v.x, "x")?,
+                coord(v.y, "y")?,
+                coord(v.z, "z")?,
+            ));
             if with_normals {
-                normals.push(Vector3::new(coord("nx")?, coord("ny")?, coord("nz")?));
+                normals.push(Vector3::new(
+                    coord(v.nx, "nx")?,
+                    coord(v.ny, "ny")?,
+                    coord(v.nz, "nz")?,
+                ));
             }
             if with_colors {
                 colors.push([
-                    color(coord("red")?),
-                    color(coord("green")?),
-                    color(coord("blue")?),
+                    color(coord(v.red, "red")?),
+                    color(coord(v.green, "green")?),
+                    color(coord(v.blue, "blue")?),
                 ]);
             }
         }
         mesh.normals = with_normals.then_some(normals);
         mesh.colors = with_colors.then_some(colors);
-        if let Some(faces) = ply.payload.get("face") {
-            let declared = ply
-                .header
-                .elements
-                .get("face")
-                .map(|e| e.count)
-                .unwrap_or(0);
-            if faces.len() != declared {
-                return Err(Error::data(
-                    path,
-                    format!(
-                        "PLY is truncated: header declares {declared} faces, file has {}",
-                        faces.len()
-                    ),
-                ));
-            }
+        if let Some(faces) = faces {
+            check_count(path, &header, "face", "faces", faces.len())?;
             for (f, face) in faces.iter().enumerate() {
-                let indices = face
-                    .get("vertex_indices")
-                    .or_else(|| face.get("vertex_index"))
-                    .and_then(index_list)
-                    .ok_or_else(|| {
-                        Error::data(
-                            path,
-                            format!("face {f} has no integer 'vertex_indices' list"),
-                        )
-                    })?;
+                let indices = face.indices.as_ref().ok_or_else(|| {
+                    Error::data(
+                        path,
+                        format!("face {f} has no integer 'vertex_indices' list"),
+                    )
+                })?;
                 if indices.len() < 3 {
                     return Err(Error::data(
                         path,
@@ -106,10 +106,92 @@ impl MeshFormat for PlyFormat {
                         ),
                     ));
                 }
-                push_fan(&mut mesh.faces, &indices);
+                push_fan(&mut mesh.faces, indices);
             }
         }
         Ok(mesh)
+    }
+}
+
+/// An error unless the file holds as many `element`s as its header declares.
+fn check_count(
+    path: &Path,
+    header: &Header,
+    element: &str,
+    plural: &str,
+    read: usize,
+) -> Result<()> {
+    let declared = header.elements.get(element).map_or(0, |e| e.count);
+    if read == declared {
+        return Ok(());
+    }
+    Err(Error::data(
+        path,
+        format!("PLY is truncated: header declares {declared} {plural}, file has {read}"),
+    ))
+}
+
+/// The vertex properties a mesh reads, each as it was found: `None` where
+/// the vertex has no such property or it is not a number. Parsed into
+/// directly, so that a vertex costs no map of its properties.
+#[derive(Default)]
+struct PlyVertex {
+    x: Option<f64>,
+    y: Option<f64>,
+    z: Option<f64>,
+    nx: Option<f64>,
+    ny: Option<f64>,
+    nz: Option<f64>,
+    red: Option<f64>,
+    green: Option<f64>,
+    blue: Option<f64>,
+}
+
+impl PropertyAccess for PlyVertex {
+    fn new() -> Self {
+        Self::default()
+    }
+
+    fn set_property(&mut self, name: &str, property: Property) -> PropertyAccessResult {
+        let slot = match name {
+            "x" => &mut self.x,
+            "y" => &mut self.y,
+            "z" => &mut self.z,
+            "nx" => &mut self.nx,
+            "ny" => &mut self.ny,
+            "nz" => &mut self.nz,
+            "red" => &mut self.red,
+            "green" => &mut self.green,
+            "blue" => &mut self.blue,
+            _ => return PropertyAccessResult::Ignored,
+        };
+        *slot = scalar(&property);
+        PropertyAccessResult::Set
+    }
+}
+
+/// A face's vertex indices (`vertex_indices`, or `vertex_index` as some
+/// writers name it); `None` where it has none, or they are not
+/// non-negative integers.
+#[derive(Default)]
+struct PlyFace {
+    indices: Option<Vec<u32>>,
+}
+
+impl PropertyAccess for PlyFace {
+    fn new() -> Self {
+        Self::default()
+    }
+
+    fn set_property(&mut self, name: &str, property: Property) -> PropertyAccessResult {
+        if name != "vertex_indices" && name != "vertex_index" {
+            return PropertyAccessResult::Ignored;
+        }
+        // `vertex_indices` wins where a face has both.
+        if name == "vertex_indices" || self.indices.is_none() {
+            self.indices = index_list(&property);
+        }
+        PropertyAccessResult::Set
     }
 }
 
