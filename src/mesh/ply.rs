@@ -3,8 +3,10 @@
 use std::io::BufReader;
 use std::path::Path;
 
-use ply_rs_bw::parser::{Parser, Reader};
-use ply_rs_bw::ply::{DefaultElement, Header, Property, PropertyAccess, PropertyAccessResult};
+use ply_rs_bw::parser::{ParseError, Parser, Reader};
+use ply_rs_bw::ply::{
+    DefaultElement, ElementDef, Header, Property, PropertyAccess, PropertyAccessResult,
+};
 
 use super::{Mesh, MeshFormat, push_fan};
 use crate::error::{Error, Result};
@@ -20,35 +22,23 @@ impl MeshFormat for PlyFormat {
 
     fn read(&self, path: &Path) -> Result<Mesh> {
         let file = std::fs::File::open(path).map_err(|e| Error::read(path, e))?;
-        let malformed =
-            |e: ply_rs_bw::parser::ParseError| Error::data(path, format!("malformed PLY: {e}"));
+        let malformed = |e: ParseError| Error::data(path, format!("malformed PLY: {e}"));
         let mut reader = Reader::new(BufReader::new(file));
         let header = Parser::<PlyVertex>::new()
             .read_header(&mut reader)
             .map_err(malformed)?;
-        let (mut vertices, mut faces) = (None, None);
+        let mut vertices: Option<Vec<PlyVertex>> = None;
+        let mut faces: Option<Vec<PlyFace>> = None;
         for element in header.elements.values() {
             match element.name.as_str() {
                 "vertex" => {
-                    vertices = Some(
-                        Parser::<PlyVertex>::new()
-                            .read_payload_for_element(&mut reader, element, &header)
-                            .map_err(malformed)?,
-                    );
+                    vertices = Some(payload(&mut reader, element, &header).map_err(malformed)?)
                 }
-                "face" => {
-                    faces = Some(
-                        Parser::<PlyFace>::new()
-                            .read_payload_for_element(&mut reader, element, &header)
-                            .map_err(malformed)?,
-                    );
-                }
-                _ => {
-                    // Read past elements the mesh has no use for.
-                    Parser::<DefaultElement>::new()
-                        .read_payload_for_element(&mut reader, element, &header)
-                        .map_err(malformed)?;
-                }
+                "face" => faces = Some(payload(&mut reader, element, &header).map_err(malformed)?),
+                // Read past elements the mesh has no use for.
+                _ => drop(
+                    payload::<DefaultElement>(&mut reader, element, &header).map_err(malformed)?,
+                ),
             }
         }
         let vertices = vertices.ok_or_else(|| Error::data(path, "PLY has no 'vertex' element"))?;
@@ -111,6 +101,15 @@ impl MeshFormat for PlyFormat {
         }
         Ok(mesh)
     }
+}
+
+/// The records of `element`, parsed into `E`.
+fn payload<E: PropertyAccess>(
+    reader: &mut Reader<BufReader<std::fs::File>>,
+    element: &ElementDef,
+    header: &Header,
+) -> std::result::Result<Vec<E>, ParseError> {
+    Parser::<E>::new().read_payload_for_element(reader, element, header)
 }
 
 /// An error unless the file holds as many `element`s as its header declares.
