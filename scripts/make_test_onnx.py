@@ -15,6 +15,9 @@ Files written into --out:
   wrong_names.onnx    input `points` renamed `xyz`
   wrong_shape.onnx    `points` is [B, N, 4]
   wrong_keypoints.onnx  output [B, N, 5, 3]
+  tuned.onnx          tiny.onnx with voting settings in its metadata
+                      (`posebench.voting`: theta 0.9, vote refinement)
+  bad_voting.onnx     tiny.onnx whose `posebench.voting` has theta 2
   reference.json      inputs (B = 3, N = 50) and onnxruntime's output of tiny.onnx
 
 and models of the refiner stage's contract (README, "The learned refiner"):
@@ -46,7 +49,11 @@ OBJECTS = 6
 HIDDEN = 32
 
 
-def build(point_dims=3, keypoints=9, points_name="points", seed=0):
+#: The voting settings of tuned.onnx (posebench.voting).
+TUNED_VOTING = {"theta": 0.9, "refine": True}
+
+
+def build(point_dims=3, keypoints=9, points_name="points", seed=0, metadata=None):
     rng = np.random.default_rng(seed)
     features = point_dims + 6
     init = [
@@ -103,7 +110,7 @@ def build(point_dims=3, keypoints=9, points_name="points", seed=0):
             "directions", TensorProto.FLOAT, ["B", "N", keypoints, 3]
         )
     ]
-    return finish(helper.make_graph(nodes, "posebench_test_mlp", inputs, outputs, init))
+    return finish(helper.make_graph(nodes, "posebench_test_mlp", inputs, outputs, init), metadata)
 
 
 def finish(graph, metadata=None):
@@ -183,6 +190,8 @@ def main():
     onnx.save(build(points_name="xyz"), args.out / "wrong_names.onnx")
     onnx.save(build(point_dims=4), args.out / "wrong_shape.onnx")
     onnx.save(build(keypoints=5), args.out / "wrong_keypoints.onnx")
+    onnx.save(build(metadata={"posebench.voting": json.dumps(TUNED_VOTING)}), args.out / "tuned.onnx")
+    onnx.save(build(metadata={"posebench.voting": json.dumps({"theta": 2.0, "refine": False})}), args.out / "bad_voting.onnx")
     onnx.save(build_refiner(), args.out / "refiner.onnx")
     onnx.save(build_refiner(objects=None), args.out / "refiner_no_objects.onnx")
     onnx.save(build_refiner(translation_width=4), args.out / "refiner_wrong_output.onnx")

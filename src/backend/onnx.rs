@@ -21,7 +21,10 @@
 //!
 //! A model whose metadata has [`OBJECT_IDS_KEY`] (as `scripts/train.py`
 //! writes it) is checked against the keypoints' objects
-//! ([`OnnxModel::check_objects`]).
+//! ([`OnnxModel::check_objects`]). A model whose metadata has
+//! [`VOTING_KEY`] (as `scripts/export_onnx.py --voting-theta` writes it)
+//! carries the voting settings it was tuned with on validation data
+//! ([`tuned_voting`]); run-eval uses them where its flags do not say.
 //!
 //! # Where ONNX Runtime comes from
 //!
@@ -78,6 +81,45 @@ pub struct OnnxModel {
 /// The metadata key under which `scripts/train.py` records the object ids
 /// a network was trained on, in `obj_index` order (a JSON list).
 pub const OBJECT_IDS_KEY: &str = "posebench.keypoint_obj_ids";
+
+/// The metadata key of the voting settings a network was tuned with
+/// (`scripts/export_onnx.py --voting-theta COS [--vote-refine]`), a JSON
+/// object `{"theta": COS, "refine": BOOL}`.
+pub const VOTING_KEY: &str = "posebench.voting";
+
+/// Voting settings recorded in a network: the vote threshold suits the
+/// network's angular error, so it is chosen for each network on validation
+/// data (the paper's 0.999 suits a network of about a degree).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TunedVoting {
+    /// The vote threshold on the cosine (`--theta`).
+    pub theta: f64,
+    /// Re-fit each voted keypoint over its voters (`--vote-refine`).
+    pub refine: bool,
+}
+
+/// The voting settings the model at `path` records ([`VOTING_KEY`]), when
+/// it records them.
+pub fn tuned_voting(path: &Path) -> Result<Option<TunedVoting>> {
+    let (_, session) = SessionPool::open(path)?;
+    let tuned: Option<TunedVoting> = read_metadata(
+        &session,
+        path,
+        VOTING_KEY,
+        r#"voting settings ({"theta": cosine, "refine": true or false})"#,
+    )?;
+    match tuned {
+        Some(t) if !(-1.0..=1.0).contains(&t.theta) => Err(Error::data(
+            path,
+            format!(
+                "metadata '{VOTING_KEY}': theta {} is not a cosine (between -1 and 1)",
+                t.theta
+            ),
+        )),
+        _ => Ok(tuned),
+    }
+}
 
 /// Finds the ONNX Runtime shared library (see the module documentation).
 pub fn find_onnxruntime() -> Result<PathBuf> {

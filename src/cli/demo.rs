@@ -1,15 +1,16 @@
 //! `posebench demo`: the method end to end on the synthetic dataset.
 //!
-//! Generates the synthetic dataset if it is missing, runs run-eval with the
-//! shipped network ([`SHIPPED_MODEL`], or `--backend`) on its `lm`-style
-//! scene (1) and its `lmo`-style scene (2), and prints both per-object
-//! tables.
+//! Generates the synthetic test set if it is missing (by default the shipped
+//! networks' held-out one: `synth --seed 101 --images 300`, never used in
+//! their training or model selection), runs run-eval with the shipped
+//! network ([`SHIPPED_MODEL`], or `--backend`) on its `lm`-style scene (1)
+//! and its `lmo`-style scene (2), and prints both per-object tables.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use posebench::backend::onnx::find_project_file;
-use posebench::dataset::DatasetKind;
+use posebench::dataset::{DatasetKind, PROVENANCE_FILE, read_provenance};
 use posebench::report::{RunReport, TableMarkdown};
 use posebench::run::RunConfig;
 use posebench::synth::{SynthConfig, generate};
@@ -20,6 +21,14 @@ use super::run_eval::{self, MethodArgs};
 /// The trained network that ships with posebench (model card beside it).
 pub const SHIPPED_MODEL: &str = "data/models/pkvnet-synth.onnx";
 
+/// The seed of the demo's test set: the shipped networks' held-out set
+/// (their model cards' `held_out_seed_101`).
+pub const DEMO_DATASET_SEED: u64 = 101;
+
+/// Images per scene of the demo's test set: 300 lm-style and about 1,800
+/// lmo-style targets, enough to tell one point of ADD(-S) apart.
+pub const DEMO_IMAGES: usize = 300;
+
 /// Arguments of `demo`.
 #[derive(clap::Args)]
 pub struct Args {
@@ -29,6 +38,14 @@ pub struct Args {
     /// directories (`lm/`, `lmo/`).
     #[arg(long, value_name = "DIR", default_value = "results/demo")]
     out: PathBuf,
+    /// Seed of the synthetic test set (`synth --seed`).
+    ///
+    /// The default, 101, is the shipped networks' held-out test set.
+    #[arg(long, value_name = "N", default_value_t = DEMO_DATASET_SEED)]
+    dataset_seed: u64,
+    /// Images per scene of the synthetic test set (`synth --images`).
+    #[arg(long, value_name = "N", default_value_t = DEMO_IMAGES)]
+    images: usize,
     /// Backend, as run-eval takes it (default: the shipped network).
     ///
     /// The shipped network is `onnx:data/models/pkvnet-synth.onnx`, looked
@@ -42,7 +59,14 @@ pub struct Args {
 /// Runs `demo`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let dataset = args.out.join("synthetic");
-    ensure_dataset(&dataset)?;
+    ensure_dataset(
+        &dataset,
+        &SynthConfig {
+            seed: args.dataset_seed,
+            test_images: args.images,
+            ..SynthConfig::default()
+        },
+    )?;
     let spec = match &args.backend {
         Some(backend) => {
             println!("backend: {backend}");
@@ -87,15 +111,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Makes the synthetic dataset at `dir` unless it is there.
-fn ensure_dataset(dir: &Path) -> anyhow::Result<()> {
-    if dir.join("posebench.json").is_file() {
-        println!("dataset: {} (already there)", dir.display());
+/// Makes the synthetic dataset of `config` at `dir` unless it is there; a
+/// dataset there made otherwise is an error (the demo would report on
+/// another test set than it says).
+fn ensure_dataset(dir: &Path, config: &SynthConfig) -> anyhow::Result<()> {
+    let wanted = config.command_line();
+    if let Some(provenance) = read_provenance(dir)? {
+        if !provenance.generator.ends_with(&wanted) {
+            anyhow::bail!(
+                "{}: this dataset was made by `{}`, the demo's is `posebench {wanted}`: \
+                 remove the folder, pass another --out, or pass the dataset's --dataset-seed and --images",
+                dir.join(PROVENANCE_FILE).display(),
+                provenance.generator
+            );
+        }
+        println!(
+            "dataset: {} (already there: `posebench {wanted}`)",
+            dir.display()
+        );
         return Ok(());
     }
-    let summary = generate(dir, &SynthConfig::default(), &progress_bar())?;
+    let summary = generate(dir, config, &progress_bar())?;
     println!(
-        "dataset: wrote {} ({} images, {} targets)",
+        "dataset: wrote {} (`posebench {wanted}`: {} images, {} targets)",
         dir.display(),
         summary.images,
         summary.targets

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use posebench::backend::onnx::DEFAULT_BATCH;
+use posebench::backend::onnx::tuned_voting;
 use posebench::backend::{BackendSpec, ModelSpec};
 use posebench::dataset::DatasetKind;
 use posebench::dataset::TargetSet;
@@ -131,16 +132,23 @@ pub struct MethodArgs {
     #[arg(long, value_name = "M", default_value_t = DEFAULT_HYPOTHESES)]
     pub hypotheses: usize,
     /// Vote threshold on the cosine of h - p and the vector.
-    #[arg(long, value_name = "COS", default_value_t = DEFAULT_THETA)]
-    pub theta: f64,
+    ///
+    /// Default: the network's own, where its metadata records the voting
+    /// it was tuned with (`posebench.voting`, as the shipped network does),
+    /// else 0.999 (the paper's).
+    #[arg(long, value_name = "COS")]
+    pub theta: Option<f64>,
     /// Stop drawing hypotheses at this RANSAC confidence.
     ///
     /// With 1 every keypoint draws `--hypotheses`.
     #[arg(long, value_name = "P", default_value_t = DEFAULT_CONFIDENCE)]
     pub ransac_confidence: f64,
     /// Re-fit each voted keypoint by least squares over its voters.
-    #[arg(long)]
-    pub vote_refine: bool,
+    ///
+    /// `--vote-refine` alone means true. Default: the network's own, where
+    /// its metadata records it (`posebench.voting`), else false.
+    #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true")]
+    pub vote_refine: Option<bool>,
     /// Refiners in order: icp, net:MODEL.onnx[,iterations=N].
     ///
     /// Stages separated by commas, applied in order: `icp` is point-to-point
@@ -253,16 +261,30 @@ impl MethodArgs {
     }
 
     /// The method's config for `model` from the flags.
+    /// Voting settings not given by a flag come from the network's metadata
+    /// ([`tuned_voting`]), else from the paper's defaults.
     fn config(&self, model: ModelSpec) -> anyhow::Result<MethodConfig> {
+        let tuned = match &model {
+            ModelSpec::Onnx(path) if self.theta.is_none() || self.vote_refine.is_none() => {
+                tuned_voting(path)?
+            }
+            _ => None,
+        };
         Ok(MethodConfig {
-            model,
             points: self.points,
             voting: VotingSettings {
                 hypotheses: self.hypotheses,
-                theta: self.theta,
+                theta: self
+                    .theta
+                    .or(tuned.map(|t| t.theta))
+                    .unwrap_or(DEFAULT_THETA),
                 confidence: self.ransac_confidence,
-                refine: self.vote_refine,
+                refine: self
+                    .vote_refine
+                    .or(tuned.map(|t| t.refine))
+                    .unwrap_or(false),
             },
+            model,
             refiners: parse_refiners(&self.refine)?,
             masks: self.masks.clone(),
             keypoints: self.keypoints.clone(),

@@ -21,8 +21,7 @@ mod targets;
 pub use bop::{BopReader, TARGETS_FILE};
 pub use catalogue::{DatasetKind, linemod_object_name};
 pub use linemod_preprocessed::LinemodPreprocessedReader;
-pub(crate) use provenance::read_provenance;
-pub use provenance::{PROVENANCE_FILE, Provenance};
+pub use provenance::{PROVENANCE_FILE, Provenance, read_provenance};
 pub use targets::{TargetSet, parse_split_list, parse_targets_file, select_targets};
 
 use std::collections::{BTreeMap, BTreeSet};

@@ -32,7 +32,7 @@ pub struct Provenance {
 }
 
 /// Reads a dataset folder's `posebench.json`, if it has one.
-pub(crate) fn read_provenance(root: &Path) -> Result<Option<Provenance>> {
+pub fn read_provenance(root: &Path) -> Result<Option<Provenance>> {
     let path = root.join(PROVENANCE_FILE);
     if path.is_file() {
         Ok(Some(super::bop::read_json(&path)?))

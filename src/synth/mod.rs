@@ -85,6 +85,17 @@ impl Default for SynthConfig {
     }
 }
 
+impl SynthConfig {
+    /// The `synth` command line of this configuration, as `posebench.json`
+    /// records it after the version (without `--out`).
+    pub fn command_line(&self) -> String {
+        format!(
+            "synth --seed {} --images {} --train-images {} --fused-images {}",
+            self.seed, self.test_images, self.train_images, self.fused_images
+        )
+    }
+}
+
 /// The two scene styles.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum SceneStyle {
@@ -559,12 +570,9 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
     write_json(&root.join(TARGETS_FILE), &targets)?;
     let provenance = Provenance {
         generator: format!(
-            "posebench {} synth --seed {} --images {} --train-images {} --fused-images {}",
+            "posebench {} {}",
             env!("CARGO_PKG_VERSION"),
-            config.seed,
-            config.test_images,
-            config.train_images,
-            config.fused_images
+            config.command_line()
         ),
         kind: Some("lm".to_string()),
         depth: "synthetic: rendered from the ground truth with a seeded sensor-noise model"

@@ -531,7 +531,7 @@ fn the_installed_command_runs_the_demo_from_any_folder() {
     std::fs::create_dir_all(&elsewhere).unwrap();
     let output = std::process::Command::new(prefix.join("bin/posebench"))
         .current_dir(&elsewhere)
-        .args(["demo", "--out", "demo"])
+        .args(["demo", "--images", "10", "--out", "demo"])
         .output()
         .unwrap();
     assert!(

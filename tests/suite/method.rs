@@ -283,15 +283,17 @@ fn bad_method_settings_exit_2_with_one_line() {
     }
 }
 
-/// Runs `demo ARGS` on a copy of the test dataset (so that the demo does
-/// not generate its own); returns the demo folder and what it printed.
+/// Runs `demo ARGS` on a copy of the test dataset (the default `synth`,
+/// named by `--dataset-seed 0 --images 30`, so that the demo does not
+/// generate its own held-out set); returns the demo folder and what it
+/// printed.
 fn demo(args: &[&str]) -> (tempfile::TempDir, PathBuf, String) {
     let tmp = tempfile::tempdir().unwrap();
     let demo = tmp.path().join("demo");
     std::fs::create_dir_all(&demo).unwrap();
     common::copy_tree(synth(), &demo.join("synthetic"));
     let assert = posebench()
-        .args(["demo", "--out"])
+        .args(["demo", "--dataset-seed", "0", "--images", "30", "--out"])
         .arg(&demo)
         .args(args)
         .assert()
@@ -332,6 +334,29 @@ fn the_demo_runs_the_shipped_network_by_default_and_prints_both_tables() {
         let (mean, _) = ad(&demo.join(kind));
         assert!(mean >= stated - 1e-9, "{kind}: {mean} < {stated}");
     }
+}
+
+#[test]
+fn the_demo_refuses_a_dataset_other_than_the_one_it_names() {
+    let tmp = tempfile::tempdir().unwrap();
+    let demo = tmp.path().join("demo");
+    std::fs::create_dir_all(&demo).unwrap();
+    common::copy_tree(synth(), &demo.join("synthetic"));
+    // The demo's own test set is the held-out one (seed 101, 300 images);
+    // the copy is the default synth (seed 0, 30 images).
+    let assert = posebench()
+        .args(["demo", "--backend", "oracle", "--out"])
+        .arg(&demo)
+        .assert()
+        .code(2);
+    let stderr = String::from_utf8(assert.get_output().stderr.clone()).unwrap();
+    assert!(
+        stderr.contains("posebench.json: this dataset was made by `posebench")
+            && stderr.contains("synth --seed 0 --images 30")
+            && stderr.contains("the demo's is `posebench synth --seed 101 --images 300"),
+        "{stderr}"
+    );
+    assert!(!demo.join("lm").exists());
 }
 
 #[test]
@@ -443,6 +468,51 @@ fn the_onnx_backend_gives_what_onnxruntime_in_python_gives() {
             assert!((norm - 1.0).abs() < 1e-5);
         }
     }
+}
+
+#[test]
+fn a_network_that_records_its_voting_settings_votes_with_them_unless_the_flags_say() {
+    let Some(dir) = common::onnx_models() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let voting = |model: &str, args: &[&str]| {
+        let out = tmp.path().join(model);
+        let backend = format!("onnx:{}", dir.join(model).display());
+        run_eval(
+            synth(),
+            &out,
+            &[&["--backend", &backend, "--scenes", "1"], args].concat(),
+        )
+        .success();
+        let s = summary(&out)["pipeline"].clone();
+        std::fs::remove_dir_all(&out).unwrap();
+        (
+            s["theta"].as_f64().unwrap(),
+            s["vote_refine"].as_bool().unwrap(),
+        )
+    };
+    // tuned.onnx records theta 0.9 and vote refinement (posebench.voting).
+    assert_eq!(voting("tuned.onnx", &[]), (0.9, true));
+    assert_eq!(voting("tuned.onnx", &["--theta", "0.99"]), (0.99, true));
+    assert_eq!(
+        voting("tuned.onnx", &["--vote-refine", "false"]),
+        (0.9, false)
+    );
+    // A network without them votes with the paper's.
+    assert_eq!(voting("tiny.onnx", &[]), (0.999, false));
+    assert_eq!(voting("tiny.onnx", &["--vote-refine"]), (0.999, true));
+    // Settings that are no cosine: an error that names the file and the key.
+    let bad = tmp.path().join("bad");
+    let backend = format!("onnx:{}", dir.join("bad_voting.onnx").display());
+    let assert = run_eval(synth(), &bad, &["--backend", &backend]).code(2);
+    let stderr = String::from_utf8(assert.get_output().stderr.clone()).unwrap();
+    assert!(
+        stderr.contains("bad_voting.onnx")
+            && stderr.contains("metadata 'posebench.voting': theta 2 is not a cosine"),
+        "{stderr}"
+    );
+    assert!(!bad.exists());
 }
 
 #[test]

@@ -125,6 +125,13 @@ fn the_shipped_model_scores_what_its_model_card_says() {
         let s = summary(&out);
         let label = format!("scene {scene}, refine {}", entry["refine"]);
         assert_eq!(s["targets"], entry["targets"], "{label}");
+        // The voting settings the card states are the ones the network
+        // records (posebench.voting), which run-eval used.
+        assert_eq!(s["pipeline"]["theta"], card["voting"]["theta"], "{label}");
+        assert_eq!(
+            s["pipeline"]["vote_refine"], card["voting"]["refine"],
+            "{label}"
+        );
         let measured = s["ad"]["mean_object"].as_f64().unwrap();
         let stated = entry["ad_mean_object"].as_f64().unwrap();
         assert!(
