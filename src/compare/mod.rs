@@ -210,6 +210,9 @@ pub struct Table {
     pub rows: Vec<u32>,
     /// Object ids treated as symmetric (ADD-S) by the metric.
     pub symmetric: Vec<u32>,
+    /// The first run's dataset's own object names, where it names them (a
+    /// synthetic dataset's); LINEMOD's names label the other rows.
+    pub object_names: BTreeMap<u32, String>,
     /// The columns: published first, then runs in the given order.
     pub columns: Vec<Column>,
     /// What the checks of the published columns found.
@@ -256,8 +259,11 @@ impl Table {
 
     /// The row label of an object.
     pub fn object_label(&self, obj_id: u32) -> String {
-        let name =
-            linemod_object_name(obj_id).map_or_else(|| format!("object {obj_id}"), str::to_string);
+        let name = match self.object_names.get(&obj_id) {
+            Some(name) => name.clone(),
+            None => linemod_object_name(obj_id)
+                .map_or_else(|| format!("object {obj_id}"), str::to_string),
+        };
         if self.symmetric.contains(&obj_id) {
             format!("{name}*")
         } else {
@@ -344,6 +350,12 @@ fn build_table(
     let mut columns = Vec::new();
     let mut notes = Vec::new();
     let reference = runs.first();
+    if let Some(objects) = reference.and_then(|r| r.objects_not_linemods()) {
+        notes.push(format!(
+            "the rows are the objects of {}'s dataset ({objects}), not LINEMOD's, whatever their ids",
+            runs[0].name
+        ));
+    }
     if settings.metric.is_add_or_adds() {
         for p in published.iter().filter(|p| p.benchmark == benchmark) {
             let unlike = reference.and_then(|r| unlike_published(r, p));
@@ -467,6 +479,10 @@ fn build_table(
         metric: settings.metric,
         rows,
         symmetric,
+        object_names: runs
+            .first()
+            .map(|r| r.object_names.clone())
+            .unwrap_or_default(),
         unlike_published,
         mixed_runs,
         reference: reference.map(|r| run_rules(r)),
@@ -510,6 +526,12 @@ fn published_rules(p: &PublishedColumn) -> String {
 /// Why published column `p` is not like for like with run `r`, or `None`
 /// when it was scored under the run's protocol on the run's target set.
 fn unlike_published(r: &RunDirectory, p: &PublishedColumn) -> Option<String> {
+    if let Some(objects) = r.objects_not_linemods() {
+        return Some(format!(
+            "run {}: its dataset's objects are not LINEMOD's ({objects}); {} column: LINEMOD's objects",
+            r.name, p.label
+        ));
+    }
     let same_protocol =
         p.protocol.as_deref() == Some(r.protocol.as_str()) && r.misses_override().is_none();
     let same_targets = p.targets.is_some() && p.targets.as_deref() == r.target_set();

@@ -9,7 +9,7 @@ use serde::Deserialize;
 use serde_json::Value;
 
 use super::{AccuracyCurve, Metric};
-use crate::dataset::{Dataset, DatasetKind};
+use crate::dataset::{Dataset, DatasetKind, linemod_object_name};
 use crate::error::{Error, Result, read_file};
 use crate::evaluation::criteria::{CRITERIA, Criterion, TargetValue};
 use crate::evaluation::{Evaluation, ad_curve_thresholds};
@@ -43,6 +43,9 @@ pub struct RunDirectory {
     pub dataset_root: Option<PathBuf>,
     /// Where its poses came from (`poses:FILE.csv`, `oracle`, `onnx:...`).
     pub backend: String,
+    /// The dataset's own names of its objects, where it names them (a
+    /// synthetic dataset's); empty for LINEMOD's objects.
+    pub object_names: BTreeMap<u32, String>,
     /// Protocol name.
     pub protocol: String,
     /// Protocol settings, as written.
@@ -92,12 +95,26 @@ impl RunDirectory {
         }
     }
 
+    /// The objects of the run's dataset that are not LINEMOD's, whatever
+    /// their ids (`"1 lblock, 5 mug"`: the dataset names them otherwise);
+    /// `None` when it names none so.
+    pub fn objects_not_linemods(&self) -> Option<String> {
+        let others: Vec<String> = self
+            .object_names
+            .iter()
+            .filter(|&(&id, name)| linemod_object_name(id) != Some(name.as_str()))
+            .map(|(id, name)| format!("{id} {name}"))
+            .collect();
+        (!others.is_empty()).then(|| others.join(", "))
+    }
+
     /// What must agree between runs of one table.
-    pub fn settings_key(&self) -> (String, String, Vec<u32>) {
+    pub fn settings_key(&self) -> (String, String, Vec<u32>, Option<String>) {
         (
             self.protocol.clone(),
             self.protocol_settings.to_string(),
             self.scenes.clone(),
+            self.objects_not_linemods(),
         )
     }
 
@@ -122,6 +139,13 @@ impl RunDirectory {
         }
         if self.scenes != other.scenes {
             parts.push(format!("scenes ({:?} vs {:?})", self.scenes, other.scenes));
+        }
+        let objects = |r: &RunDirectory| {
+            r.objects_not_linemods()
+                .unwrap_or_else(|| "LINEMOD's".to_string())
+        };
+        if objects(self) != objects(other) {
+            parts.push(format!("objects ({} vs {})", objects(self), objects(other)));
         }
         parts.join(" and ")
     }
@@ -273,6 +297,11 @@ impl RunDirectory {
             kind: dataset.kind,
             dataset_root: Some(dataset.root.clone()),
             backend: format!("poses:{}", source.display()),
+            object_names: dataset
+                .provenance
+                .as_ref()
+                .map(|p| p.object_names.clone())
+                .unwrap_or_default(),
             protocol: evaluation.settings.protocol.name().to_string(),
             protocol_settings,
             scenes: scenes.into_iter().collect(),
@@ -290,6 +319,31 @@ impl RunDirectory {
             },
         })
     }
+}
+
+/// The dataset's object names of a `summary.json` (`dataset.object_names`,
+/// absent for a dataset that does not name its objects).
+fn object_names(path: &Path, summary: &Value) -> Result<BTreeMap<u32, String>> {
+    let Some(names) = summary.pointer("/dataset/object_names") else {
+        return Ok(BTreeMap::new());
+    };
+    let malformed = || {
+        Error::data(
+            path,
+            format!("dataset.object_names is not a map of object ids to names: {names}"),
+        )
+    };
+    names
+        .as_object()
+        .ok_or_else(malformed)?
+        .iter()
+        .map(|(id, name)| {
+            Ok((
+                id.parse().map_err(|_| malformed())?,
+                name.as_str().ok_or_else(malformed)?.to_string(),
+            ))
+        })
+        .collect()
 }
 
 /// Reads the run directory `dir` under the label `name`.
@@ -432,6 +486,7 @@ pub fn parse_run(name: &str, dir: &Path, summary: &[u8], targets: &[u8]) -> Resu
             .and_then(Value::as_str)
             .map(PathBuf::from),
         backend: summary["backend"].as_str().unwrap_or_default().to_string(),
+        object_names: object_names(&summary_path, &summary)?,
         protocol: field("/protocol")?.as_str().unwrap_or_default().to_string(),
         protocol_settings: field("/protocol_settings")?.clone(),
         scenes,

@@ -83,6 +83,10 @@ struct DatasetSummary {
     /// Where the depth comes from, when posebench made the dataset or its depth.
     depth: Option<String>,
     provenance: Option<String>,
+    /// The dataset's own names of its objects (`posebench.json`), where it
+    /// names them: compare-methods labels the rows with them.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    object_names: BTreeMap<u32, String>,
     /// The scenes whose targets were scored.
     scenes: Vec<u32>,
 }
@@ -197,6 +201,12 @@ impl RunReport for SummaryJson {
                 split: run.dataset.split.name(),
                 depth: run.dataset.provenance.as_ref().map(|p| p.depth.clone()),
                 provenance: run.dataset.provenance.as_ref().map(|p| p.generator.clone()),
+                object_names: run
+                    .dataset
+                    .provenance
+                    .as_ref()
+                    .map(|p| p.object_names.clone())
+                    .unwrap_or_default(),
                 scenes: run
                     .dataset
                     .targets

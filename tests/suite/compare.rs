@@ -346,6 +346,64 @@ fn mixed_protocols_are_refused_or_marked() {
     assert!(md.contains("D (marked †) differs from A in protocol (bop vs densefusion)"));
 }
 
+/// A copy of fixture `name` whose `summary.json` says its dataset names
+/// its objects (as a synthetic dataset's does).
+fn with_object_names(tmp: &Path, name: &str, names: Value) -> PathBuf {
+    let dir = tmp.join(format!("{name}-named"));
+    std::fs::create_dir_all(&dir).unwrap();
+    for file in ["targets.csv", "summary.json"] {
+        std::fs::copy(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join(fixture(name))
+                .join(file),
+            dir.join(file),
+        )
+        .unwrap();
+    }
+    let path = dir.join("summary.json");
+    let mut summary: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    summary["dataset"]["object_names"] = names;
+    std::fs::write(&path, serde_json::to_vec(&summary).unwrap()).unwrap();
+    dir
+}
+
+#[test]
+fn a_dataset_of_other_objects_labels_the_rows_and_marks_the_published_columns() {
+    let tmp = tempfile::tempdir().unwrap();
+    let named = with_object_names(
+        tmp.path(),
+        "lm-a",
+        serde_json::json!({"1": "lblock", "2": "benchvise"}),
+    );
+    let out = compare(tmp.path(), &[format!("--run=S={}", named.display())]);
+    let md = std::fs::read_to_string(out.join("linemod.md")).unwrap();
+    // The dataset's own name labels its row; an id it names as LINEMOD does keeps it.
+    assert!(md.contains("| lblock |") && !md.contains("| ape |"), "{md}");
+    assert!(md.contains("| benchvise |"), "{md}");
+    assert!(
+        md.contains("the rows are the objects of S's dataset (1 lblock), not LINEMOD's"),
+        "{md}"
+    );
+    // Every published column is of LINEMOD's objects: unlike, marked.
+    assert!(md.contains("PVN3D ‡"), "{md}");
+    assert!(
+        md.contains("its dataset's objects are not LINEMOD's (1 lblock)"),
+        "{md}"
+    );
+    // Beside a run on LINEMOD's objects: not like for like.
+    let stderr = compare_fails(
+        &[
+            format!("--run=A={}", fixture("lm-a")),
+            format!("--run=S={}", named.display()),
+        ],
+        &tmp.path().join("refused"),
+    );
+    assert!(
+        stderr.contains("differ in objects (LINEMOD's vs 1 lblock)"),
+        "{stderr}"
+    );
+}
+
 #[test]
 fn other_metrics_have_no_published_columns() {
     let tmp = tempfile::tempdir().unwrap();
