@@ -147,7 +147,13 @@ pub struct MethodArgs {
     ///
     /// `--vote-refine` alone means true. Default: the network's own, where
     /// its metadata records it (`posebench.voting`), else false.
-    #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true")]
+    #[arg(
+        long,
+        value_name = "BOOL",
+        num_args = 0..=1,
+        default_missing_value = "true",
+        hide_possible_values = true
+    )]
     pub vote_refine: Option<bool>,
     /// Refiners in order: icp, net:MODEL.onnx[,iterations=N].
     ///
