@@ -25,7 +25,10 @@ between the model points under the refined pose and under the ground truth
 (for a symmetric object, to the nearest ground-truth-posed model point:
 ADD-S), summed over --iterations refinement steps, each step starting from
 the previous one's pose with the gradient cut (as DenseFusion's training
-does). Every random step is seeded by --seed.
+does); plus, weighted by --correspondence-weight, the mean distance between
+the points' predicted model coordinates and their true ones (objects without
+symmetries; see scripts/pkvnet/refiner.py). Every random step is seeded by
+--seed.
 """
 
 import argparse
@@ -39,7 +42,16 @@ import numpy as np
 import torch
 from pkvnet import data as samples_io
 from pkvnet.export import ExportError, export_checked
-from pkvnet.refiner import INPUTS, OUTPUTS, PoseRefiner, RefinerConfig, refine_step, to_model_frame
+from pkvnet.refiner import (
+    INPUTS,
+    OUTPUTS,
+    PoseRefiner,
+    RefinerConfig,
+    correspondence_error,
+    refine_step,
+    refine_step_for_training,
+    to_model_frame,
+)
 from train import TrainingError, configure_torch, write_atomic, write_text, write_training_log
 
 
@@ -56,6 +68,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--rotation-deg", type=float, default=15.0, help="largest rotation of the training perturbations")
     p.add_argument("--translation-mm", type=float, default=15.0, help="largest translation per axis of the perturbations")
     p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (cosine decay to 1/20 of it)")
+    p.add_argument(
+        "--correspondence-weight",
+        type=float,
+        default=1.0,
+        help="weight of the point-wise loss (predicted against true model coordinates) beside the pose loss",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--threads", type=int, help="CPU threads (default: all)")
@@ -191,8 +209,10 @@ def train(args, refiner, train_set, val, device) -> tuple:
             model_points, symmetric = train_set.model_points.to(device)[obj], train_set.symmetric.to(device)[obj]
             loss = 0.0
             for _ in range(args.iterations):
-                r, t = refine_step(refiner, points, colors, obj, r, t)
+                r, t, model = refine_step_for_training(refiner, points, colors, obj, r, t)
                 loss = loss + pose_distances(model_points, symmetric, r, t, gt_r, gt_t).mean()
+                if args.correspondence_weight > 0:
+                    loss = loss + args.correspondence_weight * correspondence_error(model, points, gt_r, gt_t, symmetric)
                 r, t = r.detach(), t.detach()
             optimiser.zero_grad()
             loss.backward()

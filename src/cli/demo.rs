@@ -43,7 +43,7 @@ pub struct Args {
     /// The default, 101, is the shipped networks' held-out test set.
     #[arg(long, value_name = "N", default_value_t = DEMO_DATASET_SEED)]
     dataset_seed: u64,
-    /// Images per scene of the synthetic test set (`synth --images`).
+    /// Images per scene of the synthetic test set.
     #[arg(long, value_name = "N", default_value_t = DEMO_IMAGES)]
     images: usize,
     /// Backend, as run-eval takes it (default: the shipped network).
