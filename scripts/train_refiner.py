@@ -5,7 +5,7 @@ run-eval's `--refine net:MODEL.onnx`.
 Usage (see the README, "Training the refiner"):
 
     .venv/bin/python scripts/train_refiner.py --samples train.npz --val test.npz \\
-        --out runs/refiner [--epochs 30] [--iterations 2] [--rotation-deg 15] ...
+        --out runs/refiner [--epochs 60] [--iterations 2] [--rotation-deg 30] ...
 
 Writes to --out:
     refiner.pt         the weights and everything needed to rebuild the refiner
@@ -61,12 +61,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--val", help="held-out .npz; default: --val-fraction of the training images")
     p.add_argument("--val-fraction", type=float, default=0.1, help="images held out when --val is not given")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--epochs", type=int, default=60)
     p.add_argument("--batch-size", type=int, default=32, help="instances per iteration")
     p.add_argument("--points", type=int, default=500, help="points per instance the refiner sees (N)")
     p.add_argument("--iterations", type=int, default=2, help="refinement steps per training pose (and the recommended count)")
-    p.add_argument("--rotation-deg", type=float, default=15.0, help="largest rotation of the training perturbations")
-    p.add_argument("--translation-mm", type=float, default=15.0, help="largest translation per axis of the perturbations")
+    p.add_argument("--rotation-deg", type=float, default=30.0, help="largest rotation of the training perturbations")
+    p.add_argument("--translation-mm", type=float, default=20.0, help="largest translation per axis of the perturbations")
     p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (cosine decay to 1/20 of it)")
     p.add_argument(
         "--correspondence-weight",
