@@ -27,8 +27,8 @@ features do not change with the offset that the translation corrects.
 
 One change, measured: DenseFusion regresses the residual from the global
 feature alone, and on this project's CPU budget that head never learned the
-rotation (the held-out median rotation error of the refiner trained so, 30
-epochs, stayed at 8.2 deg from 8.3). Here a point-wise head predicts, for
+rotation (on perturbed ground truth, the refiner trained so for 30 epochs
+took the median rotation error from 6.37 deg to 6.18 only). Here a point-wise head predicts, for
 every observed point, where it lies on the model (its model-frame
 coordinates under the true pose) and a confidence; the residual is the
 weighted least-squares rigid motion between those predictions and the
@@ -36,7 +36,7 @@ points (Horn's closed form: the unit quaternion is the top eigenvector of a
 4 x 4 matrix, found by repeated squaring, which ONNX exports as matrix
 products). The contract, the loss on the pose (DenseFusion's) and the
 iterations are the same; the point-wise predictions give every point a
-training signal of its own (`correspondence_loss`). The last layer starts
+training signal of its own (`correspondence_error`). The last layer starts
 at zero, so an untrained refiner predicts every point where it is and leaves
 a pose as it is.
 """

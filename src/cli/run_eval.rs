@@ -267,6 +267,7 @@ impl MethodArgs {
     }
 
     /// The method's config for `model` from the flags.
+    ///
     /// Voting settings not given by a flag come from the network's metadata
     /// ([`tuned_voting`]), else from the paper's defaults.
     fn config(&self, model: ModelSpec) -> anyhow::Result<MethodConfig> {

@@ -350,10 +350,12 @@ fn build_table(
     let mut columns = Vec::new();
     let mut notes = Vec::new();
     let reference = runs.first();
-    if let Some(objects) = reference.and_then(|r| r.objects_not_linemods()) {
+    if let Some(r) = reference
+        && let Some(objects) = r.objects_not_linemods()
+    {
         notes.push(format!(
             "the rows are the objects of {}'s dataset ({objects}), not LINEMOD's, whatever their ids",
-            runs[0].name
+            r.name
         ));
     }
     if settings.metric.is_add_or_adds() {
@@ -479,8 +481,7 @@ fn build_table(
         metric: settings.metric,
         rows,
         symmetric,
-        object_names: runs
-            .first()
+        object_names: reference
             .map(|r| r.object_names.clone())
             .unwrap_or_default(),
         unlike_published,

@@ -297,11 +297,7 @@ impl RunDirectory {
             kind: dataset.kind,
             dataset_root: Some(dataset.root.clone()),
             backend: format!("poses:{}", source.display()),
-            object_names: dataset
-                .provenance
-                .as_ref()
-                .map(|p| p.object_names.clone())
-                .unwrap_or_default(),
+            object_names: dataset.object_labels(),
             protocol: evaluation.settings.protocol.name().to_string(),
             protocol_settings,
             scenes: scenes.into_iter().collect(),

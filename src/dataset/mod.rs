@@ -272,6 +272,15 @@ pub struct Dataset {
 }
 
 impl Dataset {
+    /// The dataset's own names of its objects, where it gives them
+    /// ([`ObjectInfo::label`]; a synthetic dataset's).
+    pub fn object_labels(&self) -> BTreeMap<u32, String> {
+        self.objects
+            .iter()
+            .filter_map(|(&id, o)| Some((id, o.label.clone()?)))
+            .collect()
+    }
+
     /// The ground-truth instances that the targets ask for, per image:
     /// `(gt_id, obj_id)`, sorted by `gt_id`. For each target, the
     /// `inst_count` most visible instances of its object (ties keep the

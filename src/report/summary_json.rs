@@ -201,12 +201,7 @@ impl RunReport for SummaryJson {
                 split: run.dataset.split.name(),
                 depth: run.dataset.provenance.as_ref().map(|p| p.depth.clone()),
                 provenance: run.dataset.provenance.as_ref().map(|p| p.generator.clone()),
-                object_names: run
-                    .dataset
-                    .provenance
-                    .as_ref()
-                    .map(|p| p.object_names.clone())
-                    .unwrap_or_default(),
+                object_names: run.dataset.object_labels(),
                 scenes: run
                     .dataset
                     .targets
