@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use rand::SeedableRng;
 use rayon::prelude::*;
 
-use crate::dataset::{Dataset, ModelSet};
+use crate::dataset::{Dataset, ModelSet, ObjectInfo};
 use crate::error::{Error, Result};
 use crate::math::{Point3, Pose};
 use crate::mesh::{Mesh, load_mesh};
@@ -50,26 +50,35 @@ pub fn load_eval_models(
     settings: &ProtocolSettings,
     obj_ids: &BTreeSet<u32>,
 ) -> Result<BTreeMap<u32, EvalModel>> {
-    obj_ids
-        .par_iter()
+    // The largest files first, one model a task: their Delaunay graphs take
+    // longest, and started first they leave the small ones to even out the
+    // threads (the result does not depend on the order).
+    let mut by_size: Vec<(u64, u32)> = obj_ids
+        .iter()
         .map(|&obj_id| {
+            let size = (dataset.objects.get(&obj_id))
+                .and_then(|object| std::fs::metadata(mesh_file(object, settings)).ok())
+                .map_or(0, |m| m.len());
+            (size, obj_id)
+        })
+        .collect();
+    by_size.sort_unstable_by(|a, b| b.cmp(a));
+    by_size
+        .par_iter()
+        .with_max_len(1)
+        .map(|&(_, obj_id)| {
             let object = dataset.objects.get(&obj_id).ok_or_else(|| {
                 Error::Config(format!("object {obj_id} has no model in the dataset"))
             })?;
             let (model, model_set) = object.model(settings.model_set);
-            let (path, mesh) = match &settings.models_dir {
-                Some(dir) => {
-                    let name = object.name();
-                    let path = dir.join(&name).join(format!("{name}.ply"));
-                    let mut mesh = load_mesh(&path)?;
-                    // PVNet's meshes are in metres.
-                    for v in &mut mesh.vertices {
-                        *v *= 1000.0;
-                    }
-                    (path, mesh)
+            let path = mesh_file(object, settings);
+            let mut mesh = load_mesh(&path)?;
+            if settings.models_dir.is_some() {
+                // PVNet's meshes are in metres.
+                for v in &mut mesh.vertices {
+                    *v *= 1000.0;
                 }
-                None => (model.path.clone(), load_mesh(&model.path)?),
-            };
+            }
             let drawn = match settings.points {
                 PointSelection::DrawnPerObject { count } => Some(draw_vertices(
                     mesh.vertices.len(),
@@ -99,6 +108,18 @@ pub fn load_eval_models(
             ))
         })
         .collect()
+}
+
+/// The mesh file of `object` under `settings`: in the protocol's own
+/// models folder, or the dataset's model of the set it asks for.
+fn mesh_file(object: &ObjectInfo, settings: &ProtocolSettings) -> PathBuf {
+    match &settings.models_dir {
+        Some(dir) => {
+            let name = object.name();
+            dir.join(&name).join(format!("{name}.ply"))
+        }
+        None => object.model(settings.model_set).0.path.clone(),
+    }
 }
 
 /// The seed of an object's draw.
