@@ -9,7 +9,7 @@ use crate::dataset::{ImageGt, ImageId};
 use crate::estimates::Estimate;
 use crate::math::{Point3, Pose};
 use crate::metrics::nearest::NearestVertexIndex;
-use crate::metrics::pose_error;
+use crate::metrics::pose_error::{self, PosedPair};
 use crate::protocol::{AddsDirection, ProtocolSettings};
 
 /// Every error of one estimate against one ground truth.
@@ -126,32 +126,26 @@ pub(super) fn pair_errors(
     // As the toolkit: the spheres overlap only when `te < diameter`.
     let spheres_overlap = te < model.diameter;
     let far = settings.far_estimates_infinite && !spheres_overlap;
+    let posed = PosedPair::new(p, &est.pose, gt);
     let (add, adds, mssd) = if far {
         (f64::INFINITY, f64::INFINITY, f64::INFINITY)
     } else {
         let adds = match settings.adds_direction {
-            AddsDirection::GroundTruthToEstimate => {
-                pose_error::adds_gt_to_est(p, points.index, &est.pose, gt)
-            }
-            AddsDirection::EstimateToGroundTruth => {
-                pose_error::adds_est_to_gt(p, points.index, &est.pose, gt)
-            }
+            AddsDirection::GroundTruthToEstimate => posed.adds_gt_to_est(points.index),
+            AddsDirection::EstimateToGroundTruth => posed.adds_est_to_gt(points.index),
         };
-        (
-            pose_error::add(p, &est.pose, gt),
-            adds,
-            pose_error::mssd(p, &model.symmetries, &est.pose, gt),
-        )
+        (posed.add(), adds, posed.mssd(p, &model.symmetries))
     };
+    let in_image = posed.in_image(&image.camera);
     ErrorSet {
         add,
         adds,
         ad: if model.symmetric { adds } else { add },
         mssd,
-        mspd: pose_error::mspd(p, &model.symmetries, &image.camera, &est.pose, gt),
+        mspd: in_image.mspd(p, &model.symmetries),
         re: pose_error::rotation_error_deg(&est.pose, gt),
         te,
-        proj: pose_error::projection_error_px(p, &image.camera, &est.pose, gt),
+        proj: in_image.projection_error(),
         vsd: None,
     }
 }

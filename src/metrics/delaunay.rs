@@ -51,8 +51,8 @@ pub struct DelaunayGraph {
 
 /// Where a walk ended.
 pub enum WalkEnd {
-    /// The nearest point of the set and its squared distance.
-    Nearest(usize, f64),
+    /// The vertex of the nearest point of the set and its squared distance.
+    Nearest(u32, f64),
     /// A far vertex is nearer than the point reached: the query lies beyond
     /// the range the graph certifies.
     OutOfRange,
@@ -142,37 +142,58 @@ impl DelaunayGraph {
             .map(|&v| self.original.get(v as usize).map(|&i| i as usize))
     }
 
-    /// Walks from point `start` (squared distance `start_sq` from `q`) to
-    /// ever nearer neighbours until none is nearer: the point reached is the
-    /// nearest to `q`.
-    pub fn walk(&self, q: &Point3, start: usize, start_sq: f64) -> WalkEnd {
+    /// The graph's vertex of point `point` (that of the first point with its
+    /// coordinates, for a duplicate).
+    #[inline]
+    pub fn vertex_of(&self, point: usize) -> u32 {
+        self.internal[point]
+    }
+
+    /// The point of vertex `vertex` (the first, where points coincide).
+    #[inline]
+    pub fn point_of(&self, vertex: u32) -> usize {
+        self.original[vertex as usize] as usize
+    }
+
+    /// The squared distance from vertex `vertex` to `q`.
+    #[inline]
+    pub fn distance_sq(&self, vertex: u32, q: &Point3) -> f64 {
+        let c = &self.coordinates[vertex as usize];
+        let (dx, dy, dz) = (c[0] - q.x, c[1] - q.y, c[2] - q.z);
+        dx * dx + dy * dy + dz * dz
+    }
+
+    /// Walks from vertex `start` (squared distance `start_sq` from `q`) to
+    /// ever nearer neighbours until none is nearer: the vertex reached is
+    /// the nearest to `q`.
+    pub fn walk(&self, q: &Point3, start: u32, start_sq: f64) -> WalkEnd {
         let n = self.internal.len();
-        let (mut at, mut at_sq) = (self.internal[start] as usize, start_sq);
-        let distance_sq = |v: u32| {
-            let c = &self.coordinates[v as usize];
-            let (dx, dy, dz) = (c[0] - q.x, c[1] - q.y, c[2] - q.z);
-            dx * dx + dy * dy + dz * dz
-        };
+        let (mut at, mut at_sq) = (start as usize, start_sq);
+        let distance_sq = |v: u32| self.distance_sq(v, q);
         loop {
             let ids = &self.neighbours[self.offsets[at] as usize..self.offsets[at + 1] as usize];
             // The nearest neighbour's distance, with four independent
             // minima (no chain of dependent comparisons); then, only when
             // it is nearer, which neighbour that is.
+            // (`lesser` rather than `f64::min`: the same answer, a NaN
+            // distance never taken, without `min`'s NaN handling in the
+            // hottest loop.)
+            let lesser = |a: f64, b: f64| if a < b { a } else { b };
             let mut minima = [f64::INFINITY; 4];
             let chunks = ids.chunks_exact(4);
             let rest = chunks.remainder();
             for chunk in chunks {
                 for lane in 0..4 {
-                    minima[lane] = minima[lane].min(distance_sq(chunk[lane]));
+                    minima[lane] = lesser(distance_sq(chunk[lane]), minima[lane]);
                 }
             }
             for (lane, &v) in rest.iter().enumerate() {
-                minima[lane] = minima[lane].min(distance_sq(v));
+                minima[lane] = lesser(distance_sq(v), minima[lane]);
             }
-            let nearest_sq = minima[0].min(minima[1]).min(minima[2].min(minima[3]));
+            let nearest_sq = lesser(lesser(minima[0], minima[1]), lesser(minima[2], minima[3]));
             // (A NaN query ends here too.)
             if nearest_sq >= at_sq || at_sq.is_nan() {
-                return WalkEnd::Nearest(self.original[at] as usize, at_sq);
+                return WalkEnd::Nearest(at as u32, at_sq);
             }
             let next = *ids
                 .iter()

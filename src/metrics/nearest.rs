@@ -96,21 +96,90 @@ impl NearestVertexIndex {
     /// compared in float64: of two whose squared distances differ only by
     /// rounding, either may be).
     pub fn nearest(&self, query: &Point3, hints: &[usize]) -> (f64, usize) {
-        let (best_sq, best_index) = self.nearest_hint(query, hints);
-        if best_sq == 0.0 {
-            return (0.0, best_index);
-        }
-        if best_index == usize::MAX {
-            // No hint at a finite distance: the hierarchy decides.
+        let Some(graph) = &self.graph else {
+            let (best_sq, best_index) = self.nearest_hint(query, hints);
+            if best_sq == 0.0 {
+                return (0.0, best_index);
+            }
             return self.search_bvh(query, best_sq, best_index);
+        };
+        let (mut best_sq, mut best) = (f64::INFINITY, None);
+        for &h in hints {
+            let vertex = graph.vertex_of(h);
+            let d = graph.distance_sq(vertex, query);
+            if d < best_sq {
+                (best_sq, best) = (d, Some(vertex));
+            }
         }
-        match self
-            .graph
-            .as_ref()
-            .map(|g| g.walk(query, best_index, best_sq))
-        {
-            Some(WalkEnd::Nearest(index, d_sq)) => (d_sq.sqrt(), index),
-            Some(WalkEnd::OutOfRange) | None => self.search_bvh(query, best_sq, best_index),
+        match best {
+            Some(vertex) => self.walk(graph, query, vertex, best_sq),
+            // No hint at a finite distance: the hierarchy decides.
+            None => self.search_bvh(query, best_sq, usize::MAX),
+        }
+    }
+
+    /// The nearest vertex to each query of a stream whose `k`-th query
+    /// belongs to the `k`-th vertex of [`Self::coherent_order`]: `found(i,
+    /// nearest)` for each vertex `i` and the index of the vertex nearest to
+    /// `query(i)`. The walks start from the nearer of the query's own vertex
+    /// and the previous answer, as [`Self::nearest`] with those two hints.
+    pub fn nearest_each(
+        &self,
+        mut query: impl FnMut(usize) -> Point3,
+        mut found: impl FnMut(usize, usize),
+    ) {
+        let Some(graph) = &self.graph else {
+            let mut previous = 0;
+            for &i in &self.coherent_order {
+                previous = self.nearest(&query(i), &[i, previous]).1;
+                found(i, previous);
+            }
+            return;
+        };
+        let mut previous = graph.vertex_of(0);
+        for &i in &self.coherent_order {
+            let q = query(i);
+            let own = graph.vertex_of(i);
+            let (own_sq, previous_sq) =
+                (graph.distance_sq(own, &q), graph.distance_sq(previous, &q));
+            let (start, start_sq) = if previous_sq < own_sq {
+                (previous, previous_sq)
+            } else {
+                (own, own_sq)
+            };
+            let walked = match start_sq {
+                0.0 => Some(start),
+                d if d.is_finite() => match graph.walk(&q, start, start_sq) {
+                    WalkEnd::Nearest(vertex, _) => Some(vertex),
+                    WalkEnd::OutOfRange => None,
+                },
+                _ => None,
+            };
+            // Beyond the graph's range (or no finite distance), the
+            // hierarchy decides; it keeps the start when nothing is nearer.
+            let nearest = walked.unwrap_or_else(|| {
+                graph.vertex_of(self.search_bvh(&q, start_sq, graph.point_of(start)).1)
+            });
+            found(i, graph.point_of(nearest));
+            previous = nearest;
+        }
+    }
+
+    /// The end of a walk from `start`: the nearest vertex's distance and
+    /// index (the hierarchy's, beyond the graph's range).
+    fn walk(
+        &self,
+        graph: &DelaunayGraph,
+        query: &Point3,
+        start: u32,
+        start_sq: f64,
+    ) -> (f64, usize) {
+        if start_sq == 0.0 {
+            return (0.0, graph.point_of(start));
+        }
+        match graph.walk(query, start, start_sq) {
+            WalkEnd::Nearest(vertex, d_sq) => (d_sq.sqrt(), graph.point_of(vertex)),
+            WalkEnd::OutOfRange => self.search_bvh(query, start_sq, graph.point_of(start)),
         }
     }
 
