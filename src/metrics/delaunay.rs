@@ -110,16 +110,18 @@ impl DelaunayGraph {
         let mut offsets = Vec::with_capacity(n + 1);
         let mut neighbours = Vec::with_capacity(buckets.len() / 3);
         offsets.push(0u32);
+        // Each point's neighbours once (`seen[v] == k` once taken), in
+        // increasing order.
+        let mut seen = vec![NONE; n + 4];
         for k in 0..n {
-            let bucket = &mut buckets[counts[k] as usize..counts[k + 1] as usize];
-            bucket.sort_unstable();
-            let mut previous = NONE;
-            for &v in bucket.iter() {
-                if v != previous {
+            let first = neighbours.len();
+            for &v in &buckets[counts[k] as usize..counts[k + 1] as usize] {
+                if seen[v as usize] != k as u32 {
+                    seen[v as usize] = k as u32;
                     neighbours.push(v);
-                    previous = v;
                 }
             }
+            neighbours[first..].sort_unstable();
             offsets.push(neighbours.len() as u32);
         }
         let coords = &triangulation.coords;
@@ -169,7 +171,15 @@ impl DelaunayGraph {
     pub fn walk(&self, q: &Point3, start: u32, start_sq: f64) -> WalkEnd {
         let n = self.internal.len();
         let (mut at, mut at_sq) = (start as usize, start_sq);
-        let distance_sq = |v: u32| self.distance_sq(v, q);
+        let distance_sq = |v: u32| {
+            // SAFETY: every neighbour id is a vertex of the graph, below
+            // `coordinates.len()` (`new` builds the lists from the
+            // tetrahedra, whose corners are the points and the far vertices,
+            // all in `coordinates`).
+            let c = unsafe { self.coordinates.get_unchecked(v as usize) };
+            let (dx, dy, dz) = (c[0] - q.x, c[1] - q.y, c[2] - q.z);
+            dx * dx + dy * dy + dz * dz
+        };
         loop {
             let ids = &self.neighbours[self.offsets[at] as usize..self.offsets[at + 1] as usize];
             // The nearest neighbour's distance, with four independent
