@@ -14,7 +14,9 @@ if [ ! -t 2 ]; then
     ticker=$!
 fi
 status=0
-cargo build --release || status=$?
+# The manifest by its real path: a checkout whose files are links to this
+# one (the README test's) shares its build instead of compiling it again.
+cargo build --release --manifest-path "$(realpath Cargo.toml)" || status=$?
 if [ -n "$ticker" ]; then
     kill "$ticker" 2>/dev/null || true
     wait "$ticker" 2>/dev/null || true

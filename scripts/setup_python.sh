@@ -43,9 +43,10 @@ if [ "$installed" != "$(realpath scripts/pkvnet/__init__.py)" ]; then
 fi
 # The posebench package (python/: the crate's PyO3 bindings), built as one
 # abi3 wheel by maturin (cargo, release; nothing to do when unchanged) and
-# installed into .venv.
-PYO3_PYTHON="$PWD/.venv/bin/python" .venv/bin/maturin build --release --quiet \
-    --manifest-path python/Cargo.toml --out target/wheels >&2
+# installed into .venv. The manifest and interpreter by their real paths, so
+# that a checkout whose files are links to this one shares its build.
+PYO3_PYTHON="$(realpath .venv)/bin/python" .venv/bin/maturin build --release --quiet \
+    --manifest-path "$(realpath python/Cargo.toml)" --out target/wheels >&2
 .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --force-reinstall \
     target/wheels/posebench-0.1.0-cp39-abi3-*.whl
 echo "setup_python: .venv is ready" >&2
