@@ -5,6 +5,8 @@
 
 use std::collections::BTreeMap;
 
+use rayon::prelude::*;
+
 use super::criteria::{CRITERIA, MSPD_REFERENCE_WIDTH};
 use super::errors::{ErrorSet, EvaluatedEstimate, VSD_TAU_COUNT};
 use super::models::EvalModel;
@@ -209,8 +211,13 @@ pub(super) fn score_groups(
     let mut target_values = BTreeMap::new();
     let mut recall = BTreeMap::new();
     let mut scores = BTreeMap::new();
-    for criterion in CRITERIA {
-        let values = criterion.target_values(&scorer);
+    // Each criterion, and each threshold of the curves below, is a pass of
+    // its own over the targets: run side by side (collected in order).
+    let per_criterion: Vec<Vec<f64>> = CRITERIA
+        .par_iter()
+        .map(|criterion| criterion.target_values(&scorer))
+        .collect();
+    for (criterion, values) in CRITERIA.iter().zip(per_criterion) {
         if criterion.is_binary() {
             recall.insert(criterion.name(), recall_of_outcomes(&target_list, &values));
         } else {
@@ -223,15 +230,15 @@ pub(super) fn score_groups(
         target_values.insert(criterion.name(), values);
     }
     let ad_curve = ad_curve_thresholds()
-        .iter()
+        .par_iter()
         .map(|&th| scorer.recall(&[th], |e, m, _| [e.ad / m.diameter, 0.0]))
         .collect();
     let mssd_recalls: Vec<Recall> = bop19_mssd_thresholds()
-        .iter()
+        .par_iter()
         .map(|&th| scorer.recall(&[th], |e, m, _| [e.mssd / m.diameter, 0.0]))
         .collect();
     let mspd_recalls: Vec<Recall> = bop19_mspd_thresholds()
-        .iter()
+        .par_iter()
         .map(|&th| {
             scorer.recall(&[th], |e, _, im| {
                 [
@@ -243,6 +250,7 @@ pub(super) fn score_groups(
         .collect();
     let vsd_recalls: Option<Vec<Vec<Recall>>> = with_depth.then(|| {
         (0..VSD_TAU_COUNT)
+            .into_par_iter()
             .map(|tau| {
                 bop19_vsd_taus()
                     .iter()
