@@ -50,9 +50,10 @@ pub fn load_eval_models(
     settings: &ProtocolSettings,
     obj_ids: &BTreeSet<u32>,
 ) -> Result<BTreeMap<u32, EvalModel>> {
-    // The largest files first, one model a task: their Delaunay graphs take
-    // longest, and started first they leave the small ones to even out the
-    // threads (the result does not depend on the order).
+    // The largest files first, each thread taking the next model when it is
+    // free: their Delaunay graphs take longest, and started first they leave
+    // the small ones to even out the threads (the result does not depend on
+    // the order).
     let mut by_size: Vec<(u64, u32)> = obj_ids
         .iter()
         .map(|&obj_id| {
@@ -64,8 +65,8 @@ pub fn load_eval_models(
         .collect();
     by_size.sort_unstable_by(|a, b| b.cmp(a));
     by_size
-        .par_iter()
-        .with_max_len(1)
+        .iter()
+        .par_bridge()
         .map(|&(_, obj_id)| {
             let object = dataset.objects.get(&obj_id).ok_or_else(|| {
                 Error::Config(format!("object {obj_id} has no model in the dataset"))
