@@ -136,6 +136,9 @@ impl NearestVertexIndex {
             }
             return;
         };
+        if self.points.is_empty() {
+            return;
+        }
         let mut previous = graph.vertex_of(0);
         for &i in &self.coherent_order {
             let q = query(i);
@@ -274,6 +277,14 @@ fn morton_order(vertices: &[Point3]) -> Vec<usize> {
 mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn a_stream_over_no_vertices_finds_nothing() {
+        let index = NearestVertexIndex::new(&[]);
+        let mut found = 0;
+        index.nearest_each(|_| Point3::origin(), |_, _| found += 1);
+        assert_eq!(found, 0);
+    }
 
     #[test]
     fn nearest_on_a_grid_equals_brute_force() {
