@@ -134,7 +134,7 @@ pub(super) fn pair_errors(
             AddsDirection::GroundTruthToEstimate => posed.adds_gt_to_est(points.index),
             AddsDirection::EstimateToGroundTruth => posed.adds_est_to_gt(points.index),
         };
-        (posed.add(), adds, posed.mssd(p, &model.symmetries))
+        (posed.add(), adds, posed.mssd(&model.symmetries))
     };
     let in_image = posed.in_image(&image.camera);
     ErrorSet {
@@ -142,7 +142,7 @@ pub(super) fn pair_errors(
         adds,
         ad: if model.symmetric { adds } else { add },
         mssd,
-        mspd: in_image.mspd(p, &model.symmetries),
+        mspd: in_image.mspd(&model.symmetries),
         re: pose_error::rotation_error_deg(&est.pose, gt),
         te,
         proj: in_image.projection_error(),

@@ -50,29 +50,27 @@ pub fn load_eval_models(
     settings: &ProtocolSettings,
     obj_ids: &BTreeSet<u32>,
 ) -> Result<BTreeMap<u32, EvalModel>> {
+    let mut files = obj_ids
+        .iter()
+        .map(|&obj_id| {
+            let object = dataset.objects.get(&obj_id).ok_or_else(|| {
+                Error::Config(format!("object {obj_id} has no model in the dataset"))
+            })?;
+            let path = mesh_file(object, settings);
+            let size = std::fs::metadata(&path).map_or(0, |m| m.len());
+            Ok((size, obj_id, object, path))
+        })
+        .collect::<Result<Vec<_>>>()?;
     // The largest files first, each thread taking the next model when it is
     // free: their Delaunay graphs take longest, and started first they leave
     // the small ones to even out the threads (the result does not depend on
     // the order).
-    let mut by_size: Vec<(u64, u32)> = obj_ids
-        .iter()
-        .map(|&obj_id| {
-            let size = (dataset.objects.get(&obj_id))
-                .and_then(|object| std::fs::metadata(mesh_file(object, settings)).ok())
-                .map_or(0, |m| m.len());
-            (size, obj_id)
-        })
-        .collect();
-    by_size.sort_unstable_by(|a, b| b.cmp(a));
-    by_size
-        .iter()
+    files.sort_unstable_by_key(|&(size, obj_id, _, _)| std::cmp::Reverse((size, obj_id)));
+    files
+        .into_iter()
         .par_bridge()
-        .map(|&(_, obj_id)| {
-            let object = dataset.objects.get(&obj_id).ok_or_else(|| {
-                Error::Config(format!("object {obj_id} has no model in the dataset"))
-            })?;
+        .map(|(_, obj_id, object, path)| {
             let (model, model_set) = object.model(settings.model_set);
-            let path = mesh_file(object, settings);
             let mut mesh = load_mesh(&path)?;
             if settings.models_dir.is_some() {
                 // PVNet's meshes are in metres.

@@ -160,9 +160,7 @@ impl DelaunayGraph {
     /// The squared distance from vertex `vertex` to `q`.
     #[inline]
     pub fn distance_sq(&self, vertex: u32, q: &Point3) -> f64 {
-        let c = &self.coordinates[vertex as usize];
-        let (dx, dy, dz) = (c[0] - q.x, c[1] - q.y, c[2] - q.z);
-        dx * dx + dy * dy + dz * dz
+        squared_distance(&self.coordinates[vertex as usize], q)
     }
 
     /// Walks from vertex `start` (squared distance `start_sq` from `q`) to
@@ -176,9 +174,7 @@ impl DelaunayGraph {
             // `coordinates.len()` (`new` builds the lists from the
             // tetrahedra, whose corners are the points and the far vertices,
             // all in `coordinates`).
-            let c = unsafe { self.coordinates.get_unchecked(v as usize) };
-            let (dx, dy, dz) = (c[0] - q.x, c[1] - q.y, c[2] - q.z);
-            dx * dx + dy * dy + dz * dz
+            squared_distance(unsafe { self.coordinates.get_unchecked(v as usize) }, q)
         };
         loop {
             let ids = &self.neighbours[self.offsets[at] as usize..self.offsets[at + 1] as usize];
@@ -215,6 +211,13 @@ impl DelaunayGraph {
             (at, at_sq) = (next as usize, nearest_sq);
         }
     }
+}
+
+/// `|c - q|²`, summed x, y, z (the walk and the hints compare these).
+#[inline]
+fn squared_distance(c: &[f64; 3], q: &Point3) -> f64 {
+    let (dx, dy, dz) = (c[0] - q.x, c[1] - q.y, c[2] - q.z);
+    dx * dx + dy * dy + dz * dz
 }
 
 /// A Delaunay tetrahedralisation under construction. Every tetrahedron is

@@ -103,19 +103,23 @@ impl NearestVertexIndex {
             }
             return self.search_bvh(query, best_sq, best_index);
         };
-        let (mut best_sq, mut best) = (f64::INFINITY, None);
-        for &h in hints {
+        let Some((&first, others)) = hints.split_first() else {
+            return self.search_bvh(query, f64::INFINITY, usize::MAX);
+        };
+        let mut start = graph.vertex_of(first);
+        let mut start_sq = graph.distance_sq(start, query);
+        for &h in others {
             let vertex = graph.vertex_of(h);
             let d = graph.distance_sq(vertex, query);
-            if d < best_sq {
-                (best_sq, best) = (d, Some(vertex));
+            if d < start_sq {
+                (start, start_sq) = (vertex, d);
             }
         }
-        match best {
-            Some(vertex) => self.walk(graph, query, vertex, best_sq),
-            // No hint at a finite distance: the hierarchy decides.
-            None => self.search_bvh(query, best_sq, usize::MAX),
-        }
+        let nearest = self.nearest_from(graph, query, start, start_sq);
+        (
+            graph.distance_sq(nearest, query).sqrt(),
+            graph.point_of(nearest),
+        )
     }
 
     /// The nearest vertex to each query of a stream whose `k`-th query
@@ -150,40 +154,34 @@ impl NearestVertexIndex {
             } else {
                 (own, own_sq)
             };
-            let walked = match start_sq {
-                0.0 => Some(start),
-                d if d.is_finite() => match graph.walk(&q, start, start_sq) {
-                    WalkEnd::Nearest(vertex, _) => Some(vertex),
-                    WalkEnd::OutOfRange => None,
-                },
-                _ => None,
-            };
-            // Beyond the graph's range (or no finite distance), the
-            // hierarchy decides; it keeps the start when nothing is nearer.
-            let nearest = walked.unwrap_or_else(|| {
-                graph.vertex_of(self.search_bvh(&q, start_sq, graph.point_of(start)).1)
-            });
+            let nearest = self.nearest_from(graph, &q, start, start_sq);
             found(i, graph.point_of(nearest));
             previous = nearest;
         }
     }
 
-    /// The end of a walk from `start`: the nearest vertex's distance and
-    /// index (the hierarchy's, beyond the graph's range).
-    fn walk(
+    /// The vertex nearest to `query` by a walk from vertex `start`, at
+    /// squared distance `start_sq`; beyond the graph's range, or when
+    /// `start_sq` is not finite, the hierarchy decides (keeping `start` when
+    /// nothing is nearer).
+    fn nearest_from(
         &self,
         graph: &DelaunayGraph,
         query: &Point3,
         start: u32,
         start_sq: f64,
-    ) -> (f64, usize) {
-        if start_sq == 0.0 {
-            return (0.0, graph.point_of(start));
-        }
-        match graph.walk(query, start, start_sq) {
-            WalkEnd::Nearest(vertex, d_sq) => (d_sq.sqrt(), graph.point_of(vertex)),
-            WalkEnd::OutOfRange => self.search_bvh(query, start_sq, graph.point_of(start)),
-        }
+    ) -> u32 {
+        let walked = match start_sq {
+            0.0 => Some(start),
+            d if d.is_finite() => match graph.walk(query, start, start_sq) {
+                WalkEnd::Nearest(vertex, _) => Some(vertex),
+                WalkEnd::OutOfRange => None,
+            },
+            _ => None,
+        };
+        walked.unwrap_or_else(|| {
+            graph.vertex_of(self.search_bvh(query, start_sq, graph.point_of(start)).1)
+        })
     }
 
     /// The nearest vertex to `query` found by the bounding-volume hierarchy

@@ -15,6 +15,7 @@ use crate::math::{Camera, Point3, Pose};
 /// The model points of one pair under the estimate and under the ground
 /// truth (camera frame), each posed once for every error of the pair.
 pub struct PosedPair<'a> {
+    points: &'a [Point3],
     est: &'a Pose,
     gt: &'a Pose,
     est_points: Vec<Point3>,
@@ -23,8 +24,9 @@ pub struct PosedPair<'a> {
 
 impl<'a> PosedPair<'a> {
     /// Poses `points` (model frame) by `est` and by `gt`.
-    pub fn new(points: &[Point3], est: &'a Pose, gt: &'a Pose) -> Self {
+    pub fn new(points: &'a [Point3], est: &'a Pose, gt: &'a Pose) -> Self {
         PosedPair {
+            points,
             est,
             gt,
             est_points: points.iter().map(|x| est.transform_point(x)).collect(),
@@ -57,16 +59,16 @@ impl<'a> PosedPair<'a> {
 
     /// MSSD (mm): the minimum over the symmetry transformations `S` of the
     /// maximum vertex distance `|R_e x + t_e - (R_g S x + t_g)|`.
-    /// `points` are the pair's; `symmetries` must hold the identity (see
+    /// `symmetries` must hold the identity (see
     /// [`super::symmetry::symmetry_transformations`]).
-    pub fn mssd(&self, points: &[Point3], symmetries: &[Pose]) -> f64 {
+    pub fn mssd(&self, symmetries: &[Pose]) -> f64 {
         min_over_symmetries(symmetries, |sym| {
             if is_identity(sym) {
                 farthest((self.est_points.iter().zip(&self.gt_points)).map(|(e, g)| (e - g).norm()))
             } else {
                 let gt_sym = self.gt.compose(sym);
                 farthest(
-                    (points.iter().zip(&self.est_points))
+                    (self.points.iter().zip(&self.est_points))
                         .map(|(x, e)| (e - gt_sym.transform_point(x)).norm()),
                 )
             }
@@ -78,7 +80,7 @@ impl<'a> PosedPair<'a> {
     pub fn in_image<'p>(&'p self, camera: &'p Camera) -> ProjectedPair<'p> {
         let project = |points: &[Point3]| points.iter().map(|y| camera.project(y)).collect();
         ProjectedPair {
-            gt: self.gt,
+            pair: self,
             camera,
             est_pixels: project(&self.est_points),
             gt_pixels: project(&self.gt_points),
@@ -88,7 +90,7 @@ impl<'a> PosedPair<'a> {
 
 /// A [`PosedPair`]'s points projected into the image.
 pub struct ProjectedPair<'a> {
-    gt: &'a Pose,
+    pair: &'a PosedPair<'a>,
     camera: &'a Camera,
     est_pixels: Vec<[f64; 2]>,
     gt_pixels: Vec<[f64; 2]>,
@@ -105,8 +107,8 @@ impl ProjectedPair<'_> {
     }
 
     /// MSPD (px): MSSD with projected pixel positions instead of 3D points;
-    /// `points` and `symmetries` as for [`PosedPair::mssd`].
-    pub fn mspd(&self, points: &[Point3], symmetries: &[Pose]) -> f64 {
+    /// `symmetries` as for [`PosedPair::mssd`].
+    pub fn mspd(&self, symmetries: &[Pose]) -> f64 {
         min_over_symmetries(symmetries, |sym| {
             if is_identity(sym) {
                 farthest(
@@ -114,10 +116,12 @@ impl ProjectedPair<'_> {
                         .map(|(&e, &g)| pixel_distance(e, g)),
                 )
             } else {
-                let gt_sym = self.gt.compose(sym);
-                farthest((points.iter().zip(&self.est_pixels)).map(|(x, &e)| {
-                    pixel_distance(e, self.camera.project(&gt_sym.transform_point(x)))
-                }))
+                let gt_sym = self.pair.gt.compose(sym);
+                farthest(
+                    (self.pair.points.iter().zip(&self.est_pixels)).map(|(x, &e)| {
+                        pixel_distance(e, self.camera.project(&gt_sym.transform_point(x)))
+                    }),
+                )
             }
         })
     }
@@ -160,14 +164,14 @@ pub fn projection_error_px(points: &[Point3], camera: &Camera, est: &Pose, gt: &
 
 /// MSSD (mm); see [`PosedPair::mssd`].
 pub fn mssd(points: &[Point3], symmetries: &[Pose], est: &Pose, gt: &Pose) -> f64 {
-    PosedPair::new(points, est, gt).mssd(points, symmetries)
+    PosedPair::new(points, est, gt).mssd(symmetries)
 }
 
 /// MSPD (px); see [`ProjectedPair::mspd`].
 pub fn mspd(points: &[Point3], symmetries: &[Pose], camera: &Camera, est: &Pose, gt: &Pose) -> f64 {
     PosedPair::new(points, est, gt)
         .in_image(camera)
-        .mspd(points, symmetries)
+        .mspd(symmetries)
 }
 
 /// The mean over `from` of the distance to the nearest of `to`, the points
