@@ -79,7 +79,13 @@ impl DelaunayGraph {
         }
         // Each tetrahedron's six edges, both ways, bucketed by their first
         // point (a counting sort), then each bucket sorted and deduplicated.
-        let live = || triangulation.tets.iter().filter(|tet| tet[0] != NONE);
+        let live = || {
+            triangulation
+                .tets
+                .iter()
+                .filter(|tet| tet.corners[0] != NONE)
+                .map(|tet| &tet.corners)
+        };
         let mut counts = vec![0u32; n + 1];
         for tet in live() {
             for &v in tet {
@@ -221,35 +227,45 @@ fn squared_distance(c: &[f64; 3], q: &Point3) -> f64 {
 }
 
 /// A Delaunay tetrahedralisation under construction. Every tetrahedron is
-/// positively oriented (`orient3d(a, b, c, d) > 0`); `adjacent[t][i]` is the
-/// tetrahedron across the face opposite vertex `i`.
+/// positively oriented (`orient3d(a, b, c, d) > 0`).
 struct Triangulation {
     /// The points, then the four far vertices.
     coords: Vec<Coord3D<f64>>,
-    tets: Vec<[u32; 4]>,
-    adjacent: Vec<[u32; 4]>,
+    tets: Vec<Tet>,
     /// Freed tetrahedron slots.
     free: Vec<u32>,
-    /// `in_cavity[t] == insertion` marks the current cavity; `outside[t]`
-    /// marks the tetrahedra found outside it.
-    in_cavity: Vec<u32>,
-    outside: Vec<u32>,
+    /// `visited[t] == 2 * insertion` marks the current cavity,
+    /// `2 * insertion + 1` the tetrahedra found outside it.
+    visited: Vec<u32>,
     insertion: u32,
     /// The last tetrahedron made: where the next point's search starts.
     last: u32,
-    /// Scratch buffers of one insertion.
+    /// Scratch buffers of one insertion: the cavity's tetrahedra, and its
+    /// boundary faces as (cavity tetrahedron, the corner opposite the face).
     cavity: Vec<u32>,
-    boundary: Vec<Boundary>,
-    links: EdgeTable,
+    boundary: Vec<(u32, usize)>,
 }
 
-/// A face of the cavity's boundary: the new tetrahedron it makes with the
-/// inserted point, and the tetrahedron across it.
-struct Boundary {
-    tet: [u32; 4],
-    /// Which corner of `tet` is the new point.
-    apex: usize,
-    across: u32,
+/// One tetrahedron: its corners and its neighbours.
+#[derive(Clone, Copy)]
+struct Tet {
+    corners: [u32; 4],
+    /// Across the face opposite corner `i`: `4 * t + j` for the neighbour
+    /// `t`, whose corner `j` is the one off the shared face; `NONE` outside
+    /// the far tetrahedron. While a point is inserted, a cavity
+    /// tetrahedron's boundary face holds `MADE | t` instead, `t` the new
+    /// tetrahedron on it.
+    adjacent: [u32; 4],
+}
+
+/// Marks a cavity face's new tetrahedron in [`Tet::adjacent`] (links
+/// `4 * t + j` stay below it: fewer than 2^29 tetrahedra, which
+/// [`super::nearest`] ensures by building graphs of at most 2^25 points).
+const MADE: u32 = 1 << 31;
+
+/// A link `4 * t + j` to the neighbour's tetrahedron and corner.
+fn split(link: u32) -> (usize, usize) {
+    ((link >> 2) as usize, (link & 3) as usize)
 }
 
 impl Triangulation {
@@ -297,16 +313,16 @@ impl Triangulation {
         }
         Triangulation {
             coords,
-            tets: vec![far],
-            adjacent: vec![[NONE; 4]],
+            tets: vec![Tet {
+                corners: far,
+                adjacent: [NONE; 4],
+            }],
             free: Vec::new(),
-            in_cavity: vec![0],
-            outside: vec![0],
+            visited: vec![0],
             insertion: 0,
             last: 0,
             cavity: Vec::new(),
             boundary: Vec::new(),
-            links: EdgeTable::default(),
         }
     }
 
@@ -316,21 +332,31 @@ impl Triangulation {
 
     /// The tetrahedron whose closed volume holds point `p`: a visibility
     /// walk from the last one made, which ends in a Delaunay
-    /// tetrahedralisation.
-    fn locate(&self, p: u32) -> u32 {
+    /// tetrahedralisation. The face just crossed is not tested again (the
+    /// point lies on its inner side).
+    fn locate(&self, p: u32) -> usize {
         let q = self.at(p);
-        let mut t = self.last;
+        let mut t = self.last as usize;
+        let mut entered = 4;
         let mut turn = 0usize;
         'walk: loop {
-            let tet = self.tets[t as usize];
+            let tet = &self.tets[t];
             turn = turn.wrapping_add(1);
             for k in 0..4 {
                 let i = (k + turn) & 3;
-                let mut corners = tet.map(|v| self.at(v));
-                corners[i] = q;
-                if orient3d(corners[0], corners[1], corners[2], corners[3]) < 0.0 {
-                    t = self.adjacent[t as usize][i];
-                    debug_assert_ne!(t, NONE, "points lie inside the far tetrahedron");
+                if i == entered {
+                    continue;
+                }
+                // The tetrahedron with q for corner i. (Each corner read
+                // straight from the coordinates, not through a copy: a
+                // copied corner passed on costs a store-forwarding stall.)
+                let corner = |m: usize| if m == i { q } else { self.at(tet.corners[m]) };
+                if orient3d(corner(0), corner(1), corner(2), corner(3)) < 0.0 {
+                    debug_assert_ne!(
+                        tet.adjacent[i], NONE,
+                        "points lie inside the far tetrahedron"
+                    );
+                    (t, entered) = split(tet.adjacent[i]);
                     continue 'walk;
                 }
             }
@@ -341,23 +367,36 @@ impl Triangulation {
     /// Whether tetrahedron `t` belongs to the cavity of point `q`, whose
     /// circumsphere holds `q` strictly inside; a tetrahedron newly found in
     /// it joins the queue.
-    fn joins_cavity(&mut self, t: u32, q: Coord3D<f64>, mark: u32) -> bool {
-        let slot = t as usize;
-        if self.in_cavity[slot] == mark {
+    fn joins_cavity(&mut self, t: usize, q: Coord3D<f64>, inside: u32) -> bool {
+        let seen = self.visited[t];
+        if seen == inside {
             return true;
         }
-        if self.outside[slot] == mark {
+        if seen == inside + 1 {
             return false;
         }
-        let [a, b, c, d] = self.tets[slot].map(|v| self.at(v));
-        if insphere(a, b, c, d, q) > 0.0 {
-            self.in_cavity[slot] = mark;
-            self.cavity.push(t);
+        // (The corners read straight from the coordinates: see `locate`.)
+        let [a, b, c, d] = self.tets[t].corners;
+        if insphere(self.at(a), self.at(b), self.at(c), self.at(d), q) > 0.0 {
+            self.visited[t] = inside;
+            self.cavity.push(t as u32);
             true
         } else {
-            self.outside[slot] = mark;
+            self.visited[t] = inside + 1;
             false
         }
+    }
+
+    /// A tetrahedron slot: a freed one, or a new one.
+    fn allocate(&mut self) -> u32 {
+        self.free.pop().unwrap_or_else(|| {
+            self.tets.push(Tet {
+                corners: [NONE; 4],
+                adjacent: [NONE; 4],
+            });
+            self.visited.push(0);
+            (self.tets.len() - 1) as u32
+        })
     }
 
     /// Inserts point `p`; returns the point it coincides with, if any (then
@@ -365,133 +404,92 @@ impl Triangulation {
     fn insert(&mut self, p: u32) -> Option<u32> {
         let start = self.locate(p);
         let q = self.at(p);
-        if let Some(&same) = self.tets[start as usize].iter().find(|&&v| {
+        if let Some(&same) = self.tets[start].corners.iter().find(|&&v| {
             let c = self.at(v);
             (c.x, c.y, c.z) == (q.x, q.y, q.z)
         }) {
             return Some(same);
         }
         self.insertion += 1;
-        let mark = self.insertion;
+        let inside = 2 * self.insertion;
         // The cavity: the connected tetrahedra whose circumsphere holds p
         // strictly inside; the one holding p always does.
         self.cavity.clear();
         self.boundary.clear();
-        self.cavity.push(start);
-        self.in_cavity[start as usize] = mark;
+        self.cavity.push(start as u32);
+        self.visited[start] = inside;
         let mut next = 0;
         while next < self.cavity.len() {
-            let t = self.cavity[next];
+            let t = self.cavity[next] as usize;
             next += 1;
             for i in 0..4 {
-                let across = self.adjacent[t as usize][i];
-                let inside = across != NONE && self.joins_cavity(across, q, mark);
-                if !inside {
-                    let mut tet = self.tets[t as usize];
-                    tet[i] = p;
-                    self.boundary.push(Boundary {
-                        tet,
-                        apex: i,
-                        across,
-                    });
+                let across = self.tets[t].adjacent[i];
+                if across == NONE || !self.joins_cavity(split(across).0, q, inside) {
+                    self.boundary.push((t as u32, i));
                 }
             }
         }
-        self.free.extend_from_slice(&self.cavity);
-        for slot in &self.cavity {
-            self.tets[*slot as usize][0] = NONE;
-        }
-        // One new tetrahedron per boundary face, linked to the tetrahedron
-        // across the face and, across its faces through p, to each other.
-        self.links.reset(3 * self.boundary.len());
-        let boundary = std::mem::take(&mut self.boundary);
-        for face in &boundary {
-            let t = match self.free.pop() {
-                Some(t) => t,
-                None => {
-                    self.tets.push([NONE; 4]);
-                    self.adjacent.push([NONE; 4]);
-                    self.in_cavity.push(0);
-                    self.outside.push(0);
-                    (self.tets.len() - 1) as u32
-                }
-            };
-            self.tets[t as usize] = face.tet;
-            self.adjacent[t as usize] = [NONE; 4];
-            self.adjacent[t as usize][face.apex] = face.across;
-            if face.across != NONE {
-                // The corner of the tetrahedron across that is not on the face.
-                let other = &self.tets[face.across as usize];
-                let j = (0..4)
-                    .find(|&j| !face.tet.contains(&other[j]))
-                    .expect("the tetrahedron across a face has one corner off it");
-                self.adjacent[face.across as usize][j] = t;
+        // One new tetrahedron per boundary face (the face's tetrahedron with
+        // p for the corner off the face), linked to the tetrahedron across;
+        // the cavity tetrahedron keeps it in place of that link.
+        for face in 0..self.boundary.len() {
+            let (old, i) = self.boundary[face];
+            let made = self.allocate();
+            let old = old as usize;
+            let Tet { corners, adjacent } = self.tets[old];
+            let across = adjacent[i];
+            // (Written in place: a corner changed in a local copy, then the
+            // copy stored, costs a store-forwarding stall.)
+            let new = &mut self.tets[made as usize];
+            new.corners = corners;
+            new.corners[i] = p;
+            new.adjacent = [NONE; 4];
+            new.adjacent[i] = across;
+            if across != NONE {
+                let (t, j) = split(across);
+                self.tets[t].adjacent[j] = 4 * made + i as u32;
             }
+            self.tets[old].adjacent[i] = MADE | made;
+            self.last = made;
+        }
+        // The new tetrahedra's faces through p, linked in pairs. The face of
+        // the one made on boundary face `i` of `old` that is opposite corner
+        // `j` holds p and the edge `e` of the boundary face without corner
+        // `j`; its partner is the one made on the next boundary face round
+        // `e`, found by turning round `e` through the cavity.
+        for &(old, i) in &self.boundary {
+            let made = (self.tets[old as usize].adjacent[i] & !MADE) as usize;
             for j in 0..4 {
-                if j == face.apex {
+                if j == i || self.tets[made].adjacent[j] != NONE {
                     continue;
                 }
-                // The face opposite corner j holds p and an edge of the
-                // boundary face, which one other boundary face shares.
-                let mut edge = [NONE; 2];
-                let mut k = 0;
-                for (m, &v) in face.tet.iter().enumerate() {
-                    if m != j && m != face.apex {
-                        edge[k] = v;
-                        k += 1;
+                // In `at`, the face opposite corner `out` is the next round
+                // `e`; `keep` is the other corner off `e`.
+                let (mut at, mut out, mut keep) = (old as usize, j, i);
+                loop {
+                    let link = self.tets[at].adjacent[out];
+                    if link & MADE != 0 {
+                        let partner = (link & !MADE) as usize;
+                        self.tets[made].adjacent[j] = (4 * partner + keep) as u32;
+                        self.tets[partner].adjacent[keep] = (4 * made + j) as u32;
+                        break;
                     }
-                }
-                let key = (u64::from(edge[0].min(edge[1])) << 32) | u64::from(edge[0].max(edge[1]));
-                if let Some((other, jo)) = self.links.pair(key, t, j as u8) {
-                    self.adjacent[t as usize][j] = other;
-                    self.adjacent[other as usize][jo as usize] = t;
+                    let held = self.tets[at].corners[keep];
+                    let (t, off) = split(link);
+                    out = self.tets[t]
+                        .corners
+                        .iter()
+                        .position(|&v| v == held)
+                        .expect("neighbours share a face");
+                    (at, keep) = (t, off);
                 }
             }
-            self.last = t;
         }
-        self.boundary = boundary;
+        for &old in &self.cavity {
+            self.tets[old as usize].corners[0] = NONE;
+        }
+        self.free.extend_from_slice(&self.cavity);
         None
-    }
-}
-
-/// The faces through the new point met so far in one insertion, keyed by
-/// the boundary edge they hold: open addressing over a power-of-two table,
-/// reused from one insertion to the next.
-#[derive(Default)]
-struct EdgeTable {
-    /// `(key, tetrahedron, corner)`; `key == u64::MAX` for an empty slot.
-    slots: Vec<(u64, u32, u8)>,
-}
-
-impl EdgeTable {
-    /// Empties the table, sized for `entries` faces.
-    fn reset(&mut self, entries: usize) {
-        let size = (2 * entries).next_power_of_two().max(16);
-        self.slots.clear();
-        self.slots.resize(size, (u64::MAX, NONE, 0));
-    }
-
-    /// Meets face `(tet, corner)` holding edge `key`: the face met before
-    /// with the same edge, which it leaves the table, or `None` (then this
-    /// face waits in the table for its partner).
-    fn pair(&mut self, key: u64, tet: u32, corner: u8) -> Option<(u32, u8)> {
-        let mask = self.slots.len() - 1;
-        let mut slot = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as usize & mask;
-        loop {
-            let (k, t, c) = self.slots[slot];
-            if k == key {
-                // Each edge joins exactly two faces, so the key never comes
-                // again in this insertion; the slot keeps a tombstone that
-                // later probes pass over.
-                self.slots[slot].0 = u64::MAX - 1;
-                return Some((t, c));
-            }
-            if k == u64::MAX {
-                self.slots[slot] = (key, tet, corner);
-                return None;
-            }
-            slot = (slot + 1) & mask;
-        }
     }
 }
 
@@ -514,11 +512,31 @@ mod tests {
             y: p.y,
             z: p.z,
         };
-        for tet in triangulation.tets.iter().filter(|t| t[0] != NONE) {
-            let [a, b, c, d] = tet.map(|v| triangulation.at(v));
+        let tets = &triangulation.tets;
+        for (t, tet) in tets
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t.corners[0] != NONE)
+        {
+            let [a, b, c, d] = tet.corners.map(|v| triangulation.at(v));
             assert!(orient3d(a, b, c, d) > 0.0);
             for p in points {
                 assert!(insphere(a, b, c, d, coord(p)) <= 0.0);
+            }
+            // Each neighbour is live, links back through the same face, and
+            // shares exactly that face's three corners.
+            for i in 0..4 {
+                let link = tet.adjacent[i];
+                if link == NONE {
+                    continue;
+                }
+                let (u, j) = split(link);
+                let other = &tets[u];
+                assert_ne!(other.corners[0], NONE);
+                assert_eq!(other.adjacent[j], (4 * t + i) as u32);
+                assert!(!tet.corners.contains(&other.corners[j]));
+                let shared = (0..4).filter(|&m| m != i).map(|m| tet.corners[m]);
+                assert!(shared.clone().all(|v| other.corners.contains(&v)));
             }
         }
         for i in 0..points.len() {

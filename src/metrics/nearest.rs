@@ -24,11 +24,17 @@ use std::sync::OnceLock;
 use super::delaunay::{DelaunayGraph, WalkEnd};
 use crate::math::Point3;
 
-/// Below this many queries per vertex, building the Delaunay graph costs
-/// more than its walks save over the hierarchy: the build takes about 16 us
-/// a vertex (LM-O driller), a walk saves about 0.6 us a query (ADD-S at
-/// 5,000 points): the `delaunay_graph` and `adds_5000_points` benchmarks.
+/// Below this many queries per vertex, the hierarchy alone answers: the
+/// Delaunay graph's build takes about 5 us a vertex (LM-O driller), a walk
+/// saves about 0.6 us a query (ADD-S at 5,000 points), so the graph pays
+/// from about 8 queries a vertex (the `delaunay_graph` and
+/// `adds_5000_points` benchmarks); this keeps a margin for models whose
+/// walks save less.
 const GRAPH_MIN_QUERIES_PER_VERTEX: usize = 25;
+
+/// Above this many vertices the hierarchy alone answers: the graph's build
+/// numbers its tetrahedra (about 6.5 a vertex) below 2^29.
+const GRAPH_MAX_VERTICES: usize = 1 << 25;
 
 /// A search structure over the vertices of one model.
 #[derive(Clone)]
@@ -58,7 +64,8 @@ impl NearestVertexIndex {
     pub fn for_queries(vertices: &[Point3], queries: usize) -> Self {
         let points: Vec<PVec> = vertices.iter().map(|v| PVec::new(v.x, v.y, v.z)).collect();
         let coherent_order = morton_order(vertices);
-        let graph = (queries / GRAPH_MIN_QUERIES_PER_VERTEX >= vertices.len()).then(|| {
+        let pays = queries / GRAPH_MIN_QUERIES_PER_VERTEX >= vertices.len();
+        let graph = (pays && vertices.len() <= GRAPH_MAX_VERTICES).then(|| {
             DelaunayGraph::new(vertices, &coherent_order, &insertion_order(&coherent_order))
         });
         NearestVertexIndex {
