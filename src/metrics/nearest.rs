@@ -132,8 +132,9 @@ impl NearestVertexIndex {
     /// The nearest vertex to each query of a stream whose `k`-th query
     /// belongs to the `k`-th vertex of [`Self::coherent_order`]: `found(i,
     /// nearest)` for each vertex `i` and the index of the vertex nearest to
-    /// `query(i)`. The walks start from the nearer of the query's own vertex
-    /// and the previous answer, as [`Self::nearest`] with those two hints.
+    /// `query(i)`, in no fixed order. The walks start from the nearer of
+    /// the query's own vertex and a previous answer, as [`Self::nearest`]
+    /// with those two hints.
     pub fn nearest_each(
         &self,
         mut query: impl FnMut(usize) -> Point3,
@@ -150,20 +151,30 @@ impl NearestVertexIndex {
         if self.points.is_empty() {
             return;
         }
-        let mut previous = graph.vertex_of(0);
-        for &i in &self.coherent_order {
+        let mut walk = |i: usize, previous: &mut u32| {
             let q = query(i);
             let own = graph.vertex_of(i);
             let (own_sq, previous_sq) =
-                (graph.distance_sq(own, &q), graph.distance_sq(previous, &q));
+                (graph.distance_sq(own, &q), graph.distance_sq(*previous, &q));
             let (start, start_sq) = if previous_sq < own_sq {
-                (previous, previous_sq)
+                (*previous, previous_sq)
             } else {
                 (own, own_sq)
             };
-            let nearest = self.nearest_from(graph, &q, start, start_sq);
-            found(i, graph.point_of(nearest));
-            previous = nearest;
+            *previous = self.nearest_from(graph, &q, start, start_sq);
+            found(i, graph.point_of(*previous));
+        };
+        // Two streams, the two halves of the order, each hinted by its own
+        // previous answer, walked in turn: a walk need not wait for the one
+        // before it to end, so the processor runs the two side by side.
+        let (first, second) = self.coherent_order.split_at(self.points.len().div_ceil(2));
+        let mut previous =
+            [first[0], *second.first().unwrap_or(&first[0])].map(|i| graph.vertex_of(i));
+        for (k, &i) in first.iter().enumerate() {
+            walk(i, &mut previous[0]);
+            if let Some(&i) = second.get(k) {
+                walk(i, &mut previous[1]);
+            }
         }
     }
 
@@ -289,6 +300,40 @@ mod tests {
         let mut found = 0;
         index.nearest_each(|_| Point3::origin(), |_, _| found += 1);
         assert_eq!(found, 0);
+    }
+
+    #[test]
+    fn a_stream_finds_each_vertex_query_once_and_exactly() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for n in [1, 2, 3, 101] {
+            let vertices: Vec<Point3> = (0..n)
+                .map(|_| {
+                    Point3::new(
+                        rng.random_range(-50.0..50.0),
+                        rng.random_range(-50.0..50.0),
+                        rng.random_range(-20.0..20.0),
+                    )
+                })
+                .collect();
+            // Each vertex moved, as an estimate moves them.
+            let shift = Point3::new(3.0, -2.0, 1.5).coords;
+            let query = |i: usize| vertices[i] + shift;
+            for index in [
+                NearestVertexIndex::new(&vertices),
+                NearestVertexIndex::for_queries(&vertices, 1),
+            ] {
+                let mut answers = vec![Vec::new(); n];
+                index.nearest_each(query, |i, nearest| answers[i].push(nearest));
+                for (i, answer) in answers.iter().enumerate() {
+                    let brute = vertices
+                        .iter()
+                        .map(|v| (v - query(i)).norm_squared())
+                        .fold(f64::INFINITY, f64::min);
+                    assert_eq!(answer.len(), 1, "vertex {i} of {n}");
+                    assert_eq!((vertices[answer[0]] - query(i)).norm_squared(), brute);
+                }
+            }
+        }
     }
 
     #[test]
