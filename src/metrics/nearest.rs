@@ -132,9 +132,8 @@ impl NearestVertexIndex {
     /// The nearest vertex to each query of a stream whose `k`-th query
     /// belongs to the `k`-th vertex of [`Self::coherent_order`]: `found(i,
     /// nearest)` for each vertex `i` and the index of the vertex nearest to
-    /// `query(i)`, in no fixed order. The walks start from the nearer of
-    /// the query's own vertex and a previous answer, as [`Self::nearest`]
-    /// with those two hints.
+    /// `query(i)`. The walks start from the nearer of the query's own vertex
+    /// and the previous answer, as [`Self::nearest`] with those two hints.
     pub fn nearest_each(
         &self,
         mut query: impl FnMut(usize) -> Point3,
@@ -151,30 +150,20 @@ impl NearestVertexIndex {
         if self.points.is_empty() {
             return;
         }
-        let mut walk = |i: usize, previous: &mut u32| {
+        let mut previous = graph.vertex_of(0);
+        for &i in &self.coherent_order {
             let q = query(i);
             let own = graph.vertex_of(i);
             let (own_sq, previous_sq) =
-                (graph.distance_sq(own, &q), graph.distance_sq(*previous, &q));
+                (graph.distance_sq(own, &q), graph.distance_sq(previous, &q));
             let (start, start_sq) = if previous_sq < own_sq {
-                (*previous, previous_sq)
+                (previous, previous_sq)
             } else {
                 (own, own_sq)
             };
-            *previous = self.nearest_from(graph, &q, start, start_sq);
-            found(i, graph.point_of(*previous));
-        };
-        // Two streams, the two halves of the order, each hinted by its own
-        // previous answer, walked in turn: a walk need not wait for the one
-        // before it to end, so the processor runs the two side by side.
-        let (first, second) = self.coherent_order.split_at(self.points.len().div_ceil(2));
-        let mut previous =
-            [first[0], *second.first().unwrap_or(&first[0])].map(|i| graph.vertex_of(i));
-        for (k, &i) in first.iter().enumerate() {
-            walk(i, &mut previous[0]);
-            if let Some(&i) = second.get(k) {
-                walk(i, &mut previous[1]);
-            }
+            let nearest = self.nearest_from(graph, &q, start, start_sq);
+            found(i, graph.point_of(nearest));
+            previous = nearest;
         }
     }
 
