@@ -436,10 +436,13 @@ impl Triangulation {
             let (old, i) = self.boundary[face];
             let made = self.allocate();
             let old = old as usize;
-            let Tet { corners, adjacent } = self.tets[old];
-            let across = adjacent[i];
-            // (Written in place: a corner changed in a local copy, then the
-            // copy stored, costs a store-forwarding stall.)
+            // (Only the link needed read, and the new tetrahedron written in
+            // place: a load that spans a recent smaller store, as the whole
+            // links of `old` after its `MADE` mark, or a local copy after a
+            // corner changed in it, waits for the store: a store-forwarding
+            // stall.)
+            let corners = self.tets[old].corners;
+            let across = self.tets[old].adjacent[i];
             let new = &mut self.tets[made as usize];
             new.corners = corners;
             new.corners[i] = p;
