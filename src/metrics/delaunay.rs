@@ -27,19 +27,24 @@ const NONE: u32 = u32::MAX;
 
 /// The Delaunay neighbours of every point of a set.
 ///
-/// Points are numbered internally by their rank in the insertion order (a
-/// spatially coherent one), so that the points and neighbour lists that a
-/// run of coherent queries reads lie near each other in memory; the
-/// coordinates (24 bytes a point) are kept apart from the lists, small
-/// enough to stay in cache.
+/// Points are numbered internally by their rank in a spatially coherent
+/// order (the layout), so that the points and neighbour lists that a run of
+/// coherent queries reads lie near each other in memory; the coordinates
+/// (24 bytes a point) are kept apart from the lists, small enough to stay
+/// in cache. Each point's neighbours are listed nearest first, in blocks of
+/// four, so that a walk stops reading a list where its neighbours are too
+/// far to be nearer to the query than the point itself.
 #[derive(Clone)]
 pub struct DelaunayGraph {
-    /// `offsets[k]..offsets[k + 1]` are the neighbours of internal point
-    /// `k` in `neighbours`.
+    /// `offsets[k]..offsets[k + 1]` are the blocks of internal point `k`:
+    /// block `b` is `neighbours[4 b..4 b + 4]`.
     offsets: Vec<u32>,
-    /// Neighbours' internal ids; ids from the number of points up are far
-    /// vertices.
+    /// Neighbours' internal ids, each point's sorted by edge length (ties
+    /// by id) and padded to whole blocks with its last again; ids from the
+    /// number of points up are far vertices.
     neighbours: Vec<u32>,
+    /// Each block's shortest squared edge length (its first), rounded down.
+    reach_sq: Vec<f32>,
     /// The coordinates of each internal id, far vertices last.
     coordinates: Vec<[f64; 3]>,
     /// The internal id of each point (a duplicate has that of the first
@@ -48,6 +53,14 @@ pub struct DelaunayGraph {
     /// The point of each internal id.
     original: Vec<u32>,
 }
+
+/// A neighbour whose edge is longer than twice the distance from a point to
+/// a query is farther from the query than the point (triangle inequality).
+/// The walk skips the blocks whose shortest edge is longer than that by
+/// this factor on the squared lengths, a margin far above rounding, so that
+/// every neighbour skipped is farther in floating point too: the walk ends
+/// where a scan of every neighbour ends.
+const REACH_MARGIN: f64 = 1.0 + 1e-9;
 
 /// Where a walk ended.
 pub enum WalkEnd {
@@ -113,28 +126,43 @@ impl DelaunayGraph {
                 }
             }
         }
+        let coordinates: Vec<[f64; 3]> = triangulation
+            .coords
+            .iter()
+            .map(|c| [c.x, c.y, c.z])
+            .collect();
         let mut offsets = Vec::with_capacity(n + 1);
-        let mut neighbours = Vec::with_capacity(buckets.len() / 3);
+        let mut neighbours = Vec::with_capacity(buckets.len() / 2);
+        let mut reach_sq = Vec::with_capacity(buckets.len() / 8);
         offsets.push(0u32);
-        // Each point's neighbours once (`seen[v] == k` once taken), in
-        // increasing order.
+        // Each point's neighbours once (`seen[v] == k` once taken), nearest
+        // first.
         let mut seen = vec![NONE; n + 4];
+        let mut list: Vec<(f64, u32)> = Vec::new();
         for k in 0..n {
-            let first = neighbours.len();
+            let [x, y, z] = coordinates[k];
+            let point = Point3::new(x, y, z);
+            list.clear();
             for &v in &buckets[counts[k] as usize..counts[k + 1] as usize] {
                 if seen[v as usize] != k as u32 {
                     seen[v as usize] = k as u32;
-                    neighbours.push(v);
+                    list.push((squared_distance(&coordinates[v as usize], &point), v));
                 }
             }
-            neighbours[first..].sort_unstable();
-            offsets.push(neighbours.len() as u32);
+            list.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            for four in list.chunks(4) {
+                reach_sq.push(rounded_down(four[0].0));
+                for m in 0..4 {
+                    neighbours.push(four[m.min(four.len() - 1)].1);
+                }
+            }
+            offsets.push(reach_sq.len() as u32);
         }
-        let coords = &triangulation.coords;
         DelaunayGraph {
-            coordinates: coords.iter().map(|c| [c.x, c.y, c.z]).collect(),
+            coordinates,
             offsets,
             neighbours,
+            reach_sq,
             internal,
             original: layout.iter().map(|&i| i as u32).collect(),
         }
@@ -145,9 +173,13 @@ impl DelaunayGraph {
     #[cfg(test)]
     fn neighbours(&self, i: usize) -> impl Iterator<Item = Option<usize>> + '_ {
         let k = self.internal[i] as usize;
-        self.neighbours[self.offsets[k] as usize..self.offsets[k + 1] as usize]
-            .iter()
-            .map(|&v| self.original.get(v as usize).map(|&i| i as usize))
+        let mut ids = self.neighbours
+            [4 * self.offsets[k] as usize..4 * self.offsets[k + 1] as usize]
+            .to_vec();
+        ids.sort_unstable();
+        ids.dedup();
+        ids.into_iter()
+            .map(|v| self.original.get(v as usize).map(|&i| i as usize))
     }
 
     /// The graph's vertex of point `point` (that of the first point with its
@@ -183,25 +215,30 @@ impl DelaunayGraph {
             squared_distance(unsafe { self.coordinates.get_unchecked(v as usize) }, q)
         };
         loop {
-            let ids = &self.neighbours[self.offsets[at] as usize..self.offsets[at + 1] as usize];
+            let blocks = self.offsets[at] as usize..self.offsets[at + 1] as usize;
             // The nearest neighbour's distance, with four independent
-            // minima (no chain of dependent comparisons); then, only when
-            // it is nearer, which neighbour that is.
+            // minima (no chain of dependent comparisons), over the blocks
+            // near enough; then, only when it is nearer, which neighbour
+            // that is.
             // (`lesser` rather than `f64::min`: the same answer, a NaN
             // distance never taken, without `min`'s NaN handling in the
             // hottest loop.)
             let lesser = |a: f64, b: f64| if a < b { a } else { b };
+            let reach_sq = 4.0 * at_sq * REACH_MARGIN;
             let mut minima = [f64::INFINITY; 4];
-            let chunks = ids.chunks_exact(4);
-            let rest = chunks.remainder();
-            for chunk in chunks {
+            let mut end = blocks.end;
+            for b in blocks.clone() {
+                // (A NaN distance compares false: every block is read.)
+                if f64::from(self.reach_sq[b]) > reach_sq {
+                    end = b;
+                    break;
+                }
+                let four = &self.neighbours[4 * b..4 * b + 4];
                 for lane in 0..4 {
-                    minima[lane] = lesser(distance_sq(chunk[lane]), minima[lane]);
+                    minima[lane] = lesser(distance_sq(four[lane]), minima[lane]);
                 }
             }
-            for (lane, &v) in rest.iter().enumerate() {
-                minima[lane] = lesser(distance_sq(v), minima[lane]);
-            }
+            let ids = &self.neighbours[4 * blocks.start..4 * end];
             let nearest_sq = lesser(lesser(minima[0], minima[1]), lesser(minima[2], minima[3]));
             // (A NaN query ends here too.)
             if nearest_sq >= at_sq || at_sq.is_nan() {
@@ -217,6 +254,12 @@ impl DelaunayGraph {
             (at, at_sq) = (next as usize, nearest_sq);
         }
     }
+}
+
+/// The largest `f32` not above `x` (a non-negative finite `f64`).
+fn rounded_down(x: f64) -> f32 {
+    let r = x as f32;
+    if f64::from(r) > x { r.next_down() } else { r }
 }
 
 /// `|c - q|²`, summed x, y, z (the walk and the hints compare these).

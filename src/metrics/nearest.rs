@@ -350,6 +350,24 @@ mod tests {
             let hint = rng.random_range(0..vertices.len());
             assert_eq!(index.nearest(&q, &[hint]).0, brute);
         }
+        // Between a vertex and each near vertex: midway, where the edge is
+        // exactly twice the distance (the bound below which a walk reads a
+        // neighbour); just past midway, where the other is nearer and its
+        // edge just under twice the distance; and at the vertex itself,
+        // where the walk reads no neighbour.
+        for (i, v) in vertices.iter().enumerate() {
+            for u in vertices.iter().filter(|u| (*u - v).norm() < 1.5) {
+                for t in [0.5, 0.501, 1e-9] {
+                    let q = v + t * (u - v);
+                    let brute = vertices
+                        .iter()
+                        .map(|w| (w - q).norm_squared())
+                        .fold(f64::INFINITY, f64::min)
+                        .sqrt();
+                    assert_eq!(index.nearest(&q, &[i]).0, brute, "vertex {i}, query {q}");
+                }
+            }
+        }
     }
 
     #[test]
