@@ -26,8 +26,8 @@ use crate::math::Point3;
 
 /// Below this many queries per vertex, the hierarchy alone answers: the
 /// Delaunay graph's build takes about 5 us a vertex (LM-O driller), a walk
-/// saves about 0.6 us a query (ADD-S at 5,000 points), so the graph pays
-/// from about 8 queries a vertex (the `delaunay_graph` and
+/// saves about 0.4 us a query (ADD-S at 5,000 points), so the graph pays
+/// from about 12 queries a vertex (the `delaunay_graph` and
 /// `adds_5000_points` benchmarks); this keeps a margin for models whose
 /// walks save less.
 const GRAPH_MIN_QUERIES_PER_VERTEX: usize = 25;
