@@ -283,6 +283,28 @@ mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
 
+    /// `n` vertices drawn uniformly in a 100 x 100 x 40 box.
+    fn random_vertices(rng: &mut impl RngExt, n: usize) -> Vec<Point3> {
+        (0..n)
+            .map(|_| {
+                Point3::new(
+                    rng.random_range(-50.0..50.0),
+                    rng.random_range(-50.0..50.0),
+                    rng.random_range(-20.0..20.0),
+                )
+            })
+            .collect()
+    }
+
+    /// The distance from `q` to the nearest of `vertices`, by brute force.
+    fn brute_force_distance(vertices: &[Point3], q: &Point3) -> f64 {
+        vertices
+            .iter()
+            .map(|v| (v - q).norm_squared())
+            .fold(f64::INFINITY, f64::min)
+            .sqrt()
+    }
+
     #[test]
     fn a_stream_over_no_vertices_finds_nothing() {
         let index = NearestVertexIndex::new(&[]);
@@ -295,15 +317,7 @@ mod tests {
     fn a_stream_finds_each_vertex_query_once_and_exactly() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         for n in [1, 2, 3, 101] {
-            let vertices: Vec<Point3> = (0..n)
-                .map(|_| {
-                    Point3::new(
-                        rng.random_range(-50.0..50.0),
-                        rng.random_range(-50.0..50.0),
-                        rng.random_range(-20.0..20.0),
-                    )
-                })
-                .collect();
+            let vertices = random_vertices(&mut rng, n);
             // Each vertex moved, as an estimate moves them.
             let shift = Point3::new(3.0, -2.0, 1.5).coords;
             let query = |i: usize| vertices[i] + shift;
@@ -314,12 +328,9 @@ mod tests {
                 let mut answers = vec![Vec::new(); n];
                 index.nearest_each(query, |i, nearest| answers[i].push(nearest));
                 for (i, answer) in answers.iter().enumerate() {
-                    let brute = vertices
-                        .iter()
-                        .map(|v| (v - query(i)).norm_squared())
-                        .fold(f64::INFINITY, f64::min);
                     assert_eq!(answer.len(), 1, "vertex {i} of {n}");
-                    assert_eq!((vertices[answer[0]] - query(i)).norm_squared(), brute);
+                    let found = (vertices[answer[0]] - query(i)).norm();
+                    assert_eq!(found, brute_force_distance(&vertices, &query(i)));
                 }
             }
         }
@@ -342,11 +353,7 @@ mod tests {
                 rng.random_range(-30.0..40.0),
                 rng.random_range(-30.0..30.0),
             );
-            let brute = vertices
-                .iter()
-                .map(|v| (v - q).norm_squared())
-                .fold(f64::INFINITY, f64::min)
-                .sqrt();
+            let brute = brute_force_distance(&vertices, &q);
             let hint = rng.random_range(0..vertices.len());
             assert_eq!(index.nearest(&q, &[hint]).0, brute);
         }
@@ -359,11 +366,7 @@ mod tests {
             for u in vertices.iter().filter(|u| (*u - v).norm() < 1.5) {
                 for t in [0.5, 0.501, 1e-9] {
                     let q = v + t * (u - v);
-                    let brute = vertices
-                        .iter()
-                        .map(|w| (w - q).norm_squared())
-                        .fold(f64::INFINITY, f64::min)
-                        .sqrt();
+                    let brute = brute_force_distance(&vertices, &q);
                     assert_eq!(index.nearest(&q, &[i]).0, brute, "vertex {i}, query {q}");
                 }
             }
@@ -373,15 +376,7 @@ mod tests {
     #[test]
     fn nearest_distance_equals_brute_force_for_any_hint() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let vertices: Vec<Point3> = (0..2000)
-            .map(|_| {
-                Point3::new(
-                    rng.random_range(-50.0..50.0),
-                    rng.random_range(-50.0..50.0),
-                    rng.random_range(-20.0..20.0),
-                )
-            })
-            .collect();
+        let vertices = random_vertices(&mut rng, 2000);
         let index = NearestVertexIndex::new(&vertices);
         let hierarchy = NearestVertexIndex::for_queries(&vertices, 1);
         assert!(index.graph.is_some() && hierarchy.graph.is_none());
@@ -391,11 +386,7 @@ mod tests {
                 rng.random_range(-80.0..80.0),
                 rng.random_range(-80.0..80.0),
             );
-            let brute = vertices
-                .iter()
-                .map(|v| (v - q).norm_squared())
-                .fold(f64::INFINITY, f64::min)
-                .sqrt();
+            let brute = brute_force_distance(&vertices, &q);
             let hints = [
                 rng.random_range(0..vertices.len()),
                 rng.random_range(0..vertices.len()),
@@ -408,10 +399,7 @@ mod tests {
         assert_eq!(index.nearest(&vertices[3], &[3]), (0.0, 3));
         // Far beyond the graph's range, the hierarchy answers.
         let far = Point3::new(3.0e6, -2.0e6, 1.0e6);
-        let brute = vertices
-            .iter()
-            .map(|v| (v - far).norm())
-            .fold(f64::INFINITY, f64::min);
+        let brute = brute_force_distance(&vertices, &far);
         assert_eq!(index.nearest(&far, &[0]).0, brute);
         assert_eq!(index.nearest_by_bvh(&far, &[0]).0, brute);
     }
