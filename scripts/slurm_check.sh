@@ -48,6 +48,9 @@ pids+=($!)
 
 # Slurm: one node of 16 CPUs (the job script's --cpus-per-task), whatever this
 # machine has (config_overrides), so the array's tasks run one after another.
+# A requeued job waits cred_expire seconds before it starts again (120 by
+# default, half of this check's time): 20 here, ample to launch a job on one
+# node.
 host=$(hostname -s)
 mkdir -p "$tmp/state" "$tmp/spool" "$tmp/log"
 port=$((20000 + RANDOM % 20000))
@@ -57,7 +60,7 @@ SlurmctldHost=$host
 SlurmctldPort=$port
 SlurmdPort=$((port + 1))
 AuthType=auth/munge
-AuthInfo=socket=$tmp/munge/munge.socket
+AuthInfo=socket=$tmp/munge/munge.socket,cred_expire=20
 CredType=cred/munge
 SlurmUser=root
 SlurmdUser=root
