@@ -72,12 +72,23 @@ pub enum WalkEnd {
 }
 
 impl DelaunayGraph {
+    /// The most points a graph is built over: the build numbers its
+    /// tetrahedra (about 6.5 a point) below 2^29.
+    pub const MAX_POINTS: usize = 1 << 25;
+
     /// The Delaunay graph of `points`, numbered internally in `layout` (a
     /// spatially coherent permutation of the indices) and inserted in
     /// `insertion` (a permutation too; see
     /// [`super::nearest::NearestVertexIndex::new`] for the one it takes).
+    ///
+    /// # Panics
+    /// Beyond [`Self::MAX_POINTS`] points.
     pub fn new(points: &[Point3], layout: &[usize], insertion: &[usize]) -> Self {
         let n = points.len();
+        assert!(
+            n <= Self::MAX_POINTS,
+            "{n} points: a graph holds at most 2^25"
+        );
         let laid_out: Vec<Point3> = layout.iter().map(|&i| points[i]).collect();
         let mut rank = vec![0u32; n];
         for (k, &i) in layout.iter().enumerate() {
@@ -303,10 +314,15 @@ struct Tet {
 
 /// Marks a cavity face's new tetrahedron in [`Tet::adjacent`] (links
 /// `4 * t + j` stay below it: fewer than 2^29 tetrahedra, which
-/// [`super::nearest`] ensures by building graphs of at most 2^25 points).
+/// [`DelaunayGraph::MAX_POINTS`] keeps to).
 const MADE: u32 = 1 << 31;
 
-/// A link `4 * t + j` to the neighbour's tetrahedron and corner.
+/// The link to tetrahedron `t` whose corner `j` is off the shared face.
+fn link_to(t: usize, j: usize) -> u32 {
+    (4 * t + j) as u32
+}
+
+/// A link's tetrahedron and corner (the inverse of [`link_to`]).
 fn split(link: u32) -> (usize, usize) {
     ((link >> 2) as usize, (link & 3) as usize)
 }
@@ -493,7 +509,7 @@ impl Triangulation {
             new.adjacent[i] = across;
             if across != NONE {
                 let (t, j) = split(across);
-                self.tets[t].adjacent[j] = 4 * made + i as u32;
+                self.tets[t].adjacent[j] = link_to(made as usize, i);
             }
             self.tets[old].adjacent[i] = MADE | made;
             self.last = made;
@@ -516,8 +532,8 @@ impl Triangulation {
                     let link = self.tets[at].adjacent[out];
                     if link & MADE != 0 {
                         let partner = (link & !MADE) as usize;
-                        self.tets[made].adjacent[j] = (4 * partner + keep) as u32;
-                        self.tets[partner].adjacent[keep] = (4 * made + j) as u32;
+                        self.tets[made].adjacent[j] = link_to(partner, keep);
+                        self.tets[partner].adjacent[keep] = link_to(made, j);
                         break;
                     }
                     let held = self.tets[at].corners[keep];
@@ -579,7 +595,7 @@ mod tests {
                 let (u, j) = split(link);
                 let other = &tets[u];
                 assert_ne!(other.corners[0], NONE);
-                assert_eq!(other.adjacent[j], (4 * t + i) as u32);
+                assert_eq!(other.adjacent[j], link_to(t, i));
                 assert!(!tet.corners.contains(&other.corners[j]));
                 let shared = (0..4).filter(|&m| m != i).map(|m| tet.corners[m]);
                 assert!(shared.clone().all(|v| other.corners.contains(&v)));

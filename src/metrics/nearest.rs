@@ -32,10 +32,6 @@ use crate::math::Point3;
 /// walks save less.
 const GRAPH_MIN_QUERIES_PER_VERTEX: usize = 25;
 
-/// Above this many vertices the hierarchy alone answers: the graph's build
-/// numbers its tetrahedra (about 6.5 a vertex) below 2^29.
-const GRAPH_MAX_VERTICES: usize = 1 << 25;
-
 /// A search structure over the vertices of one model.
 #[derive(Clone)]
 pub struct NearestVertexIndex {
@@ -59,13 +55,14 @@ impl NearestVertexIndex {
 
     /// Builds the index over `vertices` for about `queries` queries: the
     /// Delaunay graph where they pay for it, the hierarchy alone otherwise
-    /// (one frame's drawn points, one pose's ADD-S). The answers are the
-    /// same either way.
+    /// (one frame's drawn points, one pose's ADD-S) and beyond
+    /// [`DelaunayGraph::MAX_POINTS`] vertices. The answers are the same
+    /// either way.
     pub fn for_queries(vertices: &[Point3], queries: usize) -> Self {
         let points: Vec<PVec> = vertices.iter().map(|v| PVec::new(v.x, v.y, v.z)).collect();
         let coherent_order = morton_order(vertices);
         let pays = queries / GRAPH_MIN_QUERIES_PER_VERTEX >= vertices.len();
-        let graph = (pays && vertices.len() <= GRAPH_MAX_VERTICES).then(|| {
+        let graph = (pays && vertices.len() <= DelaunayGraph::MAX_POINTS).then(|| {
             DelaunayGraph::new(vertices, &coherent_order, &insertion_order(&coherent_order))
         });
         NearestVertexIndex {
