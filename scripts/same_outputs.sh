@@ -5,13 +5,19 @@
 # which measure time and hold the run's settings).
 #
 #   bash scripts/same_outputs.sh record DIR    the runs of the current checkout into DIR
+#                                              (POSEBENCH_BIN=FILE: of that binary instead)
 #   bash scripts/same_outputs.sh compare A B   every file of A equals B's (exit 1 if not)
 #
 # The runs: MegaPose's LM-O estimates (../shared/peer) under the bop and the
 # densefusion protocols; the oracle with noise and ICP on the synthetic
-# dataset; the shipped network on its lm-style and lmo-style scenes. The
-# synthetic dataset is made once under target/same-outputs/ so that every
-# recording reads it at the same path (summary.json names it).
+# dataset; the shipped network on its lm-style and lmo-style scenes. Then
+# compare-methods over them in every format (tables, report.json, the page,
+# its plots and galleries; a results file scored on LM-O; a re-score under
+# another protocol; an ablation) and visualize of a run. The synthetic
+# dataset is made once under target/same-outputs/ so that every recording
+# reads it at the same path (summary.json names it); compare-methods and
+# visualize run inside DIR, so that the run paths they print are the same
+# in every recording.
 #
 # With --ignore-new-fields, `compare` first drops what B has and A lacks
 # (JSON keys and CSV columns), for a change that only adds outputs.
@@ -25,9 +31,12 @@ usage() {
 
 record() {
     local out="$1"
-    cargo build --release --quiet
     local target="${CARGO_TARGET_DIR:-target}"
-    local bin="$target/release/posebench"
+    local bin="${POSEBENCH_BIN:-}"
+    if [ -z "$bin" ]; then
+        cargo build --release --quiet
+        bin="$target/release/posebench"
+    fi
     local shared=../shared
     local megapose
     megapose=$(ls "$shared"/peer/bop_toolkit_lmo/cnos-fastsammegapose_lmo-test_*.csv)
@@ -47,6 +56,24 @@ record() {
         --scenes 1 --dataset-kind lm --omit-times --out "$out/network-lm" > /dev/null
     "$bin" run-eval --dataset "$synth" --backend onnx:data/models/pkvnet-synth.onnx \
         --scenes 2 --dataset-kind lmo --omit-times --out "$out/network-lmo" > /dev/null
+    local abs_bin abs_shared abs_megapose abs_synth
+    abs_bin=$(realpath "$bin")
+    abs_synth=$(realpath "$synth")
+    abs_shared=$(realpath "$shared")
+    abs_megapose=$(realpath "$megapose")
+    (
+        cd "$out"
+        "$abs_bin" compare-methods --run network-lm=network-lm --run network-lmo=network-lmo \
+            --dataset "$abs_synth" --out compare-synthetic > /dev/null 2>&1
+        "$abs_bin" compare-methods --dataset "$abs_shared/lmo" --run MegaPose="$abs_megapose" \
+            --run megapose-dir=megapose-bop --out compare-lmo > /dev/null 2>&1
+        "$abs_bin" compare-methods --rescore --protocol densefusion --run megapose=megapose-bop \
+            --run densefusion=megapose-densefusion --out compare-rescore > /dev/null 2>&1
+        "$abs_bin" compare-methods --ablation "w/o refine=network-lmo" --ablation icp=oracle-icp \
+            --allow-mixed --metric adi --dataset "$abs_synth" --out compare-ablation > /dev/null 2>&1
+        "$abs_bin" visualize --run network-lmo --dataset "$abs_synth" --select worst:2 \
+            --out visualize-lmo > /dev/null
+    )
     echo "recorded $(find "$out" -type f | wc -l) files in $out"
 }
 
