@@ -320,7 +320,7 @@ fn megapose_lmo(c: &mut Criterion) {
     group.bench_function("run_eval_whole_run", |b| {
         b.iter(|| {
             let results = execute(&config, &Silent).unwrap();
-            results.write(&out).unwrap().len()
+            results.write(&out, false).unwrap().len()
         })
     });
     let _ = std::fs::remove_dir_all(&out);

@@ -24,7 +24,10 @@ fn overlays(c: &mut Criterion) {
     let out = std::env::temp_dir().join(format!("posebench-bench-pictures-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let config = RunConfig::new(shared.join("lmo"), Backend::Poses { file: csv });
-    execute(&config, &Silent).unwrap().write(&out).unwrap();
+    execute(&config, &Silent)
+        .unwrap()
+        .write(&out, false)
+        .unwrap();
     let run = read_run("MegaPose", &out).unwrap();
     let dataset = open_dataset(&shared.join("lmo"), Some(run.kind)).unwrap();
     // 100 targets: the 20 with RGB of each of five objects.

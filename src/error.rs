@@ -102,6 +102,16 @@ impl Error {
         }
     }
 
+    /// The error of a name that is none of `valid` (the `setting`'s
+    /// names, `what` in the plural: "protocols"), listing them.
+    pub fn unknown_name(setting: &'static str, value: &str, what: &str, valid: &[&str]) -> Self {
+        Error::setting(
+            setting,
+            format!("'{value}'"),
+            format!("is unknown: the {what} are {}", valid.join(", ")),
+        )
+    }
+
     /// A read error for `path`.
     pub fn read(path: impl AsRef<Path>, source: std::io::Error) -> Self {
         Error::Io {

@@ -25,10 +25,11 @@ use crate::image_io::{read_depth_png, read_mask_png, read_rgb, read_segnet_label
 use crate::job::journal::{JOURNAL_FILE, Journal, read_journal};
 use crate::keypoints::KeypointsFile;
 use crate::mesh::load_mesh;
+use crate::output::{Existing, publish};
 use crate::progress::Silent;
 use crate::protocol::Protocol;
 use crate::published::parse_published;
-use crate::report::{RunContext, write_run};
+use crate::report::{RunContext, run_files};
 
 /// One fuzz target: a reader and the files it reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -264,17 +265,16 @@ fn write_fixture_run(dir: &Path) -> Result<PathBuf> {
     let settings = Protocol::BOP.settings(dataset.kind, 0);
     let evaluation = evaluate(&dataset, &estimates, &dataset.root, &settings, &Silent)?;
     let run = dir.join("run");
-    write_run(
-        &run,
-        &RunContext {
-            evaluation: &evaluation,
-            dataset: &dataset,
-            backend: "poses:ground-truth".to_string(),
-            shard: None,
-            pipeline: None,
-            warnings: &[],
-        },
-    )?;
+    let files = run_files(&RunContext {
+        evaluation: &evaluation,
+        dataset: &dataset,
+        backend: "poses:ground-truth".to_string(),
+        poses_file: None,
+        shard: None,
+        pipeline: None,
+        warnings: &[],
+    })?;
+    publish(&files, &run, Existing::Update)?;
     Ok(run)
 }
 

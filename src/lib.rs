@@ -33,6 +33,7 @@ pub mod published;
 pub mod render;
 pub mod report;
 pub mod run;
+pub mod run_dir;
 pub mod stats;
 pub mod synth;
 pub mod visualize;

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::{Dataset, DatasetKind, ModelSet, TargetSet, select_targets};
-use crate::error::Result;
+use crate::error::{Error, Result};
 
 /// An evaluation protocol as data: every rule that decides a score. A new
 /// protocol is a new value in [`PROTOCOLS`].
@@ -76,11 +76,18 @@ impl MissRule {
         }
     }
 
-    /// Parses a name of [`MissRule::name`].
-    pub fn parse(name: &str) -> Option<Self> {
-        [MissRule::Count, MissRule::LeftOut, MissRule::Identity]
+    /// Every rule.
+    pub const ALL: [MissRule; 3] = [MissRule::Count, MissRule::LeftOut, MissRule::Identity];
+
+    /// Parses a name of [`MissRule::name`]; another is an error that lists them.
+    pub fn parse(name: &str) -> Result<Self> {
+        MissRule::ALL
             .into_iter()
             .find(|r| r.name() == name)
+            .ok_or_else(|| {
+                let names = MissRule::ALL.map(MissRule::name);
+                Error::unknown_name("miss rule", name, "miss rules", &names)
+            })
     }
 
     /// The rule in words, as every output states it.
@@ -292,30 +299,34 @@ pub struct ProtocolSettings {
 
 /// The settings of a protocol as every output states them, in words: every
 /// rule that decides a score.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+///
+/// Read back from a run's `summary.json`, a setting it does not state (a
+/// run of an older posebench) is empty.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct ProtocolSummary {
     /// Where the rules come from.
-    pub reference: &'static str,
+    pub reference: String,
     /// The model folder (`models` or `models_eval`), or the meshes given
     /// in PVNet's layout.
     pub model_set: String,
     /// Which vertices.
     pub points: String,
     /// The ADD-S direction.
-    pub adds_direction: &'static str,
+    pub adds_direction: String,
     /// Objects scored with ADD-S in ADD(-S).
     pub symmetric_object_ids: Vec<u32>,
     /// The far-estimate rule.
-    pub far_estimates: &'static str,
+    pub far_estimates: String,
     /// The ADD threshold, as a fraction of the diameter (correct strictly
     /// below it).
     pub add_threshold: f64,
     /// The diameters.
-    pub diameters: &'static str,
+    pub diameters: String,
     /// The miss rule's name (`count`, `left-out`, `identity`).
-    pub misses: &'static str,
+    pub misses: String,
     /// The miss rule in words.
-    pub misses_rule: &'static str,
+    pub misses_rule: String,
     /// The target set's name (`bop19`, `classic`, `all`, `file NAME`).
     pub targets: String,
     /// The target set in words.
@@ -331,7 +342,7 @@ impl ProtocolSettings {
     /// The settings in words, as `summary.json` states them.
     pub fn summary(&self) -> ProtocolSummary {
         ProtocolSummary {
-            reference: self.protocol.rules().reference,
+            reference: self.protocol.rules().reference.to_string(),
             model_set: match &self.models_dir {
                 Some(dir) => format!("{}/NAME/NAME.ply (PVNet's layout, metres)", dir.display()),
                 None => self.model_set.folder().to_string(),
@@ -348,20 +359,23 @@ impl ProtocolSettings {
             adds_direction: match self.adds_direction {
                 AddsDirection::GroundTruthToEstimate => "ground truth to estimate",
                 AddsDirection::EstimateToGroundTruth => "estimate to ground truth",
-            },
+            }
+            .to_string(),
             symmetric_object_ids: self.symmetric_object_ids.iter().copied().collect(),
             far_estimates: if self.far_estimates_infinite {
                 "ADD, ADD-S and MSSD are infinite when |t_e - t_g| >= diameter"
             } else {
                 "computed"
-            },
+            }
+            .to_string(),
             add_threshold: self.add_threshold,
             diameters: match self.diameters {
                 Diameters::ModelsInfo => "models info of the model set",
                 Diameters::Pvnet => "PVNet's linemod_config.py",
-            },
-            misses: self.misses.name(),
-            misses_rule: self.misses.describe(),
+            }
+            .to_string(),
+            misses: self.misses.name().to_string(),
+            misses_rule: self.misses.describe().to_string(),
             targets: self.targets.name(),
             targets_description: self.targets.describe(),
             targets_note: self.targets_note.clone(),
@@ -440,21 +454,16 @@ impl Protocol {
         self.0
     }
 
-    /// Parses a protocol name.
-    pub fn parse(name: &str) -> Option<Self> {
+    /// Parses a protocol name; another is an error that lists them.
+    pub fn parse(name: &str) -> Result<Self> {
         PROTOCOLS
             .iter()
             .find(|p| p.name == name)
             .map(|&rules| Protocol(rules))
-    }
-
-    /// The names of every protocol, for messages.
-    pub fn names() -> String {
-        PROTOCOLS
-            .iter()
-            .map(|p| p.name)
-            .collect::<Vec<_>>()
-            .join(", ")
+            .ok_or_else(|| {
+                let names: Vec<&str> = PROTOCOLS.iter().map(|p| p.name).collect();
+                Error::unknown_name("protocol", name, "protocols", &names)
+            })
     }
 
     /// The target set this protocol's reference scores on a dataset of `kind`.

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use numpy::{
     PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods,
 };
-use posebench::dataset::{Dataset, ImageId, TargetSet, open_dataset};
+use posebench::dataset::{Dataset, ImageId, TargetSet};
 use posebench::estimates::Estimate;
 use posebench::evaluation::errors::PAIR_ERRORS;
 use posebench::evaluation::{
@@ -23,7 +23,7 @@ use posebench::metrics::pose_error;
 use posebench::progress::Silent;
 use posebench::protocol::{MissRule, Protocol, ProtocolSettings};
 use posebench::report::{RunContext, RunReport, SummaryJson};
-use posebench::run::{Backend, RunConfig, execute};
+use posebench::run::{Backend, RunConfig, execute, scoring_setup};
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
@@ -328,6 +328,7 @@ fn summary_json(ev: &Evaluation, dataset: &Dataset, backend: String) -> PyResult
         evaluation: ev,
         dataset,
         backend,
+        poses_file: None,
         shard: None,
         pipeline: None,
         warnings: &[],
@@ -337,19 +338,17 @@ fn summary_json(ev: &Evaluation, dataset: &Dataset, backend: String) -> PyResult
 }
 
 fn parse_protocol(name: &str) -> PyResult<Protocol> {
-    Protocol::parse(name)
-        .ok_or_else(|| input_error(format!("unknown protocol '{name}' ({})", Protocol::names())))
+    Protocol::parse(name).map_err(library_error)
 }
 
 fn parse_misses(name: Option<&str>) -> PyResult<Option<MissRule>> {
-    name.map(|n| {
-        MissRule::parse(n).ok_or_else(|| {
-            input_error(format!(
-                "unknown miss rule '{n}' (count, left-out, identity)"
-            ))
-        })
-    })
-    .transpose()
+    name.map(MissRule::parse).transpose().map_err(library_error)
+}
+
+fn parse_targets(name: Option<&str>) -> PyResult<Option<TargetSet>> {
+    name.map(TargetSet::parse)
+        .transpose()
+        .map_err(library_error)
 }
 
 /// Scores the BOP results file `results` on `dataset` as `run-eval
@@ -373,17 +372,14 @@ fn evaluate<'py>(
         },
     );
     config.protocol = parse_protocol(protocol)?;
-    config.targets = targets.map(TargetSet::parse);
+    config.targets = parse_targets(targets)?;
     config.misses = parse_misses(misses)?;
     config.scenes = scenes.unwrap_or_default();
     let run = py
         .detach(|| execute(&config, &Silent))
         .map_err(library_error)?;
-    let summary = summary_json(
-        &run.evaluation,
-        &run.dataset,
-        format!("poses:{}", results.display()),
-    )?;
+    let bytes = SummaryJson.render(&run.context()).map_err(library_error)?;
+    let summary = String::from_utf8(bytes).map_err(|e| input_error(e.to_string()))?;
     let (pairs, targets) = arrays(py, &run.evaluation, &run.dataset)?;
     Ok((summary, pairs, targets))
 }
@@ -408,16 +404,20 @@ impl Scorer {
         targets: Option<&str>,
         misses: Option<&str>,
     ) -> PyResult<Self> {
-        let protocol = parse_protocol(protocol)?;
-        let misses = parse_misses(misses)?;
-        let targets = targets.map(TargetSet::parse);
+        // The backend is not read: the scorer's estimates come as arrays.
+        let config = RunConfig {
+            protocol: parse_protocol(protocol)?,
+            misses: parse_misses(misses)?,
+            targets: parse_targets(targets)?,
+            ..RunConfig::new(
+                dataset,
+                Backend::Poses {
+                    file: PathBuf::new(),
+                },
+            )
+        };
         py.detach(|| -> posebench::Result<Scorer> {
-            let mut dataset = open_dataset(&dataset, None)?;
-            let mut settings = protocol.settings(dataset.kind, 0);
-            if let Some(rule) = misses {
-                settings.misses = rule;
-            }
-            settings.select_targets(&mut dataset, targets.as_ref())?;
+            let (dataset, settings) = scoring_setup(&config)?;
             let obj_ids: BTreeSet<u32> = dataset.targets.iter().map(|t| t.obj_id).collect();
             let models = load_eval_models(&dataset, &settings, &obj_ids)?;
             Ok(Scorer {

@@ -56,5 +56,7 @@ def test_bad_input_raises_posebenchs_one_line_messages(shared, tmp_path):
     with pytest.raises(posebench.PosebenchError, match="bad.csv") as e:
         posebench.evaluate(shared / "lmo", bad)
     assert "\n" not in str(e.value)
-    with pytest.raises(posebench.PosebenchError, match="unknown protocol 'bogus'"):
+    with pytest.raises(
+        posebench.PosebenchError, match="protocol 'bogus' is unknown: the protocols are bop, densefusion"
+    ):
         posebench.evaluate(shared / "lmo", shared / MEGAPOSE, protocol="bogus")

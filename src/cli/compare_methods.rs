@@ -1,27 +1,17 @@
 //! `posebench compare-methods`: per-object tables of runs beside the
 //! published baselines.
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::Context;
-use posebench::compare::gallery::{DrawRequest, DrawnGallery, draw_gallery, has_rgb};
 use posebench::compare::{
-    CompareSettings, HtmlReport, JsonReport, Metric, RunDirectory, TABLE_FORMATS, TableKind,
-    ablation, compare, read_run, visibility,
+    CompareConfig, CompareSettings, Metric, RunSource, ScoringConfig, execute, parse_metric,
 };
-use posebench::dataset::TargetSet;
-use posebench::dataset::{Dataset, DatasetKind, open_dataset};
-use posebench::estimates::open_bop_results;
-use posebench::evaluation::criteria::criterion_names;
-use posebench::evaluation::{Candidates, evaluate_candidates};
-use posebench::output::write_atomic;
+use posebench::dataset::{DatasetKind, TargetSet};
+use posebench::output::{Existing, publish};
 use posebench::protocol::{MissRule, Protocol};
-use posebench::published::{built_in, parse_published};
-use posebench::run::run_warnings;
-use posebench::visualize::Selection;
 
 use super::progress::progress_bar;
+use super::run_eval::parse_with;
 
 /// Arguments of `compare-methods`.
 #[derive(clap::Args)]
@@ -30,8 +20,8 @@ pub struct Args {
     ///
     /// DIR is a run directory of run-eval; FILE.csv a BOP results file,
     /// scored here on `--dataset`. NAME labels its column.
-    #[arg(long = "run", value_name = "NAME=DIR", value_parser = parse_run_arg)]
-    runs: Vec<(String, PathBuf)>,
+    #[arg(long = "run", value_name = "NAME=DIR", value_parser = parse_with(RunSource::parse))]
+    runs: Vec<RunSource>,
     /// A variant of an ablation study: NAME=DIR or NAME=FILE.csv (repeat).
     ///
     /// The variants make the ablation tables (like the paper's table II):
@@ -40,8 +30,8 @@ pub struct Args {
     /// paired tests between every two variants, and no published columns.
     /// NAME says what the variant leaves out, as in `--ablation "w/o
     /// refine=results/no-refine"`.
-    #[arg(long = "ablation", value_name = "NAME=DIR", value_parser = parse_run_arg)]
-    ablation: Vec<(String, PathBuf)>,
+    #[arg(long = "ablation", value_name = "NAME=DIR", value_parser = parse_with(RunSource::parse))]
+    ablation: Vec<RunSource>,
     /// Dataset to score results files (and --rescore) on.
     ///
     /// Without it, --rescore scores each run on the dataset its
@@ -52,22 +42,22 @@ pub struct Args {
     ///
     /// `lm` or `lmo`. Without it, the kind comes from the folder's name or its
     /// posebench.json.
-    #[arg(long, value_name = "lm|lmo", value_parser = super::run_eval::parse_kind)]
+    #[arg(long, value_name = "lm|lmo", value_parser = parse_with(DatasetKind::parse))]
     dataset_kind: Option<DatasetKind>,
     /// Protocol of results files and --rescore.
     ///
     /// `bop`, `densefusion`, `pvn3d` or `pvnet` (README, "Protocols").
-    #[arg(long, value_name = "NAME", default_value = "bop", value_parser = super::run_eval::parse_protocol)]
+    #[arg(long, value_name = "NAME", default_value = "bop", value_parser = parse_with(Protocol::parse))]
     protocol: Protocol,
     /// Targets of results files and --rescore.
     ///
     /// `bop19`, `classic`, `all` or a BOP targets FILE. Default: the protocol's reference set.
-    #[arg(long, value_name = "SET", value_parser = super::run_eval::parse_targets)]
+    #[arg(long, value_name = "SET", value_parser = parse_with(TargetSet::parse))]
     targets: Option<TargetSet>,
     /// Miss rule of results files and --rescore.
     ///
     /// `count`, `left-out` or `identity`. Default: the protocol's.
-    #[arg(long, value_name = "RULE", value_parser = super::run_eval::parse_misses)]
+    #[arg(long, value_name = "RULE", value_parser = parse_with(MissRule::parse))]
     misses: Option<MissRule>,
     /// Score every run directory's poses again under --protocol.
     ///
@@ -96,7 +86,7 @@ pub struct Args {
     /// deg), ar_mssd, ar_mspd (BOP'19 average recalls), auc_adi, auc_ad
     /// (areas under the ADD-S and ADD(-S) accuracy curves up to 0.1 m). The
     /// published columns exist for ad only.
-    #[arg(long, value_name = "NAME", default_value = "ad", value_parser = parse_metric)]
+    #[arg(long, value_name = "NAME", default_value = "ad", value_parser = parse_with(parse_metric))]
     metric: Metric,
     /// Allow runs of different settings or scenes in a table, marked.
     #[arg(long)]
@@ -122,261 +112,37 @@ pub struct Args {
     published: Option<PathBuf>,
 }
 
-fn parse_run_arg(s: &str) -> Result<(String, PathBuf), String> {
-    match s.split_once('=') {
-        Some((name, dir)) if !name.is_empty() && !dir.is_empty() => {
-            Ok((name.to_string(), PathBuf::from(dir)))
-        }
-        _ => Err(format!("'{s}' is not NAME=DIR")),
-    }
-}
-
-/// How results files and re-scored runs are scored.
-struct Scoring<'a> {
-    protocol: Protocol,
-    targets: Option<&'a TargetSet>,
-    misses: Option<MissRule>,
-}
-
-/// Scores a BOP results CSV on `dataset` (its targets set as `scoring`
-/// asks) and reads it as a run.
-fn score_results_file(
-    name: &str,
-    path: &Path,
-    mut dataset: Dataset,
-    scoring: &Scoring,
-) -> anyhow::Result<RunDirectory> {
-    let mut settings = scoring.protocol.settings(dataset.kind, 0);
-    if let Some(rule) = scoring.misses {
-        settings.misses = rule;
-    }
-    settings.select_targets(&mut dataset, scoring.targets)?;
-    let candidates = Candidates::collect(&dataset, open_bop_results(path)?, path)?;
-    let evaluation = evaluate_candidates(&dataset, &candidates, &settings, &progress_bar())?;
-    for warning in run_warnings(&evaluation, &dataset) {
-        eprintln!("warning: {name} ({}): {warning}", path.display());
-    }
-    Ok(RunDirectory::from_evaluation(
-        name,
-        path,
-        &evaluation,
-        &dataset,
-    )?)
-}
-
-fn parse_metric(s: &str) -> Result<Metric, String> {
-    Metric::parse(s).ok_or_else(|| format!("unknown metric '{s}' ({})", criterion_names()))
-}
-
 /// Runs `compare-methods`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(args.resamples > 0, "--resamples must be at least 1");
-    anyhow::ensure!(
-        !args.runs.is_empty() || !args.ablation.is_empty(),
-        "no runs to compare: give at least one --run NAME=DIR (a run directory of run-eval) or NAME=FILE.csv, \
-         or --ablation NAME=DIR"
-    );
-    let published = match &args.published {
-        Some(path) => parse_published(path, &posebench::error::read_text(path)?)?,
-        None => built_in()?,
+    let config = CompareConfig {
+        runs: args.runs,
+        ablation: args.ablation,
+        scoring: ScoringConfig {
+            dataset: args.dataset,
+            dataset_kind: args.dataset_kind,
+            protocol: args.protocol,
+            targets: args.targets,
+            misses: args.misses,
+            rescore: args.rescore,
+        },
+        settings: CompareSettings {
+            metric: args.metric,
+            resamples: args.resamples,
+            seed: args.seed,
+            allow_mixed: args.allow_mixed,
+            strict_protocol: args.strict_protocol,
+        },
+        galleries: !args.no_gallery,
+        published: args.published,
     };
-    let scoring = Scoring {
-        protocol: args.protocol,
-        targets: args.targets.as_ref(),
-        misses: args.misses,
-    };
-    // Each dataset is read once, however many runs it scores.
-    let mut datasets: BTreeMap<PathBuf, Dataset> = BTreeMap::new();
-    let runs = load_runs("--run", &args.runs, &args, &scoring, &mut datasets)?;
-    let variants = load_runs("--ablation", &args.ablation, &args, &scoring, &mut datasets)?;
-    let settings = CompareSettings {
-        metric: args.metric,
-        resamples: args.resamples,
-        seed: args.seed,
-        allow_mixed: args.allow_mixed,
-        strict_protocol: args.strict_protocol,
-    };
-    let mut tables = compare(&published, &runs, &settings)?;
-    tables.extend(ablation(&variants, &settings)?);
-    let mut files = Vec::new();
-    for table in &tables {
-        for format in TABLE_FORMATS {
-            let name = format!("{}.{}", table.file_stem(), format.extension());
-            files.push((args.out.join(name), format.render(table)));
-        }
+    let report = execute(&config, &progress_bar())?;
+    for line in report.messages() {
+        eprintln!("{line}");
     }
-    for table in tables
-        .iter()
-        .filter(|t| !visibility::runs_with_bins(t).is_empty())
-    {
-        let name = format!("{}_visibility.csv", table.file_stem());
-        files.push((args.out.join(name), visibility::csv(table)));
-    }
-    files.push((args.out.join("report.json"), JsonReport.render(&tables)));
-    let mut pictures = Vec::new();
-    let mut galleries = Vec::new();
-    if !args.no_gallery {
-        let all: Vec<&RunDirectory> = runs.iter().chain(&variants).collect();
-        for (i, run) in all.iter().enumerate() {
-            match gallery_of(run, i, &args, &mut datasets)? {
-                Ok(drawn) => {
-                    pictures.extend(drawn.files);
-                    galleries.push(drawn.gallery);
-                }
-                Err(why) => eprintln!("note: no gallery of {}: {why}", run.name),
-            }
-        }
-    }
-    let page = HtmlReport.render_page(&tables, &galleries)?;
-    files.push((args.out.join("index.html"), page.html));
-    files.extend(
-        page.svg_files
-            .into_iter()
-            .map(|(name, svg)| (args.out.join(name), svg)),
-    );
-    for (path, text) in files.iter().map(|(p, t)| (p.clone(), t.as_bytes())).chain(
-        pictures
-            .iter()
-            .map(|(name, b)| (args.out.join(name), b.as_slice())),
-    ) {
-        if let Some(parent) = path.parent() {
-            std::fs::create_dir_all(parent)
-                .with_context(|| format!("cannot create {}", parent.display()))?;
-        }
-        write_atomic(&path, text)?;
-    }
-    for table in &tables {
-        let runs = table
-            .columns
-            .iter()
-            .filter(|c| matches!(c.kind, posebench::compare::ColumnKind::Run { .. }))
-            .count();
-        match table.kind {
-            TableKind::Comparison => println!(
-                "{}: {} published columns, {runs} runs, {} checks of the published numbers",
-                table.benchmark.name(),
-                table.columns.len() - runs,
-                table.findings.len()
-            ),
-            TableKind::Ablation => println!(
-                "{}: {runs} variants, {} paired tests",
-                table.file_stem(),
-                table.pairs.len()
-            ),
-        }
+    publish(&report.files, &args.out, Existing::Update)?;
+    for table in &report.tables {
+        println!("{}", table.summary_line());
     }
     println!("wrote {}", args.out.display());
     Ok(())
-}
-
-/// The gallery of the `index`-th run (best, median and worst target of
-/// each object), or why it has none.
-fn gallery_of(
-    run: &RunDirectory,
-    index: usize,
-    args: &Args,
-    datasets: &mut BTreeMap<PathBuf, Dataset>,
-) -> anyhow::Result<Result<DrawnGallery, String>> {
-    if !run.dir.is_dir() {
-        return Ok(Err(
-            "a results file scored here (run-eval makes a run directory that has one)".into(),
-        ));
-    }
-    if args.rescore {
-        return Ok(Err("its poses were scored again here (--rescore)".into()));
-    }
-    let Some(root) = args.dataset.clone().or_else(|| run.dataset_root.clone()) else {
-        return Ok(Err("its summary.json names no dataset".into()));
-    };
-    if !root.is_dir() {
-        return Ok(Err(format!(
-            "its dataset {} is not there (pass --dataset)",
-            root.display()
-        )));
-    }
-    if !datasets.contains_key(&root) {
-        datasets.insert(root.clone(), open_dataset(&root, Some(run.kind))?);
-    }
-    let dataset = &datasets[&root];
-    if !has_rgb(dataset) {
-        return Ok(Err(format!(
-            "its dataset {} has no RGB images",
-            root.display()
-        )));
-    }
-    let slug: String = run
-        .name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '-'
-            }
-        })
-        .collect();
-    let request = DrawRequest {
-        selections: vec![
-            Selection::Best(1),
-            Selection::Median(1),
-            Selection::Worst(1),
-        ],
-        objects: None,
-        images: None,
-        folder: format!("gallery/{index}-{slug}"),
-    };
-    Ok(Ok(draw_gallery(run, dataset, &request, &progress_bar())?))
-}
-
-/// Reads the runs of `flag` (run directories, or results files scored on
-/// `--dataset`), their names unique.
-fn load_runs(
-    flag: &str,
-    list: &[(String, PathBuf)],
-    args: &Args,
-    scoring: &Scoring,
-    datasets: &mut BTreeMap<PathBuf, Dataset>,
-) -> anyhow::Result<Vec<RunDirectory>> {
-    let mut dataset_at = |root: &Path, kind: Option<DatasetKind>| -> anyhow::Result<Dataset> {
-        if !datasets.contains_key(root) {
-            datasets.insert(root.to_path_buf(), open_dataset(root, kind)?);
-        }
-        Ok(datasets[root].clone())
-    };
-    let mut runs = Vec::new();
-    for (name, path) in list {
-        anyhow::ensure!(
-            runs.iter().all(|r: &RunDirectory| &r.name != name),
-            "{flag} {name}= is given twice"
-        );
-        if path.is_file() {
-            let root = args.dataset.as_ref().with_context(|| {
-                format!(
-                    "{flag} {name}={} is a results file: --dataset is needed to score it",
-                    path.display()
-                )
-            })?;
-            let dataset = dataset_at(root, args.dataset_kind)?;
-            runs.push(score_results_file(name, path, dataset, scoring)?);
-        } else if args.rescore {
-            let run = read_run(name, path)?;
-            let poses = run.poses_file();
-            anyhow::ensure!(
-                poses.is_file(),
-                "{}: --rescore needs the run's poses, {}, which is missing",
-                path.display(),
-                poses.display()
-            );
-            let root =
-                args.dataset.clone().or(run.dataset_root).with_context(|| {
-                    format!("{}: summary.json names no dataset", path.display())
-                })?;
-            let dataset = dataset_at(&root, args.dataset_kind.or(Some(run.kind)))
-                .with_context(|| format!("--rescore of {name}: its dataset"))?;
-            runs.push(score_results_file(name, &poses, dataset, scoring)?);
-        } else {
-            runs.push(read_run(name, path)?);
-        }
-    }
-    Ok(runs)
 }

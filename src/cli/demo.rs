@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use posebench::backend::onnx::find_project_file;
 use posebench::dataset::{DatasetKind, PROVENANCE_FILE, read_provenance};
-use posebench::report::{RunReport, TableMarkdown};
+use posebench::report::per_object_table;
 use posebench::run::RunConfig;
 use posebench::synth::{SynthConfig, generate};
 
@@ -101,11 +101,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("\n## {name}\n");
         let results = posebench::run::execute(&config, &progress_bar())?;
         results
-            .write(&out)
+            .write(&out, false)
             .with_context(|| format!("writing the run directory {}", out.display()))?;
         run_eval::print_summary(&results);
-        let table = TableMarkdown.render(&results.context())?;
-        println!("\n{}", table_rows(&String::from_utf8_lossy(&table)));
+        println!("\n{}", per_object_table(&results.context()).trim_end());
         println!("run directory: {}", out.display());
     }
     Ok(())
@@ -139,13 +138,4 @@ fn ensure_dataset(dir: &Path, config: &SynthConfig) -> anyhow::Result<()> {
         summary.targets
     );
     Ok(())
-}
-
-/// The table of a `table.md`, without its heading and notes.
-fn table_rows(markdown: &str) -> String {
-    markdown
-        .lines()
-        .filter(|l| l.starts_with('|'))
-        .collect::<Vec<_>>()
-        .join("\n")
 }

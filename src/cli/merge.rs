@@ -31,13 +31,8 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let results = posebench::run::merge(&args.shards)?;
     results
-        .write(&args.out)
+        .write(&args.out, args.bop_layout)
         .with_context(|| format!("writing the run directory {}", args.out.display()))?;
-    if args.bop_layout {
-        results
-            .write_bop_layout(&args.out)
-            .context("--bop-layout")?;
-    }
     print_summary(&results);
     println!("wrote {}", args.out.display());
     Ok(())

@@ -43,6 +43,12 @@ const SETTING_FLAGS: &[(&str, &str)] = &[
     ("allow mixed", "--allow-mixed"),
     ("strict protocol", "--strict-protocol"),
     ("targets", "--targets"),
+    ("runs", "--run"),
+    ("resamples", "--resamples"),
+    ("dataset", "--dataset"),
+    ("protocol", "--protocol"),
+    ("miss rule", "--misses"),
+    ("metric", "--metric"),
     ("refine", "--refine"),
     ("refiner iterations", "--refine net:MODEL.onnx,iterations="),
 ];

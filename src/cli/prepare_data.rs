@@ -51,7 +51,7 @@ struct DatasetArgs {
     ///
     /// `lm` or `lmo`. Without it, the kind comes from the folder's name or its
     /// posebench.json.
-    #[arg(long, value_name = "lm|lmo", value_parser = super::run_eval::parse_kind)]
+    #[arg(long, value_name = "lm|lmo", value_parser = super::run_eval::parse_with(posebench::dataset::DatasetKind::parse))]
     dataset_kind: Option<DatasetKind>,
 }
 

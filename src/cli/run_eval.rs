@@ -7,21 +7,16 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use posebench::backend::onnx::DEFAULT_BATCH;
-use posebench::backend::onnx::tuned_voting;
 use posebench::backend::{BackendSpec, ModelSpec};
 use posebench::dataset::DatasetKind;
 use posebench::dataset::TargetSet;
-use posebench::evaluation::Criterion;
-use posebench::evaluation::criteria::ADD_OR_ADDS;
 use posebench::job::Shard;
 use posebench::job::journal::JOURNAL_FILE;
 use posebench::pipeline::refine::parse_refiners;
-use posebench::pipeline::voting::{
-    DEFAULT_CONFIDENCE, DEFAULT_HYPOTHESES, DEFAULT_THETA, VotingSettings,
-};
+use posebench::pipeline::voting::{DEFAULT_CONFIDENCE, DEFAULT_HYPOTHESES};
 use posebench::prepare::samples::DEFAULT_POINT_COUNT;
 use posebench::protocol::{MissRule, Protocol};
-use posebench::run::{Backend, Journalling, MethodConfig, RunConfig, RunResults};
+use posebench::run::{Backend, Journalling, MethodConfig, RunConfig, RunResults, VotingConfig};
 
 use super::progress::progress_bar;
 
@@ -64,7 +59,7 @@ pub struct Args {
     /// to ground truth, lost detections left out), `pvn3d` (2000 vertices
     /// drawn per object, a miss scored as the identity pose) or `pvnet`
     /// (every vertex, PVNet's diameters).
-    #[arg(long, value_name = "NAME", default_value = "bop", value_parser = parse_protocol)]
+    #[arg(long, value_name = "NAME", default_value = "bop", value_parser = parse_with(Protocol::parse))]
     pub protocol: Protocol,
     /// Targets: bop19, classic, all or a BOP targets FILE.
     ///
@@ -72,14 +67,14 @@ pub struct Args {
     /// of Linemod_preprocessed's test.txt, `all` every annotated frame.
     /// Default: the protocol's reference set (bop: bop19; the others:
     /// classic on lm, all on lmo).
-    #[arg(long, value_name = "SET", value_parser = parse_targets)]
+    #[arg(long, value_name = "SET", value_parser = parse_with(TargetSet::parse))]
     pub targets: Option<TargetSet>,
     /// A target without an estimate counts as: count, left-out or identity.
     ///
     /// `count`: wrong; `left-out`: out of the denominator (DenseFusion);
     /// `identity`: scored as the identity pose (PVN3D). Default: the
     /// protocol's rule.
-    #[arg(long, value_name = "RULE", value_parser = parse_misses)]
+    #[arg(long, value_name = "RULE", value_parser = parse_with(MissRule::parse))]
     pub misses: Option<MissRule>,
     /// Score with meshes in PVNet's layout (DIR/ape/ape.ply, ...).
     ///
@@ -91,7 +86,7 @@ pub struct Args {
     /// Dataset kind (default: from the folder's name).
     ///
     /// `lm` or `lmo`; it decides the symmetric objects.
-    #[arg(long, value_name = "lm|lmo", value_parser = parse_kind)]
+    #[arg(long, value_name = "lm|lmo", value_parser = parse_with(DatasetKind::parse))]
     pub dataset_kind: Option<DatasetKind>,
     /// Seed of every random draw.
     ///
@@ -189,29 +184,20 @@ pub struct MethodArgs {
     pub omit_times: bool,
 }
 
-pub(super) fn parse_protocol(s: &str) -> Result<Protocol, String> {
-    Protocol::parse(s).ok_or_else(|| format!("unknown protocol '{s}' ({})", Protocol::names()))
-}
-
-pub(super) fn parse_targets(s: &str) -> Result<TargetSet, String> {
-    if s.is_empty() {
-        return Err("empty target set (bop19, classic, all or a targets FILE)".to_string());
-    }
-    Ok(TargetSet::parse(s))
-}
-
-pub(super) fn parse_misses(s: &str) -> Result<MissRule, String> {
-    MissRule::parse(s)
-        .ok_or_else(|| format!("unknown miss rule '{s}' (count, left-out or identity)"))
-}
-
-pub(super) fn parse_kind(s: &str) -> Result<DatasetKind, String> {
-    DatasetKind::parse(s).ok_or_else(|| format!("unknown dataset kind '{s}' (lm or lmo)"))
+/// A flag's value parsed by the library's parser of that name, with the
+/// library's message (which lists the valid names).
+pub(super) fn parse_with<T>(
+    parse: fn(&str) -> posebench::Result<T>,
+) -> impl Fn(&str) -> Result<T, String> + Clone {
+    move |s| parse(s).map_err(|e| e.to_string())
 }
 
 /// Runs `run-eval` and prints its summary.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = args.config()?;
+    if args.bop_layout {
+        posebench::run::check_bop_layout(config.protocol).context("--bop-layout")?;
+    }
     let resume = args.resume && args.out.join(JOURNAL_FILE).is_file();
     if args.resume && !resume {
         eprintln!(
@@ -226,13 +212,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let results = posebench::run::execute_journalled(&config, &journalling, &progress_bar())?;
     results
-        .write(&args.out)
+        .write(&args.out, args.bop_layout)
         .with_context(|| format!("writing the run directory {}", args.out.display()))?;
-    if args.bop_layout {
-        results
-            .write_bop_layout(&args.out)
-            .context("--bop-layout")?;
-    }
     print_summary(&results);
     println!("wrote {}", args.out.display());
     Ok(())
@@ -266,30 +247,16 @@ impl MethodArgs {
         })
     }
 
-    /// The method's config for `model` from the flags.
-    ///
-    /// Voting settings not given by a flag come from the network's metadata
-    /// ([`tuned_voting`]), else from the paper's defaults.
+    /// The method's config for `model` from the flags; the voting settings
+    /// left open are resolved by the library ([`VotingConfig::resolve`]).
     fn config(&self, model: ModelSpec) -> anyhow::Result<MethodConfig> {
-        let tuned = match &model {
-            ModelSpec::Onnx(path) if self.theta.is_none() || self.vote_refine.is_none() => {
-                tuned_voting(path)?
-            }
-            _ => None,
-        };
         Ok(MethodConfig {
             points: self.points,
-            voting: VotingSettings {
+            voting: VotingConfig {
                 hypotheses: self.hypotheses,
-                theta: self
-                    .theta
-                    .or(tuned.map(|t| t.theta))
-                    .unwrap_or(DEFAULT_THETA),
+                theta: self.theta,
                 confidence: self.ransac_confidence,
-                refine: self
-                    .vote_refine
-                    .or(tuned.map(|t| t.refine))
-                    .unwrap_or(false),
+                refine: self.vote_refine,
             },
             model,
             refiners: parse_refiners(&self.refine)?,
@@ -301,49 +268,13 @@ impl MethodArgs {
     }
 }
 
-/// Prints the one-line summary of a run, and its warnings on stderr.
+/// Prints the summary of a run ([`RunResults::summary_lines`]), and its
+/// warnings on stderr.
 pub(super) fn print_summary(results: &RunResults) {
     for warning in &results.warnings {
         eprintln!("warning: {warning}");
     }
-    let evaluation = &results.evaluation;
-    if let Some(run) = &results.pipeline {
-        println!(
-            "{} instances: {} solved, {} failed; {:.1} instances/s",
-            run.instance_count(),
-            run.solved.len(),
-            run.failures.len(),
-            run.instance_count() as f64 / run.wall_seconds.max(1e-9)
-        );
-    }
-    let ad = &evaluation.recall[ADD_OR_ADDS.name()];
-    let settings = &evaluation.settings;
-    let left_out: u64 = evaluation.left_out.values().sum();
-    println!(
-        "{} estimates, {} targets ({} missed{}), protocol {}, {}: ADD(-S) {:.2}% (mean over objects), {:.2}% (over targets); \
-         AR_MSSD {:.4}, AR_MSPD {:.4}",
-        evaluation.estimates_read,
-        evaluation.target_count(),
-        evaluation.missed_count(),
-        if left_out > 0 {
-            format!(", {left_out} of them left out of the denominator")
-        } else {
-            String::new()
-        },
-        settings.protocol.name(),
-        settings.targets.describe(),
-        100.0 * ad.mean_object,
-        100.0 * ad.overall,
-        evaluation.ar_mssd,
-        evaluation.ar_mspd
-    );
-    if let (Some(vsd), Some(ar)) = (evaluation.ar_vsd, evaluation.ar_bop()) {
-        println!("AR_VSD {vsd:.4}, BOP AR (mean of VSD, MSSD, MSPD) {ar:.4}");
-    }
-    if let Some(note) = &settings.targets_note {
-        println!("note: {note}");
-    }
-    if let Some(provenance) = &results.dataset.provenance {
-        println!("dataset depth: {}", provenance.depth);
+    for line in results.summary_lines() {
+        println!("{line}");
     }
 }

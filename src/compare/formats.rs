@@ -6,6 +6,7 @@ use std::fmt::Write;
 use serde_json::{Value, json};
 
 use super::{ColumnKind, Metric, Table, TableKind};
+use crate::output::csv_text_cell;
 
 /// A per-table file format.
 pub trait ReportFormat: Sync {
@@ -295,15 +296,6 @@ fn p_text(p: f64) -> String {
     }
 }
 
-/// Quotes a CSV field when it needs it.
-pub(super) fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
-
 impl ReportFormat for CsvTable {
     fn extension(&self) -> &'static str {
         "csv"
@@ -313,14 +305,14 @@ impl ReportFormat for CsvTable {
         let mut out = String::from("object");
         for c in &table.columns {
             out.push(',');
-            out.push_str(&csv_field(&c.label));
+            out.push_str(&csv_text_cell(&c.label));
         }
         out.push('\n');
         for (label, cells, _) in grid(table, false) {
-            out.push_str(&csv_field(&label));
+            out.push_str(&csv_text_cell(&label));
             for c in cells {
                 out.push(',');
-                out.push_str(&csv_field(if c == "–" { "" } else { &c }));
+                out.push_str(&csv_text_cell(if c == "–" { "" } else { &c }));
             }
             out.push('\n');
         }
@@ -332,10 +324,10 @@ impl ReportFormat for CsvTable {
                 }
             };
             out.push(',');
-            out.push_str(&csv_field(rules));
+            out.push_str(&csv_text_cell(rules));
         }
         out.push('\n');
-        let _ = writeln!(out, "Caption,{}", csv_field(&caption(table)));
+        let _ = writeln!(out, "Caption,{}", csv_text_cell(&caption(table)));
         out
     }
 }

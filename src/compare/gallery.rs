@@ -16,6 +16,7 @@ use crate::error::{Error, Result};
 use crate::image_io::rgb_png_bytes;
 use crate::mesh::{Mesh, load_mesh};
 use crate::progress::Progress;
+use crate::run_dir::ERRORS_FILE;
 use crate::visualize::{
     Caption, EstimateFinder, OverlayScene, Selection, ShownTarget, draw_overlay,
 };
@@ -332,7 +333,7 @@ pub fn draw_gallery(
             files: Vec::new(),
         });
     }
-    let finder = EstimateFinder::read(&run.dir.join("errors.csv"), &run.poses_file())?;
+    let finder = EstimateFinder::read(&run.dir.join(ERRORS_FILE), &run.poses_file)?;
     let meshes: BTreeMap<u32, Mesh> = picks
         .keys()
         .collect::<Vec<_>>()

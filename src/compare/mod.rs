@@ -12,17 +12,21 @@
 //! marked as mixed. Both tables are always built, with their published
 //! columns.
 
+mod execute;
 mod formats;
 pub mod gallery;
 mod html;
 mod plots;
 mod runs;
 pub mod visibility;
+mod visualize_run;
 
+pub use execute::{CompareConfig, CompareReport, RunSource, ScoringConfig, execute, parse_metric};
 pub use formats::{CsvTable, JsonReport, LatexTable, MarkdownTable, ReportFormat, TABLE_FORMATS};
 pub use html::{HtmlReport, PLOTS_FOLDER, Page};
 pub use runs::{RunDirectory, TargetOutcome, parse_run, read_run};
 pub use visibility::VisibilityBins;
+pub use visualize_run::{VisualizeConfig, VisualizeReport, visualize_run};
 
 use std::collections::BTreeMap;
 
@@ -238,6 +242,29 @@ impl Table {
         match self.kind {
             TableKind::Comparison => self.benchmark.name().to_string(),
             TableKind::Ablation => format!("ablation_{}", self.benchmark.name()),
+        }
+    }
+
+    /// What the table holds, in one line (`linemod: 7 published columns,
+    /// 2 runs, 3 checks of the published numbers`).
+    pub fn summary_line(&self) -> String {
+        let runs = self
+            .columns
+            .iter()
+            .filter(|c| matches!(c.kind, ColumnKind::Run { .. }))
+            .count();
+        match self.kind {
+            TableKind::Comparison => format!(
+                "{}: {} published columns, {runs} runs, {} checks of the published numbers",
+                self.benchmark.name(),
+                self.columns.len() - runs,
+                self.findings.len()
+            ),
+            TableKind::Ablation => format!(
+                "{}: {runs} variants, {} paired tests",
+                self.file_stem(),
+                self.pairs.len()
+            ),
         }
     }
 
@@ -515,7 +542,8 @@ fn run_rules(r: &RunDirectory) -> String {
 /// its source does not say.
 fn published_rules(p: &PublishedColumn) -> String {
     let targets = match p.targets.as_deref().map(TargetSet::parse) {
-        Some(set) => set.describe(),
+        Some(Ok(set)) => set.describe(),
+        Some(Err(_)) => "targets unknown".to_string(),
         None => "targets unknown".to_string(),
     };
     format!(

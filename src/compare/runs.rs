@@ -5,15 +5,13 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
-use serde_json::Value;
-
 use super::{AccuracyCurve, Metric};
 use crate::dataset::{Dataset, DatasetKind, linemod_object_name};
 use crate::error::{Error, Result, read_file};
-use crate::evaluation::criteria::{CRITERIA, Criterion, TargetValue};
+use crate::evaluation::criteria::CRITERIA;
 use crate::evaluation::{Evaluation, ad_curve_thresholds};
-use crate::protocol::Protocol;
+use crate::protocol::{Protocol, ProtocolSummary};
+use crate::run_dir::{SUMMARY_FILE, Summary, TARGETS_FILE, parse_summary, parse_targets};
 
 /// One target's values under every criterion.
 #[derive(Clone, Debug, PartialEq)]
@@ -41,15 +39,15 @@ pub struct RunDirectory {
     pub kind: DatasetKind,
     /// The dataset folder it was scored on, as its `summary.json` names it.
     pub dataset_root: Option<PathBuf>,
-    /// Where its poses came from (`poses:FILE.csv`, `oracle`, `onnx:...`).
-    pub backend: String,
+    /// The BOP results file of its poses.
+    pub poses_file: PathBuf,
     /// The dataset's own names of its objects, where it names them (a
     /// synthetic dataset's); empty for LINEMOD's objects.
     pub object_names: BTreeMap<u32, String>,
     /// Protocol name.
     pub protocol: String,
     /// Protocol settings, as written.
-    pub protocol_settings: Value,
+    pub protocol_settings: ProtocolSummary,
     /// Scored scenes.
     pub scenes: Vec<u32>,
     /// Targets per object.
@@ -69,30 +67,21 @@ impl RunDirectory {
     /// The target set the run scored (`bop19`, `classic`, `all`, `file
     /// NAME`), `None` for a run of a posebench that did not record it.
     pub fn target_set(&self) -> Option<&str> {
-        self.protocol_settings["targets"].as_str()
+        Some(self.protocol_settings.targets.as_str()).filter(|t| !t.is_empty())
     }
 
     /// The target set in words, for notes.
     pub fn target_set_description(&self) -> &str {
-        self.protocol_settings["targets_description"]
-            .as_str()
+        Some(self.protocol_settings.targets_description.as_str())
+            .filter(|t| !t.is_empty())
             .unwrap_or("targets not recorded (a run of an older posebench)")
     }
 
     /// The run's miss rule where it is not its protocol's own (`--misses`).
     pub fn misses_override(&self) -> Option<&str> {
-        let rule = self.protocol_settings["misses"].as_str()?;
-        let own = Protocol::parse(&self.protocol)?.rules().misses.name();
+        let rule = Some(self.protocol_settings.misses.as_str()).filter(|r| !r.is_empty())?;
+        let own = Protocol::parse(&self.protocol).ok()?.rules().misses.name();
         (rule != own).then_some(rule)
-    }
-
-    /// The BOP results file of the run's poses: the file of a `poses:` run,
-    /// else the `poses.csv` the method wrote.
-    pub fn poses_file(&self) -> PathBuf {
-        match self.backend.strip_prefix("poses:") {
-            Some(file) => PathBuf::from(file),
-            None => self.dir.join("poses.csv"),
-        }
     }
 
     /// The objects of the run's dataset that are not LINEMOD's, whatever
@@ -112,7 +101,7 @@ impl RunDirectory {
     pub fn settings_key(&self) -> (String, String, Vec<u32>, Option<String>) {
         (
             self.protocol.clone(),
-            self.protocol_settings.to_string(),
+            serde_json::to_string(&self.protocol_settings).unwrap_or_default(),
             self.scenes.clone(),
             self.objects_not_linemods(),
         )
@@ -161,7 +150,7 @@ impl RunDirectory {
             .collect::<Option<Vec<f64>>>()
             .ok_or_else(|| {
                 Error::data(
-                    self.dir.join("targets.csv"),
+                    self.dir.join(TARGETS_FILE),
                     format!(
                         "run {} has no column {} (object {id}): it was made by an older posebench; run it again",
                         self.name,
@@ -176,93 +165,8 @@ impl RunDirectory {
         if !metric.0.uses_symmetric_objects() {
             return Vec::new();
         }
-        self.protocol_settings["symmetric_object_ids"]
-            .as_array()
-            .map(|a| {
-                a.iter()
-                    .filter_map(|v| v.as_u64().map(|v| v as u32))
-                    .collect()
-            })
-            .unwrap_or_default()
+        self.protocol_settings.symmetric_object_ids.clone()
     }
-}
-
-/// The ids of a `targets.csv` row.
-#[derive(Deserialize)]
-struct TargetIds {
-    scene_id: u32,
-    im_id: u32,
-    obj_id: u32,
-    gt_id: usize,
-}
-
-/// A value of a `targets.csv` cell under `criterion`, checked against what
-/// its values may be.
-fn parse_value(criterion: &dyn Criterion, cell: &str) -> std::result::Result<f64, String> {
-    let value: f64 = match cell {
-        "inf" => f64::INFINITY,
-        _ => cell
-            .parse()
-            .map_err(|_| format!("{} '{cell}' is not a number", criterion.name()))?,
-    };
-    let fits = match criterion.target_value() {
-        TargetValue::Outcome => value == 0.0 || value == 1.0,
-        TargetValue::Share => (0.0..=1.0).contains(&value),
-        TargetValue::ErrorMm => value >= 0.0,
-    };
-    if fits {
-        Ok(value)
-    } else {
-        Err(match criterion.target_value() {
-            TargetValue::Outcome => "outcomes must be 0 or 1".to_string(),
-            TargetValue::Share => "AR shares must be between 0 and 1".to_string(),
-            TargetValue::ErrorMm => format!("{} errors must be 0 or more", criterion.name()),
-        })
-    }
-}
-
-/// A `visib_fract` cell: empty (not given) or a fraction from 0 to 1.
-fn parse_visib_fract(cell: &str) -> std::result::Result<Option<f64>, String> {
-    if cell.is_empty() {
-        return Ok(None);
-    }
-    match cell.parse::<f64>() {
-        Ok(v) if (0.0..=1.0).contains(&v) => Ok(Some(v)),
-        _ => Err(format!(
-            "visib_fract '{cell}' is not a fraction from 0 to 1"
-        )),
-    }
-}
-
-/// The diameters of the models `summary.json` lists (`models.ID.diameter_mm`).
-fn diameters(summary: &Value) -> BTreeMap<u32, f64> {
-    summary["models"]
-        .as_object()
-        .map(|models| {
-            models
-                .iter()
-                .filter_map(|(k, v)| Some((k.parse().ok()?, v["diameter_mm"].as_f64()?)))
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
-fn counts(path: &Path, summary: &Value, key: &str) -> Result<BTreeMap<u32, u64>> {
-    let object = summary[key]
-        .as_object()
-        .ok_or_else(|| Error::data(path, format!("no object '{key}'")))?;
-    object
-        .iter()
-        .map(|(k, v)| {
-            let id = k
-                .parse::<u32>()
-                .map_err(|_| Error::data(path, format!("{key}: '{k}' is not an object id")))?;
-            let n = v
-                .as_u64()
-                .ok_or_else(|| Error::data(path, format!("{key}.{k} is not a count")))?;
-            Ok((id, n))
-        })
-        .collect()
 }
 
 impl RunDirectory {
@@ -276,8 +180,7 @@ impl RunDirectory {
         evaluation: &Evaluation,
         dataset: &Dataset,
     ) -> Result<RunDirectory> {
-        let protocol_settings = serde_json::to_value(evaluation.settings.summary())
-            .map_err(|e| Error::Internal(format!("cannot state the protocol: {e}")))?;
+        let protocol_settings = evaluation.settings.summary();
         let columns: Vec<Option<&Vec<f64>>> = CRITERIA
             .iter()
             .map(|c| evaluation.target_values.get(c.name()))
@@ -296,7 +199,7 @@ impl RunDirectory {
             dir: source.to_path_buf(),
             kind: dataset.kind,
             dataset_root: Some(dataset.root.clone()),
-            backend: format!("poses:{}", source.display()),
+            poses_file: source.to_path_buf(),
             object_names: dataset.object_labels(),
             protocol: evaluation.settings.protocol.name().to_string(),
             protocol_settings,
@@ -317,35 +220,9 @@ impl RunDirectory {
     }
 }
 
-/// The dataset's object names of a `summary.json` (`dataset.object_names`,
-/// absent for a dataset that does not name its objects).
-fn object_names(path: &Path, summary: &Value) -> Result<BTreeMap<u32, String>> {
-    let Some(names) = summary.pointer("/dataset/object_names") else {
-        return Ok(BTreeMap::new());
-    };
-    let malformed = || {
-        Error::data(
-            path,
-            format!("dataset.object_names is not a map of object ids to names: {names}"),
-        )
-    };
-    names
-        .as_object()
-        .ok_or_else(malformed)?
-        .iter()
-        .map(|(id, name)| {
-            Ok((
-                id.parse().map_err(|_| malformed())?,
-                name.as_str().ok_or_else(malformed)?.to_string(),
-            ))
-        })
-        .collect()
-}
-
 /// Reads the run directory `dir` under the label `name`.
 pub fn read_run(name: &str, dir: &Path) -> Result<RunDirectory> {
-    let summary_path = dir.join("summary.json");
-    let targets_path = dir.join("targets.csv");
+    let summary_path = dir.join(SUMMARY_FILE);
     if !summary_path.is_file() {
         return Err(Error::data(
             &summary_path,
@@ -356,93 +233,30 @@ pub fn read_run(name: &str, dir: &Path) -> Result<RunDirectory> {
         ));
     }
     let summary = read_file(&summary_path)?;
-    let targets = read_file(&targets_path)?;
+    let targets = read_file(&dir.join(TARGETS_FILE))?;
     parse_run(name, dir, &summary, &targets)
 }
 
 /// Parses a run from the bytes of its `summary.json` and `targets.csv`
 /// (`dir` names the files in errors).
 pub fn parse_run(name: &str, dir: &Path, summary: &[u8], targets: &[u8]) -> Result<RunDirectory> {
-    let summary_path = dir.join("summary.json");
-    let targets_path = dir.join("targets.csv");
-    let summary: Value = serde_json::from_slice(summary)
-        .map_err(|e| Error::data(&summary_path, format!("malformed JSON: {e}")))?;
-    let field = |key: &str| -> Result<&Value> {
-        summary
-            .pointer(key)
-            .filter(|v| !v.is_null())
-            .ok_or_else(|| {
-                Error::data(
-                    &summary_path,
-                    format!("no '{key}' (is this a posebench run directory?)"),
-                )
-            })
-    };
-    let kind_name = field("/dataset/kind")?.as_str().unwrap_or_default();
-    let kind = DatasetKind::parse(kind_name).ok_or_else(|| {
-        Error::data(
-            &summary_path,
-            format!("dataset kind '{kind_name}' is not lm or lmo"),
-        )
-    })?;
-    let scenes = field("/dataset/scenes")?
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|v| v.as_u64().map(|v| v as u32))
-                .collect()
-        })
-        .unwrap_or_default();
-    let mut reader = csv::Reader::from_reader(targets);
-    let header = reader
-        .headers()
-        .map_err(|e| Error::data(&targets_path, format!("line 1: {e}")))?
-        .clone();
-    // The column of each criterion; the first criteria are in every run.
-    let columns: Vec<Option<usize>> = CRITERIA
-        .iter()
-        .map(|c| header.iter().position(|h| h == c.name()))
-        .collect();
-    if let Some(missing) = CRITERIA
-        .iter()
-        .zip(&columns)
-        .find(|(c, column)| column.is_none() && c.is_binary())
-    {
-        return Err(Error::data(
-            &targets_path,
-            format!("line 1: no column {}", missing.0.name()),
-        ));
-    }
-    let visib_column = header.iter().position(|h| h == "visib_fract");
+    let summary_path = dir.join(SUMMARY_FILE);
+    let targets_path = dir.join(TARGETS_FILE);
+    let summary: Summary = parse_summary(&summary_path, summary)?;
+    let kind = DatasetKind::parse(&summary.dataset.kind)
+        .map_err(|e| Error::data(&summary_path, format!("dataset.kind: {e}")))?;
     let mut outcomes: BTreeMap<u32, Vec<TargetOutcome>> = BTreeMap::new();
-    for (i, record) in reader.records().enumerate() {
-        let line = i + 2;
-        let record = record.map_err(|e| Error::data(&targets_path, format!("line {line}: {e}")))?;
-        let ids: TargetIds = record
-            .deserialize(Some(&header))
-            .map_err(|e| Error::data(&targets_path, format!("line {line}: {e}")))?;
-        let values = CRITERIA
-            .iter()
-            .zip(&columns)
-            .map(|(c, column)| {
-                column
-                    .map(|at| parse_value(*c, record.get(at).unwrap_or_default()))
-                    .transpose()
-            })
-            .collect::<std::result::Result<Vec<_>, String>>()
-            .map_err(|e| Error::data(&targets_path, format!("line {line}: {e}")))?;
-        let visib_fract = visib_column
-            .map(|at| parse_visib_fract(record.get(at).unwrap_or_default()))
-            .transpose()
-            .map_err(|e| Error::data(&targets_path, format!("line {line}: {e}")))?
-            .flatten();
-        outcomes.entry(ids.obj_id).or_default().push(TargetOutcome {
-            target: (ids.scene_id, ids.im_id, ids.gt_id),
-            visib_fract,
-            values,
-        });
+    for row in parse_targets(&targets_path, targets)? {
+        outcomes
+            .entry(row.ids.obj_id)
+            .or_default()
+            .push(TargetOutcome {
+                target: (row.ids.scene_id, row.ids.im_id, row.ids.gt_id),
+                visib_fract: row.visib_fract,
+                values: row.values,
+            });
     }
-    let targets = counts(&summary_path, &summary, "per_object_targets")?;
+    let targets = summary.per_object_targets.clone();
     for (id, list) in &outcomes {
         if targets.get(id) != Some(&(list.len() as u64)) {
             return Err(Error::data(
@@ -455,39 +269,26 @@ pub fn parse_run(name: &str, dir: &Path, summary: &[u8], targets: &[u8]) -> Resu
             ));
         }
     }
-    let numbers = |v: &Value| -> Vec<f64> {
-        v.as_array()
-            .map(|a| a.iter().filter_map(Value::as_f64).collect())
-            .unwrap_or_default()
-    };
-    let curve = field("/ad_curve")?;
-    let ad_curve = AccuracyCurve {
-        thresholds: numbers(&curve["thresholds"]),
-        per_object: curve["per_object"]
-            .as_object()
-            .map(|o| {
-                o.iter()
-                    .filter_map(|(k, v)| Some((k.parse().ok()?, numbers(v))))
-                    .collect()
-            })
-            .unwrap_or_default(),
-    };
     Ok(RunDirectory {
-        ad_curve,
         name: name.to_string(),
         dir: dir.to_path_buf(),
         kind,
-        dataset_root: summary
-            .pointer("/dataset/path")
-            .and_then(Value::as_str)
-            .map(PathBuf::from),
-        backend: summary["backend"].as_str().unwrap_or_default().to_string(),
-        object_names: object_names(&summary_path, &summary)?,
-        protocol: field("/protocol")?.as_str().unwrap_or_default().to_string(),
-        protocol_settings: field("/protocol_settings")?.clone(),
-        scenes,
-        missed: counts(&summary_path, &summary, "per_object_missed")?,
-        diameters: diameters(&summary),
+        dataset_root: summary.dataset.path.as_ref().map(PathBuf::from),
+        poses_file: summary.poses_file(dir),
+        object_names: summary.dataset.object_names.clone(),
+        diameters: summary
+            .models
+            .iter()
+            .filter_map(|(&id, m)| Some((id, m.diameter_mm?)))
+            .collect(),
+        ad_curve: AccuracyCurve {
+            thresholds: summary.ad_curve.thresholds,
+            per_object: summary.ad_curve.per_object,
+        },
+        protocol: summary.protocol,
+        protocol_settings: summary.protocol_settings,
+        scenes: summary.dataset.scenes,
+        missed: summary.per_object_missed,
         targets,
         outcomes,
     })

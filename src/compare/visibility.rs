@@ -241,7 +241,7 @@ pub fn csv(table: &Table) -> String {
                 let _ = write!(
                     out,
                     "{},{id},{:.1},{:.1},{}",
-                    super::formats::csv_field(label),
+                    crate::output::csv_text_cell(label),
                     b as f64 / VISIBILITY_BINS as f64,
                     (b + 1) as f64 / VISIBILITY_BINS as f64,
                     bin.targets

@@ -4,6 +4,8 @@
 use std::collections::BTreeSet;
 use std::path::Path;
 
+use crate::error::{Error, Result};
+
 /// Which LINEMOD variant a dataset is; it decides the symmetric-object list.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum DatasetKind {
@@ -22,12 +24,18 @@ impl DatasetKind {
         }
     }
 
-    /// Parses `lm` or `lmo`.
-    pub fn parse(name: &str) -> Option<Self> {
+    /// Parses `lm` or `lmo` (in any case); another name is an error that
+    /// lists them.
+    pub fn parse(name: &str) -> Result<Self> {
         match name.to_ascii_lowercase().as_str() {
-            "lm" => Some(DatasetKind::Lm),
-            "lmo" => Some(DatasetKind::Lmo),
-            _ => None,
+            "lm" => Ok(DatasetKind::Lm),
+            "lmo" => Ok(DatasetKind::Lmo),
+            _ => Err(Error::unknown_name(
+                "dataset kind",
+                name,
+                "dataset kinds",
+                &["lm", "lmo"],
+            )),
         }
     }
 
@@ -46,7 +54,7 @@ impl DatasetKind {
         let name = root.file_name()?.to_str()?.to_ascii_lowercase();
         match name.as_str() {
             "linemod_preprocessed" => Some(DatasetKind::Lm),
-            other => DatasetKind::parse(other),
+            other => DatasetKind::parse(other).ok(),
         }
     }
 }

@@ -349,7 +349,8 @@ pub fn open_dataset_split(root: &Path, kind: Option<DatasetKind>, split: Split) 
     })?;
     let kind = match kind.or_else(|| DatasetKind::infer_from_folder(root)) {
         Some(kind) => Some(kind),
-        None => read_provenance(root)?.and_then(|p| p.kind.as_deref().and_then(DatasetKind::parse)),
+        None => read_provenance(root)?
+            .and_then(|p| p.kind.as_deref().and_then(|k| DatasetKind::parse(k).ok())),
     };
     let kind = match kind {
         Some(kind) => kind,

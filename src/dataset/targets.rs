@@ -38,14 +38,23 @@ pub enum TargetSet {
 }
 
 impl TargetSet {
-    /// Parses `bop19`, `classic`, `all`, or a path to a targets file.
-    pub fn parse(text: &str) -> TargetSet {
-        match text {
+    /// Parses `bop19`, `classic`, `all`, or a path to a targets file; an
+    /// empty text is an error that lists them.
+    pub fn parse(text: &str) -> Result<TargetSet> {
+        Ok(match text {
+            "" => {
+                return Err(Error::unknown_name(
+                    "targets",
+                    text,
+                    "target sets",
+                    &["bop19", "classic", "all", "a BOP targets FILE"],
+                ));
+            }
             "bop19" => TargetSet::Bop19,
             "classic" => TargetSet::Classic,
             "all" => TargetSet::All,
             path => TargetSet::File(PathBuf::from(path)),
-        }
+        })
     }
 
     /// The short name in outputs (`bop19`, `classic`, `all`, `file NAME`,

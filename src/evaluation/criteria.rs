@@ -134,15 +134,6 @@ pub fn criterion(name: &str) -> Option<&'static dyn Criterion> {
     CRITERIA.iter().copied().find(|c| c.name() == name)
 }
 
-/// The names of every criterion, for messages.
-pub fn criterion_names() -> String {
-    CRITERIA
-        .iter()
-        .map(|c| c.name())
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
 /// A mean point distance below the protocol's fraction of the diameter:
 /// ADD, ADD-S or ADD(-S).
 pub struct PointDistance {

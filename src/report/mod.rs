@@ -1,8 +1,8 @@
 //! The files of a run directory, one [`RunReport`] per file format.
 //!
-//! Reports render to bytes; [`write_run`] renders all of them first, then
-//! writes each to a temporary name and renames it, so a failed or
-//! interrupted run leaves no partial file.
+//! Reports render to bytes; [`run_files`] renders all of them into one
+//! [`FileSet`], which [`crate::output::publish`] writes as a whole, so a
+//! failed or interrupted run leaves the previous run directory as it was.
 
 mod bop_layout;
 mod errors_csv;
@@ -16,16 +16,14 @@ pub use bop_layout::{bop_layout_files, python_float, result_name};
 pub use errors_csv::ErrorsCsv;
 pub use pipeline_files::{FailuresCsv, KeypointsCsv, PipelineContext, PosesCsv, TimingsJson};
 pub use summary_json::SummaryJson;
-pub use table_md::TableMarkdown;
+pub use table_md::{TableMarkdown, per_object_table};
 pub use targets_csv::TargetsCsv;
 pub use vertex_draws_csv::VertexDrawsCsv;
 
-use std::path::{Path, PathBuf};
-
 use crate::dataset::Dataset;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::evaluation::Evaluation;
-use crate::output::write_atomic;
+use crate::output::FileSet;
 
 /// What a run report is made from.
 pub struct RunContext<'a> {
@@ -35,6 +33,9 @@ pub struct RunContext<'a> {
     pub dataset: &'a Dataset,
     /// The backend, as given (`poses:FILE.csv`).
     pub backend: String,
+    /// Where the run's poses are, as a BOP results file (none for poses
+    /// given in memory).
+    pub poses_file: Option<crate::run_dir::PosesFile>,
     /// The shard, when the run is one.
     pub shard: Option<crate::job::Shard>,
     /// The method's pipeline, when it produced the poses.
@@ -68,27 +69,12 @@ pub const RUN_REPORTS: &[&dyn RunReport] = &[
     &VertexDrawsCsv,
 ];
 
-/// Renders every report, then writes them into `out_dir` (created if
-/// needed). Returns the paths written.
-pub fn write_run(out_dir: &Path, run: &RunContext) -> Result<Vec<PathBuf>> {
-    let rendered = RUN_REPORTS
-        .iter()
-        .filter(|r| r.applies(run))
-        .map(|r| Ok((out_dir.join(r.file_name()), r.render(run)?)))
-        .collect::<Result<Vec<_>>>()?;
-    std::fs::create_dir_all(out_dir).map_err(|e| Error::write(out_dir, e))?;
-    for (path, bytes) in &rendered {
-        write_atomic(path, bytes)?;
+/// Renders every report of the run that applies to it: the files of its
+/// run directory, by name.
+pub fn run_files(run: &RunContext) -> Result<FileSet> {
+    let mut files = FileSet::new();
+    for report in RUN_REPORTS.iter().filter(|r| r.applies(run)) {
+        files.add(report.file_name(), report.render(run)?);
     }
-    Ok(rendered.into_iter().map(|(p, _)| p).collect())
-}
-
-/// Formats a float for CSV: shortest round-trip form, `inf` for infinity,
-/// empty for a missing value.
-fn csv_float(v: Option<f64>) -> String {
-    match v {
-        None => String::new(),
-        Some(v) if v == f64::INFINITY => "inf".to_string(),
-        Some(v) => v.to_string(),
-    }
+    Ok(files)
 }

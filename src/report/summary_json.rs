@@ -1,204 +1,69 @@
 //! `summary.json`: the protocol, the counts, and every recall and average
-//! recall of the run.
+//! recall of the run, as the run directory's format records them
+//! ([`crate::run_dir::Summary`]).
 
-use std::collections::BTreeMap;
-
-use serde::Serialize;
+use std::collections::BTreeSet;
 
 use super::{RunContext, RunReport};
 use crate::error::{Error, Result};
 use crate::evaluation::{CRITERIA, Evaluation, ad_curve_thresholds};
-use crate::metrics::matching::{Recall, bop19_mspd_thresholds, bop19_mssd_thresholds};
+use crate::metrics::matching::{bop19_mspd_thresholds, bop19_mssd_thresholds};
 use crate::metrics::vsd::bop19_vsd_taus;
-use crate::protocol::ProtocolSummary;
+use crate::run_dir::{
+    Bop19Summary, CriteriaScores, CriterionScore, Curve, DatasetSummary, FORMAT_VERSION,
+    ModelSummary, PipelineSummary, Summary,
+};
 
 /// The run summary.
 pub struct SummaryJson;
 
-#[derive(Serialize)]
-struct Summary<'a> {
-    tool: String,
-    protocol: &'static str,
-    protocol_settings: ProtocolSummary,
-    dataset: DatasetSummary,
-    backend: &'a str,
-    /// The shard (`I/N`) of a shard run: its scores are of its targets only.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    shard: Option<String>,
-    estimates: usize,
-    targets: u64,
-    evaluated: usize,
-    missed: u64,
-    per_object_targets: &'a BTreeMap<u32, u64>,
-    per_object_missed: &'a BTreeMap<u32, u64>,
-    /// Of the missed, those left out of the denominator (the `left-out`
-    /// miss rule); `targets` does not count them.
-    left_out: u64,
-    per_object_left_out: &'a BTreeMap<u32, u64>,
-    /// One entry per criterion of [`CRITERIA`] that has its own.
-    #[serde(flatten)]
-    criteria: CriteriaSummary<'a>,
-    bop19: Bop19,
-    /// ADD(-S) recall against the threshold (fraction of the diameter).
-    ad_curve: Curve,
-    models: BTreeMap<u32, ModelSummary>,
-    /// The method's settings and counts, when its pipeline made the poses.
-    pipeline: Option<PipelineSummary>,
-    /// Warnings about likely wrong results (units, unmatched estimates,
-    /// rendered depth).
-    warnings: &'a [String],
-}
-
-#[derive(Serialize)]
-struct Curve {
-    thresholds: Vec<f64>,
-    per_object: BTreeMap<u32, Vec<f64>>,
-    mean_object: Vec<f64>,
-    overall: Vec<f64>,
-}
-
-#[derive(Serialize)]
-struct PipelineSummary {
-    points: usize,
-    seed: u64,
-    hypotheses: usize,
-    theta: f64,
-    ransac_confidence: f64,
-    vote_refine: bool,
-    refine: String,
-    icp_mean_iterations: Option<f64>,
-    masks: String,
-    keypoints: String,
-    instances: usize,
-    solved: usize,
-    failed: usize,
-}
-
-#[derive(Serialize)]
-struct DatasetSummary {
-    path: String,
-    format: &'static str,
-    kind: &'static str,
-    split: &'static str,
-    /// Where the depth comes from, when posebench made the dataset or its depth.
-    depth: Option<String>,
-    provenance: Option<String>,
-    /// The dataset's own names of its objects (`posebench.json`), where it
-    /// names them: compare-methods labels the rows with them.
-    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
-    object_names: BTreeMap<u32, String>,
-    /// The scenes whose targets were scored.
-    scenes: Vec<u32>,
-}
-
-#[derive(Serialize)]
-struct RecallSummary {
-    criterion: String,
-    per_object: BTreeMap<u32, f64>,
-    mean_object: f64,
-    overall: f64,
-    true_positives: u64,
-}
-
-impl RecallSummary {
-    fn of(criterion: String, r: &Recall) -> Self {
-        RecallSummary {
-            criterion,
-            per_object: r.per_object.clone(),
-            mean_object: r.mean_object,
-            overall: r.overall,
-            true_positives: r.counts.values().map(|c| c.true_positives).sum(),
-        }
+/// The scores of the criteria that have an entry of their own: a recall
+/// for a binary criterion, a score for another.
+fn criteria_scores(ev: &Evaluation) -> Result<CriteriaScores> {
+    let mut scores = Vec::new();
+    for c in CRITERIA.iter().filter(|c| c.in_summary()) {
+        let missing = || Error::Internal(format!("no score of {}", c.name()));
+        let (per_object, mean_object, overall, true_positives) = if c.is_binary() {
+            let recall = ev.recall.get(c.name()).ok_or_else(missing)?;
+            let true_positives = recall.counts.values().map(|c| c.true_positives).sum();
+            let r = recall;
+            (
+                &r.per_object,
+                r.mean_object,
+                r.overall,
+                Some(true_positives),
+            )
+        } else {
+            let score = ev.scores.get(c.name()).ok_or_else(missing)?;
+            (&score.per_object, score.mean_object, score.overall, None)
+        };
+        let score = CriterionScore {
+            criterion: c.description(&ev.settings),
+            per_object: per_object.clone(),
+            mean_object,
+            overall,
+            true_positives,
+        };
+        scores.push((c.name().to_string(), score));
     }
+    Ok(CriteriaScores(scores))
 }
 
-/// The score of a criterion that is not a recall.
-#[derive(Serialize)]
-struct ScoreSummary<'a> {
-    criterion: String,
-    per_object: &'a BTreeMap<u32, f64>,
-    mean_object: f64,
-    overall: f64,
-}
-
-/// The entries of the criteria: a recall for a binary criterion, a score
-/// for another.
-struct CriteriaSummary<'a>(&'a Evaluation);
-
-impl Serialize for CriteriaSummary<'_> {
-    fn serialize<S: serde::Serializer>(
-        &self,
-        serializer: S,
-    ) -> std::result::Result<S::Ok, S::Error> {
-        use serde::ser::{Error as _, SerializeMap};
-        let ev = self.0;
-        let mut map = serializer.serialize_map(None)?;
-        for c in CRITERIA.iter().filter(|c| c.in_summary()) {
-            let missing = || S::Error::custom(format!("no score of {}", c.name()));
-            if c.is_binary() {
-                let recall = ev.recall.get(c.name()).ok_or_else(missing)?;
-                map.serialize_entry(
-                    c.name(),
-                    &RecallSummary::of(c.description(&ev.settings), recall),
-                )?;
-            } else {
-                let score = ev.scores.get(c.name()).ok_or_else(missing)?;
-                let summary = ScoreSummary {
-                    criterion: c.description(&ev.settings),
-                    per_object: &score.per_object,
-                    mean_object: score.mean_object,
-                    overall: score.overall,
-                };
-                map.serialize_entry(c.name(), &summary)?;
-            }
-        }
-        map.end()
-    }
-}
-
-#[derive(Serialize)]
-struct Bop19 {
-    ar_mssd: f64,
-    ar_mspd: f64,
-    ar_vsd: Option<f64>,
-    ar: Option<f64>,
-    vsd_taus: Vec<f64>,
-    vsd_thresholds: Vec<f64>,
-    vsd_recalls: Option<Vec<Vec<f64>>>,
-    mssd_thresholds: Vec<f64>,
-    mssd_recalls: Vec<f64>,
-    mspd_thresholds_px: Vec<f64>,
-    mspd_recalls: Vec<f64>,
-}
-
-#[derive(Serialize)]
-struct ModelSummary {
-    file: String,
-    model_set: &'static str,
-    diameter_mm: f64,
-    vertices: usize,
-    points: usize,
-    symmetric: bool,
-    symmetry_transformations: usize,
-}
-
-impl RunReport for SummaryJson {
-    fn file_name(&self) -> &'static str {
-        "summary.json"
-    }
-
-    fn render(&self, run: &RunContext) -> Result<Vec<u8>> {
+impl SummaryJson {
+    /// The summary of `run`, as its `summary.json` records it.
+    pub fn summary(&self, run: &RunContext) -> Result<Summary> {
         let ev = run.evaluation;
         let s = &ev.settings;
-        let summary = Summary {
+        Ok(Summary {
+            format_version: FORMAT_VERSION,
             tool: format!("posebench {}", env!("CARGO_PKG_VERSION")),
-            protocol: s.protocol.name(),
+            protocol: s.protocol.name().to_string(),
             protocol_settings: s.summary(),
             dataset: DatasetSummary {
-                path: run.dataset.root.display().to_string(),
-                format: run.dataset.format,
-                kind: run.dataset.kind.name(),
-                split: run.dataset.split.name(),
+                path: Some(run.dataset.root.display().to_string()),
+                format: run.dataset.format.to_string(),
+                kind: run.dataset.kind.name().to_string(),
+                split: run.dataset.split.name().to_string(),
                 depth: run.dataset.provenance.as_ref().map(|p| p.depth.clone()),
                 provenance: run.dataset.provenance.as_ref().map(|p| p.generator.clone()),
                 object_names: run.dataset.object_labels(),
@@ -207,23 +72,24 @@ impl RunReport for SummaryJson {
                     .targets
                     .iter()
                     .map(|t| t.image.scene_id)
-                    .collect::<std::collections::BTreeSet<u32>>()
+                    .collect::<BTreeSet<u32>>()
                     .into_iter()
                     .collect(),
             },
-            warnings: run.warnings,
-            backend: &run.backend,
+            warnings: run.warnings.to_vec(),
+            backend: run.backend.clone(),
+            poses_file: run.poses_file.clone(),
             shard: run.shard.map(|s| s.to_string()),
             estimates: ev.estimates_read,
             targets: ev.target_count(),
             evaluated: ev.evaluated.len(),
             missed: ev.missed_count(),
-            per_object_targets: &ev.targets,
-            per_object_missed: &ev.missed,
+            per_object_targets: ev.targets.clone(),
+            per_object_missed: ev.missed.clone(),
             left_out: ev.left_out.values().sum(),
-            per_object_left_out: &ev.left_out,
-            criteria: CriteriaSummary(ev),
-            bop19: Bop19 {
+            per_object_left_out: ev.left_out.clone(),
+            criteria: criteria_scores(ev)?,
+            bop19: Bop19Summary {
                 ar_mssd: ev.ar_mssd,
                 ar_mspd: ev.ar_mspd,
                 ar_vsd: ev.ar_vsd,
@@ -254,8 +120,8 @@ impl RunReport for SummaryJson {
                         id,
                         ModelSummary {
                             file: m.path.display().to_string(),
-                            model_set: m.model_set.folder(),
-                            diameter_mm: m.diameter,
+                            model_set: m.model_set.folder().to_string(),
+                            diameter_mm: Some(m.diameter),
                             vertices: m.vertex_count,
                             points: m.points.len(),
                             symmetric: m.symmetric,
@@ -298,10 +164,16 @@ impl RunReport for SummaryJson {
                     failed: p.run.failures.len(),
                 }
             }),
-        };
-        let mut bytes = serde_json::to_vec_pretty(&summary)
-            .map_err(|e| Error::Config(format!("cannot serialize the summary: {e}")))?;
-        bytes.push(b'\n');
-        Ok(bytes)
+        })
+    }
+}
+
+impl RunReport for SummaryJson {
+    fn file_name(&self) -> &'static str {
+        crate::run_dir::SUMMARY_FILE
+    }
+
+    fn render(&self, run: &RunContext) -> Result<Vec<u8>> {
+        self.summary(run)?.to_json()
     }
 }

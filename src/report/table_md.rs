@@ -18,7 +18,6 @@ impl RunReport for TableMarkdown {
 
     fn render(&self, run: &RunContext) -> Result<Vec<u8>> {
         let ev = run.evaluation;
-        let recall = &ev.recall[ADD_OR_ADDS.name()];
         let symmetric: Vec<String> = ev
             .settings
             .symmetric_object_ids
@@ -51,38 +50,48 @@ impl RunReport for TableMarkdown {
                 p.generator, p.depth
             );
         }
-        out.push_str("| Object | ADD(-S) | Targets | Missed |\n|:--|--:|--:|--:|\n");
-        for (&id, &value) in &recall.per_object {
-            let name = run
-                .dataset
-                .objects
-                .get(&id)
-                .map_or_else(|| id.to_string(), |o| o.name());
-            let mark = if ev.settings.symmetric_object_ids.contains(&id) {
-                "*"
-            } else {
-                ""
-            };
-            let _ = writeln!(
-                out,
-                "| {name}{mark} ({id}) | {:.1} | {} | {} |",
-                100.0 * value,
-                ev.targets.get(&id).copied().unwrap_or(0),
-                ev.missed.get(&id).copied().unwrap_or(0)
-            );
-        }
-        let _ = writeln!(
-            out,
-            "| **Mean over objects** | **{:.1}** | | |",
-            100.0 * recall.mean_object
-        );
-        let _ = writeln!(
-            out,
-            "| Mean over frames (weighted) | {:.1} | {} | {} |",
-            100.0 * recall.overall,
-            ev.target_count(),
-            ev.missed_count()
-        );
+        out.push_str(&per_object_table(run));
         Ok(out.into_bytes())
     }
+}
+
+/// The per-object ADD(-S) table of `table.md` alone (without its heading
+/// and notes), as the demo prints it.
+pub fn per_object_table(run: &RunContext) -> String {
+    let ev = run.evaluation;
+    let recall = &ev.recall[ADD_OR_ADDS.name()];
+    let mut out = String::new();
+    out.push_str("| Object | ADD(-S) | Targets | Missed |\n|:--|--:|--:|--:|\n");
+    for (&id, &value) in &recall.per_object {
+        let name = run
+            .dataset
+            .objects
+            .get(&id)
+            .map_or_else(|| id.to_string(), |o| o.name());
+        let mark = if ev.settings.symmetric_object_ids.contains(&id) {
+            "*"
+        } else {
+            ""
+        };
+        let _ = writeln!(
+            out,
+            "| {name}{mark} ({id}) | {:.1} | {} | {} |",
+            100.0 * value,
+            ev.targets.get(&id).copied().unwrap_or(0),
+            ev.missed.get(&id).copied().unwrap_or(0)
+        );
+    }
+    let _ = writeln!(
+        out,
+        "| **Mean over objects** | **{:.1}** | | |",
+        100.0 * recall.mean_object
+    );
+    let _ = writeln!(
+        out,
+        "| Mean over frames (weighted) | {:.1} | {} | {} |",
+        100.0 * recall.overall,
+        ev.target_count(),
+        ev.missed_count()
+    );
+    out
 }

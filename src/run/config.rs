@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::backend::ModelSpec;
 use crate::backend::onnx::DEFAULT_BATCH;
+use crate::backend::onnx::tuned_voting;
 use crate::dataset::{DatasetKind, TargetSet};
 use crate::error::{Error, Result};
 use crate::pipeline::Refiner;
@@ -73,8 +74,9 @@ pub struct MethodConfig {
     pub model: ModelSpec,
     /// Points sampled per instance (the paper's N).
     pub points: usize,
-    /// The voting.
-    pub voting: VotingSettings,
+    /// The voting; its theta and refinement, where not given, are the
+    /// network's own ([`VotingConfig::resolve`]).
+    pub voting: VotingConfig,
     /// Refiners applied after the pose fit, in order.
     pub refiners: Vec<Refiner>,
     /// Predicted masks (`DIR/{scene_id:06}/{im_id:06}_{obj_id:06}.png`, or
@@ -97,18 +99,68 @@ impl MethodConfig {
         MethodConfig {
             model,
             points: DEFAULT_POINT_COUNT,
-            voting: VotingSettings {
-                hypotheses: DEFAULT_HYPOTHESES,
-                theta: DEFAULT_THETA,
-                confidence: DEFAULT_CONFIDENCE,
-                refine: false,
-            },
+            voting: VotingConfig::default(),
             refiners: Vec::new(),
             masks: None,
             keypoints: None,
             batch_size: DEFAULT_BATCH,
             omit_times: false,
         }
+    }
+}
+
+/// The voting settings of a run: the paper's RANSAC voting, with the vote
+/// threshold and the keypoint refinement left to the network where they are
+/// not given.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VotingConfig {
+    /// The most hypotheses drawn per keypoint (the paper's M).
+    pub hypotheses: usize,
+    /// Cosine threshold of a vote (the paper's theta); `None`: the one the
+    /// network records in its metadata (`posebench.voting`), else
+    /// [`DEFAULT_THETA`] (the paper's 0.999).
+    pub theta: Option<f64>,
+    /// RANSAC confidence of the early stop; 1 draws all `hypotheses`.
+    pub confidence: f64,
+    /// Re-fit each voted keypoint over its voters; `None`: as the network's
+    /// metadata records, else not.
+    pub refine: Option<bool>,
+}
+
+impl Default for VotingConfig {
+    fn default() -> Self {
+        VotingConfig {
+            hypotheses: DEFAULT_HYPOTHESES,
+            theta: None,
+            confidence: DEFAULT_CONFIDENCE,
+            refine: None,
+        }
+    }
+}
+
+impl VotingConfig {
+    /// The settings the run votes with: those given, and for those left
+    /// open the network's recorded ones (for an ONNX model that records
+    /// them), else the paper's. Every way of running posebench (the
+    /// library, the command line, the Python package) resolves them here,
+    /// so one network and one config give one result.
+    pub fn resolve(&self, model: &ModelSpec) -> Result<VotingSettings> {
+        let tuned = match model {
+            ModelSpec::Onnx(path) if self.theta.is_none() || self.refine.is_none() => {
+                tuned_voting(path)?
+            }
+            _ => None,
+        };
+        Ok(VotingSettings {
+            hypotheses: self.hypotheses,
+            theta: self
+                .theta
+                .or(tuned.map(|t| t.theta))
+                .unwrap_or(DEFAULT_THETA),
+            confidence: self.confidence,
+            refine: self.refine.or(tuned.map(|t| t.refine)).unwrap_or(false),
+        })
     }
 }
 
@@ -144,10 +196,12 @@ impl RunConfig {
         at_least_one("points", m.points)?;
         at_least_one("hypotheses", m.voting.hypotheses)?;
         at_least_one("batch size", m.batch_size)?;
-        if !(-1.0..=1.0).contains(&m.voting.theta) {
+        if let Some(theta) = m.voting.theta
+            && !(-1.0..=1.0).contains(&theta)
+        {
             return Err(Error::setting(
                 "theta",
-                m.voting.theta,
+                theta,
                 "is not a cosine (between -1 and 1)",
             ));
         }
@@ -234,7 +288,7 @@ mod protocol_name {
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Protocol, D::Error> {
         let name = String::deserialize(d)?;
-        Protocol::parse(&name).ok_or_else(|| serde::de::Error::custom(format!("protocol {name}")))
+        Protocol::parse(&name).map_err(serde::de::Error::custom)
     }
 }
 
@@ -252,10 +306,7 @@ mod kind_name {
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<DatasetKind>, D::Error> {
         Option::<String>::deserialize(d)?
-            .map(|name| {
-                DatasetKind::parse(&name)
-                    .ok_or_else(|| serde::de::Error::custom(format!("dataset kind {name}")))
-            })
+            .map(|name| DatasetKind::parse(&name).map_err(serde::de::Error::custom))
             .transpose()
     }
 }
@@ -302,12 +353,12 @@ mod tests {
         let mut config = method_config();
         assert!(config.validate().is_ok());
         if let Backend::Method(m) = &mut config.backend {
-            m.voting.theta = 2.0;
+            m.voting.theta = Some(2.0);
         }
         let e = config.validate().unwrap_err();
         assert_eq!(e.to_string(), "theta 2 is not a cosine (between -1 and 1)");
         if let Backend::Method(m) = &mut config.backend {
-            m.voting.theta = 0.9;
+            m.voting.theta = Some(0.9);
             m.points = 0;
         }
         assert_eq!(

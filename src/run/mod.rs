@@ -23,14 +23,14 @@
 //!     "ADD(-S) {:.2}%",
 //!     100.0 * results.evaluation.recall["ad"].mean_object
 //! );
-//! results.write("results/run".as_ref())?;
+//! results.write("results/run".as_ref(), false)?;
 //! # Ok::<(), posebench::Error>(())
 //! ```
 
 mod config;
 mod warnings;
 
-pub use config::{Backend, MethodConfig, RunConfig};
+pub use config::{Backend, MethodConfig, RunConfig, VotingConfig};
 pub use warnings::run_warnings;
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -41,19 +41,21 @@ use crate::backend::{DirectionModel, ModelSpec, Oracle};
 use crate::dataset::{Dataset, ImageId, ModelSet, open_dataset};
 use crate::error::{Error, Result};
 use crate::estimates::open_bop_results;
+use crate::evaluation::criteria::{ADD_OR_ADDS, Criterion};
 use crate::evaluation::{Evaluation, Scoring};
 use crate::job::journal::{
     JOURNAL_FILE, Journal, JournalContent, JournalHeader, Wave, read_journal,
 };
 use crate::job::{BlockRecord, Shard, assemble, owned_blocks, plan_blocks, run_blocks};
 use crate::keypoints::{DEFAULT_KEYPOINT_COUNT, KeypointsFile};
-use crate::output::write_atomic;
+use crate::output::{Existing, FileSet, publish};
 use crate::pipeline::{MaskSource, Pipeline, PipelineRun, PipelineSettings};
 use crate::progress::Progress;
 use crate::protocol::{Protocol, ProtocolSettings};
 use crate::report::{
-    PipelineContext, PosesCsv, RunContext, RunReport, bop_layout_files, write_run,
+    PipelineContext, PosesCsv, RunContext, RunReport, bop_layout_files, run_files,
 };
+use crate::run_dir::{POSES_FILE, PosesFile};
 
 /// Target instances per block of a run over saved poses.
 pub const BLOCK_INSTANCES: usize = 64;
@@ -99,6 +101,10 @@ impl RunResults {
             evaluation: &self.evaluation,
             dataset: &self.dataset,
             backend: describe_backend(&self.config.backend),
+            poses_file: Some(match &self.config.backend {
+                Backend::Poses { file } => PosesFile::ResultsFile(file.clone()),
+                Backend::Method(_) => PosesFile::InRunDirectory(POSES_FILE.to_string()),
+            }),
             shard: self.shard,
             pipeline: match (&self.pipeline, &self.method) {
                 (Some(run), Some(method)) => Some(PipelineContext {
@@ -113,41 +119,103 @@ impl RunResults {
         }
     }
 
-    /// Writes the run directory `out` (created; existing files replaced),
-    /// each file atomically. Returns the paths written.
-    pub fn write(&self, out: &Path) -> Result<Vec<PathBuf>> {
-        write_run(out, &self.context())
-    }
-
-    /// Writes the BOP toolkit's error files and `scores_bop19.json` of the
-    /// run into `out` ([`bop_layout_files`]), each atomically; only for runs
-    /// under the `bop` protocol, whose candidates are the toolkit's.
-    /// Returns the paths written.
-    pub fn write_bop_layout(&self, out: &Path) -> Result<Vec<PathBuf>> {
-        if self.evaluation.settings.protocol != Protocol::BOP {
-            return Err(Error::Config(format!(
-                "the BOP toolkit's layout needs the bop protocol (its estimates per target and its \
-                 rules); this run is {}",
-                self.evaluation.settings.protocol.name()
-            )));
-        }
+    /// The files of the run directory, by name: every report of the run
+    /// and, with `bop_layout`, the BOP toolkit's error files and
+    /// `scores_bop19.json` ([`bop_layout_files`]; only for runs under the
+    /// `bop` protocol, whose candidates are the toolkit's).
+    pub fn files(&self, bop_layout: bool) -> Result<FileSet> {
         let context = self.context();
+        let mut files = run_files(&context)?;
+        if !bop_layout {
+            return Ok(files);
+        }
+        check_bop_layout(self.evaluation.settings.protocol)?;
         let (path, bytes) = match &self.config.backend {
             Backend::Poses { file } => (file.clone(), crate::error::read_file(file)?),
-            Backend::Method(_) => (out.join(PosesCsv.file_name()), PosesCsv.render(&context)?),
+            Backend::Method(_) => (
+                PathBuf::from(PosesCsv.file_name()),
+                PosesCsv.render(&context)?,
+            ),
         };
-        let files = bop_layout_files(&context, &path, &bytes)?;
-        let mut written = Vec::new();
-        for (relative, bytes) in files {
-            let target = out.join(relative);
-            if let Some(parent) = target.parent() {
-                std::fs::create_dir_all(parent).map_err(|e| Error::write(parent, e))?;
-            }
-            write_atomic(&target, &bytes)?;
-            written.push(target);
+        for (relative, bytes) in bop_layout_files(&context, &path, &bytes)? {
+            files.add(relative, bytes);
         }
-        Ok(written)
+        Ok(files)
     }
+
+    /// The summary of the run in a few lines, as run-eval prints it: the
+    /// method's instances, the estimates and targets with the protocol and
+    /// the headline scores, and the notes on the targets and the depth.
+    pub fn summary_lines(&self) -> Vec<String> {
+        let mut lines = Vec::new();
+        let evaluation = &self.evaluation;
+        if let Some(run) = &self.pipeline {
+            lines.push(format!(
+                "{} instances: {} solved, {} failed; {:.1} instances/s",
+                run.instance_count(),
+                run.solved.len(),
+                run.failures.len(),
+                run.instance_count() as f64 / run.wall_seconds.max(1e-9)
+            ));
+        }
+        let ad = &evaluation.recall[ADD_OR_ADDS.name()];
+        let settings = &evaluation.settings;
+        let left_out: u64 = evaluation.left_out.values().sum();
+        lines.push(format!(
+            "{} estimates, {} targets ({} missed{}), protocol {}, {}: ADD(-S) {:.2}% (mean over objects), {:.2}% (over targets); \
+             AR_MSSD {:.4}, AR_MSPD {:.4}",
+            evaluation.estimates_read,
+            evaluation.target_count(),
+            evaluation.missed_count(),
+            if left_out > 0 {
+                format!(", {left_out} of them left out of the denominator")
+            } else {
+                String::new()
+            },
+            settings.protocol.name(),
+            settings.targets.describe(),
+            100.0 * ad.mean_object,
+            100.0 * ad.overall,
+            evaluation.ar_mssd,
+            evaluation.ar_mspd
+        ));
+        if let (Some(vsd), Some(ar)) = (evaluation.ar_vsd, evaluation.ar_bop()) {
+            lines.push(format!(
+                "AR_VSD {vsd:.4}, BOP AR (mean of VSD, MSSD, MSPD) {ar:.4}"
+            ));
+        }
+        if let Some(note) = &settings.targets_note {
+            lines.push(format!("note: {note}"));
+        }
+        if let Some(provenance) = &self.dataset.provenance {
+            lines.push(format!("dataset depth: {}", provenance.depth));
+        }
+        lines
+    }
+
+    /// Writes the run directory `out` ([`RunResults::files`]) as a whole:
+    /// created if missing; its files that the run writes are replaced, its
+    /// others (the journal) kept; a failure leaves it as it was. Returns
+    /// the paths written.
+    pub fn write(&self, out: &Path, bop_layout: bool) -> Result<Vec<PathBuf>> {
+        let files = self.files(bop_layout)?;
+        publish(&files, out, Existing::Update)?;
+        Ok(files.paths_in(out))
+    }
+}
+
+/// Checks that a run under `protocol` can have the BOP toolkit's layout
+/// ([`RunResults::files`]): only the `bop` protocol's candidates and rules
+/// are the toolkit's.
+pub fn check_bop_layout(protocol: Protocol) -> Result<()> {
+    if protocol == Protocol::BOP {
+        return Ok(());
+    }
+    Err(Error::Config(format!(
+        "the BOP toolkit's layout needs the bop protocol (its estimates per target and its \
+         rules); this run is {}",
+        protocol.name()
+    )))
 }
 
 /// The method's settings and keypoints, set up for a dataset.
@@ -320,23 +388,7 @@ impl Prepared {
     /// Checks `config` and opens its dataset.
     fn new(config: &RunConfig) -> Result<Self> {
         config.validate()?;
-        let mut dataset = open_dataset(&config.dataset, config.dataset_kind)?;
-        let mut protocol = config.protocol.settings(dataset.kind, config.seed);
-        if let Some(rule) = config.misses {
-            protocol.misses = rule;
-        }
-        protocol.models_dir.clone_from(&config.models);
-        protocol.select_targets(&mut dataset, config.targets.as_ref())?;
-        if !config.scenes.is_empty() {
-            let scenes: BTreeSet<u32> = config.scenes.iter().copied().collect();
-            dataset.retain_scenes(&scenes);
-            if dataset.targets.is_empty() {
-                return Err(Error::data(
-                    &config.dataset,
-                    format!("no targets in scenes {:?}", config.scenes),
-                ));
-            }
-        }
+        let (dataset, protocol) = scoring_setup(config)?;
         let method = match &config.backend {
             Backend::Poses { .. } => None,
             Backend::Method(m) => Some(method_setup(m, config.seed, &dataset)?),
@@ -348,6 +400,32 @@ impl Prepared {
             method,
         })
     }
+}
+
+/// The dataset of `config` as it scores it and the protocol's settings: its
+/// kind, its targets selected (the protocol's, or the config's set), the
+/// config's scenes kept; the protocol with the config's seed, miss rule and
+/// models. Every scoring of posebench is set up here (the backend is not
+/// read), so that one config scores alike wherever it is scored.
+pub fn scoring_setup(config: &RunConfig) -> Result<(Dataset, ProtocolSettings)> {
+    let mut dataset = open_dataset(&config.dataset, config.dataset_kind)?;
+    let mut protocol = config.protocol.settings(dataset.kind, config.seed);
+    if let Some(rule) = config.misses {
+        protocol.misses = rule;
+    }
+    protocol.models_dir.clone_from(&config.models);
+    protocol.select_targets(&mut dataset, config.targets.as_ref())?;
+    if !config.scenes.is_empty() {
+        let scenes: BTreeSet<u32> = config.scenes.iter().copied().collect();
+        dataset.retain_scenes(&scenes);
+        if dataset.targets.is_empty() {
+            return Err(Error::data(
+                &config.dataset,
+                format!("no targets in scenes {:?}", config.scenes),
+            ));
+        }
+    }
+    Ok((dataset, protocol))
 }
 
 /// The pipeline's settings and keypoints of a method run.
@@ -364,7 +442,7 @@ fn method_setup(m: &MethodConfig, seed: u64, dataset: &Dataset) -> Result<Method
     let settings = PipelineSettings {
         points: m.points,
         seed,
-        voting: m.voting,
+        voting: m.voting.resolve(&m.model)?,
         refiners: m.refiners.clone(),
         masks: m
             .masks

@@ -12,12 +12,11 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use serde::Deserialize;
-
 use crate::dataset::ImageId;
 use crate::error::{Error, Result};
 use crate::estimates::open_bop_results;
 use crate::math::Pose;
+use crate::run_dir::read_errors;
 
 /// Targets drawn per object when a selection does not say.
 pub const DEFAULT_COUNT: usize = 5;
@@ -124,25 +123,6 @@ impl ShownTarget {
     }
 }
 
-/// A pair of `errors.csv`, the columns a picture needs.
-#[derive(Deserialize)]
-struct PairRow {
-    scene_id: u32,
-    im_id: u32,
-    obj_id: u32,
-    gt_id: usize,
-    est_score: String,
-    ad_mm: String,
-}
-
-/// A number of `errors.csv` (`inf` included).
-fn number(cell: &str) -> Option<f64> {
-    match cell {
-        "inf" => Some(f64::INFINITY),
-        _ => cell.parse().ok(),
-    }
-}
-
 /// A pair's `(scene, image, object, gt_id)`.
 type PairKey = (u32, u32, u32, usize);
 
@@ -158,33 +138,19 @@ pub struct EstimateFinder {
 impl EstimateFinder {
     /// Reads a run's `errors.csv` and its poses file (a BOP results CSV).
     pub fn read(errors_csv: &Path, poses_csv: &Path) -> Result<EstimateFinder> {
-        let file = std::fs::File::open(errors_csv).map_err(|e| Error::read(errors_csv, e))?;
-        let mut reader = csv::Reader::from_reader(std::io::BufReader::new(file));
-        let header = reader
-            .headers()
-            .map_err(|e| Error::data(errors_csv, format!("line 1: {e}")))?
-            .clone();
         let mut finder = EstimateFinder::default();
-        for (i, record) in reader.records().enumerate() {
-            let line = i + 2;
-            let row: PairRow = record
-                .and_then(|r| r.deserialize(Some(&header)))
-                .map_err(|e| Error::data(errors_csv, format!("line {line}: {e}")))?;
-            if row.est_score.is_empty() {
-                continue; // the identity pose a miss rule scores: no estimate
-            }
-            let (Some(score), Some(error)) = (number(&row.est_score), number(&row.ad_mm)) else {
-                return Err(Error::data(
-                    errors_csv,
-                    format!(
-                        "line {line}: est_score '{}' or ad_mm '{}' is not a number",
-                        row.est_score, row.ad_mm
-                    ),
-                ));
+        for row in read_errors(errors_csv)? {
+            // The identity pose a miss rule scores has no estimate.
+            let Some(score) = row.est_score else {
+                continue;
             };
+            let error = row
+                .error("ad_mm")
+                .ok_or_else(|| Error::Internal("errors.csv has no column ad_mm".into()))?;
+            let ids = row.ids;
             finder
                 .pairs
-                .entry((row.scene_id, row.im_id, row.obj_id, row.gt_id))
+                .entry((ids.scene_id, ids.im_id, ids.obj_id, ids.gt_id))
                 .or_default()
                 .push((score, error));
         }

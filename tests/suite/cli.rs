@@ -319,7 +319,11 @@ fn usage_errors_exit_with_code_two() {
         .code(2);
     for (backend, protocol, message) in [
         ("pvnet:m.onnx", "bop", "unknown backend 'pvnet:m.onnx'"),
-        ("poses:a.csv", "pvnet3d", "unknown protocol 'pvnet3d'"),
+        (
+            "poses:a.csv",
+            "pvnet3d",
+            "protocol 'pvnet3d' is unknown: the protocols are bop, densefusion, pvn3d, pvnet",
+        ),
         ("est.csv", "bop", "a results file is poses:est.csv"),
     ] {
         posebench()

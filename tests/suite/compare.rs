@@ -455,7 +455,7 @@ fn bad_input_names_the_file() {
         (vec!["--run=X".to_string()], "is not NAME=DIR"),
         (
             vec![format!("--run=X={}/lm-a/targets.csv", FIXTURES)],
-            "is a results file: --dataset is needed",
+            "is a results file: a dataset is needed to score it (pass --dataset DIR)",
         ),
         (
             vec![
@@ -469,7 +469,7 @@ fn bad_input_names_the_file() {
                 format!("--run=A={}", fixture("lm-a")),
                 "--metric=vsd".to_string(),
             ],
-            "unknown metric 'vsd'",
+            "metric 'vsd' is unknown: the metrics are ad, add, adi",
         ),
     ] {
         let stderr = compare_fails(&args, &tmp.path().join("r"));
@@ -527,6 +527,7 @@ fn areas_under_the_accuracy_curves_are_compared_and_older_runs_lack_them() {
         evaluation: &ev,
         dataset: &dataset,
         backend: format!("poses:{}", csv.display()),
+        poses_file: Some(posebench::run_dir::PosesFile::ResultsFile(csv.clone())),
         shard: None,
         pipeline: None,
         warnings: &[],
@@ -726,4 +727,57 @@ fn ablation_variants_make_their_own_tables_with_intervals_and_paired_tests() {
     assert!(html.contains("Ablation, LINEMOD"));
     // The comparison tables are still there, with their published columns.
     assert!(out.join("linemod.md").is_file());
+}
+
+#[test]
+fn names_that_a_spreadsheet_would_evaluate_are_written_as_text() {
+    let tmp = tempfile::tempdir().unwrap();
+    let formula = "=HYPERLINK(\"http://example.invalid\",\"x\")";
+    let named = with_object_names(tmp.path(), "lm-a", serde_json::json!({"1": formula}));
+    let out = compare(
+        tmp.path(),
+        &[
+            format!("--run=@SUM(A1:A9)={}", named.display()),
+            "--resamples=10".to_string(),
+        ],
+    );
+    let csv = std::fs::read_to_string(out.join("linemod.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.ends_with(",'@SUM(A1:A9)"), "{header}");
+    let row = csv.lines().find(|l| l.contains("HYPERLINK")).unwrap();
+    assert!(
+        row.starts_with("\"'=HYPERLINK(\"\"http://example.invalid\"\",\"\"x\"\")\","),
+        "{row}"
+    );
+    // The numbers of the row stay numbers.
+    let last = row.rsplit(',').next().unwrap();
+    assert!(last.parse::<f64>().is_ok(), "{row}");
+}
+
+#[test]
+fn a_report_replaces_its_files_and_keeps_the_folders_others() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = fixed_report(tmp.path());
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    std::fs::write(out.join("linemod.md"), "stale").unwrap();
+    let again = fixed_report(tmp.path());
+    assert_eq!(again, out);
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    assert!(
+        std::fs::read_to_string(out.join("linemod.md"))
+            .unwrap()
+            .starts_with("#")
+    );
+    let beside: Vec<_> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        beside,
+        vec![std::ffi::OsString::from("report")],
+        "no staging folder is left"
+    );
 }

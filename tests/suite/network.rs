@@ -148,6 +148,51 @@ fn the_shipped_model_scores_what_its_model_card_says() {
     }
 }
 
+#[test]
+fn the_library_and_the_command_line_vote_alike_with_the_shipped_network() {
+    if common::project_python(None).is_none() {
+        return;
+    }
+    // The library with its defaults (MethodConfig::new) and run-eval with
+    // default flags both vote with the settings the network records.
+    let tmp = tempfile::tempdir().unwrap();
+    let model = posebench::backend::ModelSpec::Onnx(shipped_model());
+    let method = posebench::run::MethodConfig {
+        omit_times: true,
+        ..posebench::run::MethodConfig::new(model)
+    };
+    let config = posebench::run::RunConfig {
+        scenes: vec![1],
+        ..posebench::run::RunConfig::new(synth(), posebench::run::Backend::Method(Box::new(method)))
+    };
+    let library = tmp.path().join("library");
+    posebench::run::execute(&config, &posebench::progress::Silent)
+        .unwrap()
+        .write(&library, false)
+        .unwrap();
+    let cli = tmp.path().join("cli");
+    posebench()
+        .args(["run-eval", "--dataset"])
+        .arg(synth())
+        .arg("--backend")
+        .arg(format!("onnx:{}", shipped_model().display()))
+        .args(["--scenes", "1", "--omit-times", "--out"])
+        .arg(&cli)
+        .assert()
+        .success();
+    let poses = |dir: &Path| std::fs::read(dir.join("poses.csv")).unwrap();
+    assert_eq!(poses(&library), poses(&cli));
+    let card = model_card();
+    assert_eq!(
+        summary(&library)["pipeline"]["theta"],
+        card["voting"]["theta"]
+    );
+    assert_eq!(
+        summary(&library)["pipeline"]["vote_refine"],
+        card["voting"]["refine"]
+    );
+}
+
 /// Runs `scripts/train.py ARGS --out OUT` with the project's Python.
 fn train(python: &Path, args: &[&str], out: &Path) -> std::process::Output {
     common::run_script(python, "scripts/train.py", args, out)

@@ -278,7 +278,7 @@ fn the_library_run_in_memory_writes_the_files_of_run_eval() {
     let config = RunConfig::new(&data, Backend::Method(Box::new(method)));
     let results = execute(&config, &posebench::progress::Silent).unwrap();
     let library_dir = dir.path().join("library");
-    results.write(&library_dir).unwrap();
+    results.write(&library_dir, false).unwrap();
     assert!(!library_dir.join(JOURNAL_FILE).exists());
     assert_same_files(&cli_dir, &library_dir);
 
