@@ -166,15 +166,14 @@ pub fn publish(set: &FileSet, out: &Path, existing: Existing) -> Result<()> {
     Ok(())
 }
 
-/// `out`, or the folder it links to when it is a symbolic link (the link
-/// stays; its target is replaced).
+/// `out` where it is a new folder; an existing one by its real path (the
+/// folder a link names, `.` as the folder it is), so that the staging
+/// folder goes beside it and a link stays a link.
 fn resolve_link(out: &Path) -> Result<PathBuf> {
-    match std::fs::symlink_metadata(out) {
-        Ok(m) if m.file_type().is_symlink() => {
-            std::fs::canonicalize(out).map_err(|e| Error::read(out, e))
-        }
-        _ => Ok(out.to_path_buf()),
+    if std::fs::symlink_metadata(out).is_err() {
+        return Ok(out.to_path_buf());
     }
+    std::fs::canonicalize(out).map_err(|e| Error::read(out, e))
 }
 
 /// The folder that holds `path` (`.` for a bare name).
@@ -372,6 +371,32 @@ mod tests {
         assert!(publish(&failing, &fresh, Existing::Refuse).is_err());
         assert!(!fresh.exists());
         assert_eq!(siblings(&out), vec![out.clone()]);
+    }
+
+    #[test]
+    fn a_folder_given_through_a_link_or_as_dot_dot_is_replaced_in_place() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("real");
+        publish(&set(&[("a", "1")]), &out, Existing::Update).unwrap();
+        #[cfg(unix)]
+        {
+            let link = tmp.path().join("link");
+            std::os::unix::fs::symlink(&out, &link).unwrap();
+            publish(&set(&[("b", "2")]), &link, Existing::Update).unwrap();
+            assert!(
+                std::fs::symlink_metadata(&link)
+                    .unwrap()
+                    .file_type()
+                    .is_symlink()
+            );
+        }
+        let inside = out.join("sub");
+        std::fs::create_dir(&inside).unwrap();
+        publish(&set(&[("c", "3")]), &inside.join(".."), Existing::Update).unwrap();
+        let names: Vec<PathBuf> = tree(&out).into_iter().map(|(p, _)| p).collect();
+        #[cfg(unix)]
+        assert_eq!(names, ["a", "b", "c"].map(PathBuf::from));
+        assert_eq!(siblings(&out).len(), if cfg!(unix) { 2 } else { 1 });
     }
 
     #[test]
