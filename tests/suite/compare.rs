@@ -781,3 +781,71 @@ fn a_report_replaces_its_files_and_keeps_the_folders_others() {
         "no staging folder is left"
     );
 }
+
+#[test]
+fn a_rescore_keeps_the_runs_scenes_and_seed() {
+    // The oracle on the lm-style scene only, seed 5: re-scored under
+    // densefusion (vertices drawn with the seed), the poses are scored on
+    // that scene with that seed, exactly as run-eval scores them.
+    let (_data, synth) = common::generate_synth(&["--images", "4"]);
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("oracle");
+    let run_eval = |out: &Path, backend: &str, protocol: &str| {
+        posebench()
+            .args(["run-eval", "--dataset"])
+            .arg(&synth)
+            .args(["--backend", backend, "--scenes", "1", "--seed", "5"])
+            .args([
+                "--dataset-kind",
+                "lm",
+                "--protocol",
+                protocol,
+                "--omit-times",
+                "--out",
+            ])
+            .arg(out)
+            .assert()
+            .success();
+    };
+    run_eval(&run, "oracle:sigma_deg=3,seed=2", "bop");
+    let direct = tmp.path().join("direct");
+    let poses = format!("poses:{}", run.join("poses.csv").display());
+    run_eval(&direct, &poses, "densefusion");
+    let out = compare(
+        tmp.path(),
+        &[
+            format!("--run=oracle={}", run.display()),
+            "--rescore".to_string(),
+            "--protocol=densefusion".to_string(),
+            "--resamples=10".to_string(),
+        ],
+    );
+    let report: Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let summary: Value =
+        serde_json::from_slice(&std::fs::read(direct.join("summary.json")).unwrap()).unwrap();
+    let table = report["tables"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["benchmark"] == "linemod")
+        .unwrap();
+    let column = table["columns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["label"] == "oracle")
+        .unwrap();
+    for (obj, accuracy) in summary["ad"]["per_object"].as_object().unwrap() {
+        let percent = 100.0 * accuracy.as_f64().unwrap();
+        assert_eq!(
+            column["values"][obj].as_f64(),
+            Some(percent),
+            "object {obj}"
+        );
+        assert_eq!(
+            column["targets"][obj], summary["per_object_targets"][obj],
+            "object {obj}"
+        );
+    }
+}
