@@ -13,7 +13,7 @@
 pub mod backend;
 pub mod compare;
 pub mod dataset;
-pub mod error;
+pub(crate) mod error;
 pub mod estimates;
 pub mod evaluation;
 pub mod fuzzing;
@@ -34,7 +34,7 @@ pub mod render;
 pub mod report;
 pub mod run;
 pub mod run_dir;
-pub mod stats;
+pub(crate) mod stats;
 pub mod synth;
 pub mod visualize;
 

@@ -13,24 +13,11 @@ pub struct Interval {
     pub high: f64,
 }
 
-/// The percentile-bootstrap interval of the accuracy (mean of `outcomes`)
-/// at `level` (0.95 for 95 %), from `resamples` resamples drawn with a
-/// generator seeded by `seed`. The ends are the `(1 - level) / 2` and
-/// `(1 + level) / 2` quantiles of the resampled accuracies (nearest rank).
-/// `None` without outcomes.
-pub fn bootstrap_interval(
-    outcomes: &[f64],
-    resamples: usize,
-    level: f64,
-    seed: u64,
-) -> Option<Interval> {
-    bootstrap_interval_of(outcomes, resamples, level, seed, |sample| {
-        sample.iter().sum::<f64>() / sample.len() as f64
-    })
-}
-
-/// [`bootstrap_interval`] of any `statistic` of the values (an area under
-/// a curve, say) instead of their mean.
+/// The percentile-bootstrap interval of a `statistic` of `values` (their
+/// mean, an area under a curve) at `level` (0.95 for 95 %), from
+/// `resamples` resamples drawn with a generator seeded by `seed`. The ends
+/// are the `(1 - level) / 2` and `(1 + level) / 2` quantiles of the
+/// resampled statistics (nearest rank). `None` without values or resamples.
 pub fn bootstrap_interval_of(
     values: &[f64],
     resamples: usize,
@@ -121,6 +108,9 @@ mod tests {
 
     #[test]
     fn bootstrap_intervals_are_seeded_and_near_the_normal_approximation() {
+        let mean = |sample: &[f64]| sample.iter().sum::<f64>() / sample.len() as f64;
+        let bootstrap_interval =
+            |v: &[f64], n, level, seed| bootstrap_interval_of(v, n, level, seed, mean);
         let outcomes: Vec<f64> = (0..1000).map(|i| f64::from(u8::from(i % 5 != 0))).collect(); // p = 0.8
         let a = bootstrap_interval(&outcomes, 2000, 0.95, 7).unwrap();
         assert_eq!(Some(a), bootstrap_interval(&outcomes, 2000, 0.95, 7));

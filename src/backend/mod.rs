@@ -4,7 +4,7 @@
 //! - `poses:FILE.csv`: saved estimates of any method, as a BOP results CSV;
 //!   they are scored as they are.
 //! - `oracle[:sigma_deg=S,outliers=F,seed=N]`: the ground-truth unit vectors
-//!   with angular noise and outliers ([`oracle`]), run through the method's
+//!   with angular noise and outliers (`oracle`), run through the method's
 //!   voting and pose fitting; the tool for ablations of the voting.
 //! - `onnx:MODEL.onnx`: a network run through ONNX Runtime ([`onnx`]), whose
 //!   vectors go through the same voting and pose fitting.
@@ -13,7 +13,7 @@
 //! pipeline ([`crate::pipeline`]).
 
 pub mod onnx;
-pub mod oracle;
+pub(crate) mod oracle;
 
 use std::path::PathBuf;
 

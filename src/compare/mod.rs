@@ -18,7 +18,7 @@ pub mod gallery;
 mod html;
 mod plots;
 mod runs;
-pub mod visibility;
+pub(crate) mod visibility;
 mod visualize_run;
 
 pub use execute::{CompareConfig, CompareReport, RunSource, ScoringConfig, execute, parse_metric};

@@ -37,9 +37,9 @@ impl Bin {
 /// A run's targets by visible fraction.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VisibilityBins {
-    /// The criteria tallied: those of [`VISIBILITY_CRITERIA`] the run has.
+    /// The criteria tallied: those of `VISIBILITY_CRITERIA` the run has.
     pub criteria: Vec<&'static str>,
-    /// Per object, [`VISIBILITY_BINS`] bins.
+    /// Per object, `VISIBILITY_BINS` bins.
     pub per_object: BTreeMap<u32, Vec<Bin>>,
     /// Every target together.
     pub overall: Vec<Bin>,

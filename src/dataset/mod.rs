@@ -11,7 +11,7 @@
 //! write in `records`, `posebench.json` in `provenance`.
 
 mod bop;
-pub mod bop_write;
+pub(crate) mod bop_write;
 mod catalogue;
 mod linemod_preprocessed;
 mod provenance;

@@ -3,7 +3,7 @@
 //!
 //! 1. For each target (image, object, `inst_count`), the `inst_count`
 //!    estimates of that object with the highest scores are evaluated (ties
-//!    keep file order); the others are ignored ([`candidates`], which keeps
+//!    keep file order); the others are ignored (`candidates`, which keeps
 //!    only these while the estimates stream in).
 //! 2. Each evaluated estimate gets every error ([`errors`]) against every
 //!    ground truth of its object in the image, in parallel over images
@@ -11,17 +11,17 @@
 //! 3. The valid ground truths of an image are, per target object, its
 //!    `inst_count` most visible instances.
 //! 4. For each criterion ([`criteria`]), estimates are matched greedily to
-//!    valid ground truths ([`crate::metrics::matching::greedy_match`]) and
+//!    valid ground truths (`crate::metrics::matching::greedy_match`) and
 //!    every target gets its value; recall is matches over valid ground
-//!    truths ([`scores`]). A target without an estimate counts as the
+//!    truths (`scores`). A target without an estimate counts as the
 //!    protocol's miss rule says ([`crate::protocol::MissRule`]): wrong, left
 //!    out of the denominator, or scored as the identity pose.
 
-pub mod candidates;
+pub(crate) mod candidates;
 pub mod criteria;
 pub mod errors;
 mod models;
-pub mod scores;
+pub(crate) mod scores;
 
 pub use candidates::Candidates;
 pub use criteria::{CRITERIA, Criterion, criterion};

@@ -64,8 +64,8 @@ const REACH_MARGIN: f64 = 1.0 + 1e-9;
 
 /// Where a walk ended.
 pub enum WalkEnd {
-    /// The vertex of the nearest point of the set and its squared distance.
-    Nearest(u32, f64),
+    /// The vertex of the nearest point of the set.
+    Nearest(u32),
     /// A far vertex is nearer than the point reached: the query lies beyond
     /// the range the graph certifies.
     OutOfRange,
@@ -253,7 +253,7 @@ impl DelaunayGraph {
             let nearest_sq = lesser(lesser(minima[0], minima[1]), lesser(minima[2], minima[3]));
             // (A NaN query ends here too.)
             if nearest_sq >= at_sq || at_sq.is_nan() {
-                return WalkEnd::Nearest(at as u32, at_sq);
+                return WalkEnd::Nearest(at as u32);
             }
             let next = *ids
                 .iter()

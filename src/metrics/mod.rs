@@ -6,13 +6,13 @@
 //! - [`symmetry`]: the symmetry transformations of a model (BOP's
 //!   discretisation of continuous symmetries).
 //! - [`nearest`]: the nearest-vertex search structure behind ADD-S.
-//! - [`matching`]: BOP's greedy one-to-one matching, recall and average
+//! - `matching`: BOP's greedy one-to-one matching, recall and average
 //!   recall.
 //!
 //! All distances are in millimetres, projections in pixels, angles in degrees.
 
-pub mod delaunay;
-pub mod matching;
+pub(crate) mod delaunay;
+pub(crate) mod matching;
 pub mod nearest;
 pub mod pose_error;
 pub mod symmetry;

@@ -4,7 +4,7 @@
 //!
 //! A walk moves from a hinted vertex to ever nearer Delaunay neighbours and
 //! stops where none is nearer; that vertex is the nearest, exactly (see
-//! [`super::delaunay`]). Its cost does not grow with the query's distance
+//! `super::delaunay`). Its cost does not grow with the query's distance
 //! from the surface, where the hierarchy's does: a query far from the model
 //! must rule out every box that reaches nearer than its answer, and the
 //! queries of ADD-S on a bad estimate are mostly far.
@@ -56,7 +56,7 @@ impl NearestVertexIndex {
     /// Builds the index over `vertices` for about `queries` queries: the
     /// Delaunay graph where they pay for it, the hierarchy alone otherwise
     /// (one frame's drawn points, one pose's ADD-S) and beyond
-    /// [`DelaunayGraph::MAX_POINTS`] vertices. The answers are the same
+    /// `DelaunayGraph::MAX_POINTS` vertices. The answers are the same
     /// either way.
     pub fn for_queries(vertices: &[Point3], queries: usize) -> Self {
         let points: Vec<PVec> = vertices.iter().map(|v| PVec::new(v.x, v.y, v.z)).collect();
@@ -178,7 +178,7 @@ impl NearestVertexIndex {
         let walked = match start_sq {
             0.0 => Some(start),
             d if d.is_finite() => match graph.walk(query, start, start_sq) {
-                WalkEnd::Nearest(vertex, _) => Some(vertex),
+                WalkEnd::Nearest(vertex) => Some(vertex),
                 WalkEnd::OutOfRange => None,
             },
             _ => None,

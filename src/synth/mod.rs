@@ -1,5 +1,5 @@
 //! `posebench synth`: a complete, small BOP dataset made by the project
-//! itself, with no download: procedural models ([`shapes`]), an `lm`-style
+//! itself, with no download: procedural models (`shapes`), an `lm`-style
 //! scene (`000001`: one annotated object per image, one unannotated
 //! distractor) and an `lmo`-style scene (`000002`: all objects at once,
 //! occluding each other), rendered RGB, noisy depth and masks, and every
@@ -14,14 +14,14 @@
 //!
 //! With `--fused-images`, the training split also holds fused scenes
 //! (`000003`, `000004`): the same two styles in the paper's "cut and paste"
-//! manner ([`fused`]).
+//! manner (`fused`).
 //!
 //! The output is byte-identical for the same seed and image count, at any
 //! thread count: every random draw comes from a generator seeded by the
 //! seed and the image's scene and id.
 
-pub mod fused;
-pub mod shapes;
+pub(crate) mod fused;
+pub(crate) mod shapes;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -70,7 +70,7 @@ pub struct SynthConfig {
     /// training split.
     pub train_images: usize,
     /// Fused ("cut and paste") images per fused training scene
-    /// (`train/000003` lm-style, `train/000004` lmo-style; [`fused`]).
+    /// (`train/000003` lm-style, `train/000004` lmo-style; `fused`).
     pub fused_images: usize,
 }
 

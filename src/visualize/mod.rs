@@ -11,11 +11,11 @@
 //! (ground truth), which colour-blind readers tell apart, and which differ
 //! in grey too.
 //!
-//! [`select`] picks the targets to draw (worst, best, median, all) and
+//! `select` picks the targets to draw (worst, best, median, all) and
 //! finds the estimate a run scored for each.
 
 mod font;
-pub mod select;
+pub(crate) mod select;
 
 pub use font::{draw_text, fill_rect, text_width};
 pub use select::{EstimateFinder, Selection, ShownTarget};

@@ -36,7 +36,7 @@ pub enum Selection {
 
 impl Selection {
     /// Parses `worst`, `best`, `median` (each with an optional `:N`, default
-    /// [`DEFAULT_COUNT`]), `all` or `all:N`.
+    /// `DEFAULT_COUNT`), `all` or `all:N`.
     pub fn parse(s: &str) -> std::result::Result<Selection, String> {
         let (word, count) = match s.split_once(':') {
             Some((w, n)) => {
