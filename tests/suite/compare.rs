@@ -849,3 +849,23 @@ fn a_rescore_keeps_the_runs_scenes_and_seed() {
         );
     }
 }
+
+#[test]
+fn a_run_of_a_newer_format_is_refused_naming_both_versions() {
+    let tmp = tempfile::tempdir().unwrap();
+    let newer = with_object_names(tmp.path(), "lm-a", serde_json::json!({}));
+    let path = newer.join("summary.json");
+    let mut summary: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    summary["format_version"] = 99.into();
+    std::fs::write(&path, serde_json::to_vec(&summary).unwrap()).unwrap();
+    let e = compare_fails(
+        &[format!("--run=N={}", newer.display())],
+        &tmp.path().join("r"),
+    );
+    assert!(
+        e.contains("summary.json: a run directory of format 99")
+            && e.contains("reads formats 1 to 2"),
+        "{e}"
+    );
+    assert!(!tmp.path().join("r").exists());
+}
