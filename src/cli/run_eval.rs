@@ -6,17 +6,14 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use posebench::backend::onnx::DEFAULT_BATCH;
 use posebench::backend::{BackendSpec, ModelSpec};
 use posebench::dataset::DatasetKind;
 use posebench::dataset::TargetSet;
 use posebench::job::Shard;
-use posebench::job::journal::JOURNAL_FILE;
-use posebench::pipeline::refine::parse_refiners;
-use posebench::pipeline::voting::{DEFAULT_CONFIDENCE, DEFAULT_HYPOTHESES};
-use posebench::prepare::samples::DEFAULT_POINT_COUNT;
 use posebench::protocol::{MissRule, Protocol};
-use posebench::run::{Backend, Journalling, MethodConfig, RunConfig, RunResults, VotingConfig};
+use posebench::run::{
+    Backend, Journalling, MethodConfig, RunConfig, RunResults, VotingConfig, parse_refiners,
+};
 
 use super::progress::progress_bar;
 
@@ -119,12 +116,12 @@ pub struct Args {
 #[derive(clap::Args, Clone)]
 pub struct MethodArgs {
     /// Points sampled per instance (the paper's N).
-    #[arg(long, value_name = "N", default_value_t = DEFAULT_POINT_COUNT)]
+    #[arg(long, value_name = "N", default_value_t = MethodConfig::DEFAULT_POINTS)]
     pub points: usize,
     /// Most voting hypotheses per keypoint (the paper's M).
     ///
     /// With `--ransac-confidence 1` exactly this many are drawn.
-    #[arg(long, value_name = "M", default_value_t = DEFAULT_HYPOTHESES)]
+    #[arg(long, value_name = "M", default_value_t = MethodConfig::DEFAULT_HYPOTHESES)]
     pub hypotheses: usize,
     /// Vote threshold on the cosine of h - p and the vector.
     ///
@@ -136,7 +133,7 @@ pub struct MethodArgs {
     /// Stop drawing hypotheses at this RANSAC confidence.
     ///
     /// With 1 every keypoint draws `--hypotheses`.
-    #[arg(long, value_name = "P", default_value_t = DEFAULT_CONFIDENCE)]
+    #[arg(long, value_name = "P", default_value_t = MethodConfig::DEFAULT_CONFIDENCE)]
     pub ransac_confidence: f64,
     /// Re-fit each voted keypoint by least squares over its voters.
     ///
@@ -175,7 +172,7 @@ pub struct MethodArgs {
     #[arg(long, value_name = "FILE.json")]
     pub keypoints: Option<PathBuf>,
     /// Instances per network call (onnx backend).
-    #[arg(long, value_name = "N", default_value_t = DEFAULT_BATCH)]
+    #[arg(long, value_name = "N", default_value_t = MethodConfig::DEFAULT_BATCH_SIZE)]
     pub batch_size: usize,
     /// Write -1 (unknown) in the time column of poses.csv.
     ///
@@ -198,7 +195,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.bop_layout {
         posebench::run::check_bop_layout(config.protocol).context("--bop-layout")?;
     }
-    let resume = args.resume && args.out.join(JOURNAL_FILE).is_file();
+    let resume = args.resume && Journalling::journal_in(&args.out);
     if args.resume && !resume {
         eprintln!(
             "note: {} has no journal to resume from: starting the run",

@@ -94,6 +94,15 @@ pub struct MethodConfig {
 }
 
 impl MethodConfig {
+    /// Points sampled per instance by default (the paper's N).
+    pub const DEFAULT_POINTS: usize = DEFAULT_POINT_COUNT;
+    /// The most voting hypotheses per keypoint by default (the paper's M).
+    pub const DEFAULT_HYPOTHESES: usize = DEFAULT_HYPOTHESES;
+    /// The RANSAC confidence of the voting's early stop by default.
+    pub const DEFAULT_CONFIDENCE: f64 = DEFAULT_CONFIDENCE;
+    /// Instances per network call by default.
+    pub const DEFAULT_BATCH_SIZE: usize = DEFAULT_BATCH;
+
     /// The method's defaults for `model`.
     pub fn new(model: ModelSpec) -> Self {
         MethodConfig {

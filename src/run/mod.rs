@@ -30,6 +30,8 @@
 mod config;
 mod warnings;
 
+pub use crate::pipeline::Refiner;
+pub use crate::pipeline::refine::parse_refiners;
 pub use config::{Backend, MethodConfig, RunConfig, VotingConfig};
 pub use warnings::run_warnings;
 
@@ -71,6 +73,13 @@ pub struct Journalling {
     pub resume: bool,
     /// Compute only this shard of the blocks.
     pub shard: Option<Shard>,
+}
+
+impl Journalling {
+    /// Whether the folder `dir` holds a run's journal to resume from.
+    pub fn journal_in(dir: &Path) -> bool {
+        dir.join(JOURNAL_FILE).is_file()
+    }
 }
 
 /// What a run produced, in memory.
