@@ -14,17 +14,16 @@
 
 mod execute;
 mod formats;
-pub mod gallery;
 mod html;
 mod plots;
-mod runs;
 pub(crate) mod visibility;
 mod visualize_run;
 
+pub use crate::run_dir::{AccuracyCurve, RunDirectory, TargetOutcome, parse_run, read_run};
+pub use crate::visualize::gallery;
 pub use execute::{CompareConfig, CompareReport, RunSource, ScoringConfig, execute, parse_metric};
 pub use formats::{CsvTable, JsonReport, LatexTable, MarkdownTable, ReportFormat, TABLE_FORMATS};
 pub use html::{HtmlReport, PLOTS_FOLDER, Page};
-pub use runs::{RunDirectory, TargetOutcome, parse_run, read_run};
 pub use visibility::VisibilityBins;
 pub use visualize_run::{VisualizeConfig, VisualizeReport, visualize_run};
 
@@ -84,16 +83,6 @@ impl std::fmt::Debug for Metric {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "Metric({})", self.name())
     }
-}
-
-/// An accuracy curve: thresholds (fractions of the diameter) and the
-/// accuracy at each, per object.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct AccuracyCurve {
-    /// The thresholds.
-    pub thresholds: Vec<f64>,
-    /// Accuracy at each threshold, per object.
-    pub per_object: BTreeMap<u32, Vec<f64>>,
 }
 
 /// Settings of a comparison.
@@ -488,7 +477,7 @@ fn build_table(
     }
     let symmetric = runs
         .first()
-        .map(|r| r.symmetric_for(settings.metric))
+        .map(|r| r.symmetric_for(settings.metric.0))
         .unwrap_or_else(|| vec![10, 11]);
     let unlike_published = columns.iter().any(|c| {
         matches!(
@@ -592,7 +581,7 @@ fn run_column(
     let aggregate = settings.metric.0.aggregate();
     let mut per_object = Vec::new();
     for (&id, outcomes) in &r.outcomes {
-        let scores = r.scores(id, outcomes, settings.metric)?;
+        let scores = r.scores(id, outcomes, settings.metric.0)?;
         values.insert(id, aggregate.percent(&scores));
         if let Some(i) = bootstrap_interval_of(
             &scores,
@@ -667,7 +656,7 @@ fn paired(a: &RunDirectory, b: &RunDirectory, metric: Metric) -> Option<PairComp
             return None;
         }
         let hits = |run: &RunDirectory, outcomes| -> Option<Vec<bool>> {
-            let scores = run.scores(*id, outcomes, metric).ok()?;
+            let scores = run.scores(*id, outcomes, metric.0).ok()?;
             Some(scores.iter().map(|&s| s == 1.0).collect())
         };
         let (ha, hb) = (hits(a, oa)?, hits(b, ob)?);

@@ -6,9 +6,9 @@
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
-use super::runs::{RunDirectory, TargetOutcome};
 use super::{ColumnKind, Table};
 use crate::evaluation::CRITERIA;
+use crate::run_dir::{RunDirectory, TargetOutcome};
 
 /// Number of visible-fraction bins: `[0, 0.1)`, ..., `[0.9, 1]`.
 pub const VISIBILITY_BINS: usize = 10;

@@ -1,6 +1,7 @@
 //! The run directory's format, in one place: the typed records of
 //! `summary.json` ([`Summary`]), `targets.csv` ([`TargetRow`]) and
-//! `errors.csv` ([`PairRow`]), with both their writers and their readers.
+//! `errors.csv` ([`PairRow`]), with both their writers and their readers,
+//! and a run directory as its readers see it ([`RunDirectory`]).
 //! `poses.csv` is a BOP results file ([`crate::estimates`]). The report
 //! module writes these records; `compare-methods`, `--rescore` and
 //! `visualize` read them back through this module only.
@@ -9,9 +10,11 @@
 //! a newer format is refused with both versions named, and one without a
 //! version (format 1, before it was stated) is read as it was written.
 
+mod reader;
 mod summary;
 mod tables;
 
+pub use reader::{AccuracyCurve, RunDirectory, TargetOutcome, parse_run, read_run};
 pub use summary::{
     Bop19Summary, CriteriaScores, CriterionScore, Curve, DatasetSummary, ModelSummary,
     PipelineSummary, PosesFile, Summary, parse_summary, read_summary,

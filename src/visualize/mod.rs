@@ -15,6 +15,7 @@
 //! finds the estimate a run scored for each.
 
 mod font;
+pub mod gallery;
 pub(crate) mod select;
 
 pub use font::{draw_text, fill_rect, text_width};

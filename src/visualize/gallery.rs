@@ -10,13 +10,13 @@ use std::path::Path;
 
 use rayon::prelude::*;
 
-use super::{Metric, RunDirectory};
 use crate::dataset::{Dataset, ImageId};
 use crate::error::{Error, Result};
+use crate::evaluation::criteria::{ADD_OR_ADDS, Criterion, criterion};
 use crate::image_io::rgb_png_bytes;
 use crate::mesh::{Mesh, load_mesh};
 use crate::progress::Progress;
-use crate::run_dir::ERRORS_FILE;
+use crate::run_dir::{ERRORS_FILE, RunDirectory};
 use crate::visualize::{
     Caption, EstimateFinder, OverlayScene, Selection, ShownTarget, draw_overlay,
 };
@@ -185,8 +185,8 @@ pub fn has_rgb(dataset: &Dataset) -> bool {
 /// The targets of `run` as [`ShownTarget`]s, per object.
 pub fn shown_targets(run: &RunDirectory) -> Result<BTreeMap<u32, Vec<ShownTarget>>> {
     let errors =
-        Metric::parse("auc_ad").ok_or_else(|| Error::Internal("no criterion auc_ad".into()))?;
-    let outcomes = Metric::add_or_adds();
+        criterion("auc_ad").ok_or_else(|| Error::Internal("no criterion auc_ad".into()))?;
+    let outcomes: &dyn Criterion = &ADD_OR_ADDS;
     let mut out = BTreeMap::new();
     for (&id, list) in &run.outcomes {
         let diameter = *run.diameters.get(&id).ok_or_else(|| {

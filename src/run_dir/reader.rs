@@ -1,17 +1,27 @@
-//! Run directories as `compare-methods` reads them: `summary.json` (the
+//! Run directories as their readers (`compare-methods`, `--rescore`,
+//! `visualize`) see them: [`RunDirectory`], from `summary.json` (the
 //! protocol, the dataset kind, the scenes, the counts) and `targets.csv`
 //! (each target's outcome under every criterion).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use super::{AccuracyCurve, Metric};
+use super::{SUMMARY_FILE, Summary, TARGETS_FILE, parse_summary, parse_targets};
 use crate::dataset::{Dataset, DatasetKind, linemod_object_name};
 use crate::error::{Error, Result, read_file};
-use crate::evaluation::criteria::CRITERIA;
+use crate::evaluation::criteria::{CRITERIA, Criterion};
 use crate::evaluation::{Evaluation, ad_curve_thresholds};
 use crate::protocol::{Protocol, ProtocolSummary};
-use crate::run_dir::{SUMMARY_FILE, Summary, TARGETS_FILE, parse_summary, parse_targets};
+
+/// An accuracy curve: thresholds (fractions of the diameter) and the
+/// accuracy at each, per object.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AccuracyCurve {
+    /// The thresholds.
+    pub thresholds: Vec<f64>,
+    /// Accuracy at each threshold, per object.
+    pub per_object: BTreeMap<u32, Vec<f64>>,
+}
 
 /// One target's values under every criterion.
 #[derive(Clone, Debug, PartialEq)]
@@ -139,11 +149,16 @@ impl RunDirectory {
         parts.join(" and ")
     }
 
-    /// The values (1 or 0 for an outcome, a share, an error) under `metric`
-    /// of the targets `outcomes` of object `id`,
-    /// or an error naming the run when its `targets.csv` lacks them.
-    pub fn scores(&self, id: u32, outcomes: &[TargetOutcome], metric: Metric) -> Result<Vec<f64>> {
-        let column = CRITERIA.iter().position(|c| c.name() == metric.name());
+    /// The values (1 or 0 for an outcome, a share, an error) under
+    /// `criterion` of the targets `outcomes` of object `id`, or an error
+    /// naming the run when its `targets.csv` lacks them.
+    pub fn scores(
+        &self,
+        id: u32,
+        outcomes: &[TargetOutcome],
+        criterion: &dyn Criterion,
+    ) -> Result<Vec<f64>> {
+        let column = CRITERIA.iter().position(|c| c.name() == criterion.name());
         outcomes
             .iter()
             .map(|o| column.and_then(|i| o.values.get(i).copied().flatten()))
@@ -154,15 +169,15 @@ impl RunDirectory {
                     format!(
                         "run {} has no column {} (object {id}): it was made by an older posebench; run it again",
                         self.name,
-                        metric.name()
+                        criterion.name()
                     ),
                 )
             })
     }
 
-    /// The objects the metric treats as symmetric in this run.
-    pub fn symmetric_for(&self, metric: Metric) -> Vec<u32> {
-        if !metric.0.uses_symmetric_objects() {
+    /// The objects `criterion` treats as symmetric in this run.
+    pub fn symmetric_for(&self, criterion: &dyn Criterion) -> Vec<u32> {
+        if !criterion.uses_symmetric_objects() {
             return Vec::new();
         }
         self.protocol_settings.symmetric_object_ids.clone()
