@@ -31,6 +31,82 @@ fn documented_layers(text: &str) -> Vec<Vec<String>> {
         .collect()
 }
 
+/// The API's modules as `ARCHITECTURE.md` lists them between its
+/// `<!-- api -->` markers.
+fn documented_api(text: &str) -> Vec<String> {
+    let start = text
+        .find("<!-- api -->")
+        .expect("ARCHITECTURE.md has a <!-- api --> marker");
+    let end = text
+        .find("<!-- /api -->")
+        .expect("ARCHITECTURE.md has a <!-- /api --> marker");
+    text[start..end]
+        .lines()
+        .skip(1)
+        .filter(|l| !l.starts_with("```"))
+        .flat_map(|l| {
+            l.split('#')
+                .next()
+                .unwrap_or_default()
+                .split_whitespace()
+                .map(str::to_string)
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// The library modules that `source` names as `posebench::module`.
+fn api_paths(source: &str) -> Vec<String> {
+    let mut used = Vec::new();
+    for line in source.lines() {
+        let code = line.split("//").next().unwrap_or_default();
+        for (at, _) in code.match_indices("posebench::") {
+            let name: String = code[at + "posebench::".len()..]
+                .chars()
+                .take_while(|c| c.is_ascii_lowercase() || *c == '_')
+                .collect();
+            if !name.is_empty() {
+                used.push(name);
+            }
+        }
+    }
+    used
+}
+
+#[test]
+fn the_binary_and_the_python_crate_use_only_the_documented_api() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("ARCHITECTURE.md")).unwrap();
+    let api = documented_api(&text);
+    assert!(api.len() > 5, "too few API modules documented: {api:?}");
+    let lib = std::fs::read_to_string(root.join("src/lib.rs")).unwrap();
+    for module in &api {
+        assert!(
+            lib.contains(&format!("\npub mod {module};")),
+            "ARCHITECTURE.md lists {module} in the API, which src/lib.rs does not make public"
+        );
+    }
+    let mut outside = Vec::new();
+    for dir in ["src/cli", "python/src"] {
+        for file in rust_files(&root.join(dir)) {
+            let source = std::fs::read_to_string(&file).unwrap();
+            for used in api_paths(&source) {
+                if !api.contains(&used) {
+                    let rel = file.strip_prefix(root).unwrap();
+                    outside.push(format!("{}: posebench::{used}", rel.display()));
+                }
+            }
+        }
+    }
+    outside.sort();
+    outside.dedup();
+    assert!(
+        outside.is_empty(),
+        "uses outside the API of ARCHITECTURE.md:\n{}",
+        outside.join("\n")
+    );
+}
+
 /// Every `.rs` file under `dir`.
 fn rust_files(dir: &Path) -> Vec<PathBuf> {
     let mut files = Vec::new();
