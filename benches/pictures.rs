@@ -7,12 +7,12 @@ use std::path::Path;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use posebench::compare::gallery::{DrawRequest, draw_gallery};
 use posebench::compare::read_run;
 use posebench::dataset::open_dataset;
 use posebench::progress::Silent;
 use posebench::run::{Backend, RunConfig, execute};
 use posebench::visualize::Selection;
+use posebench::visualize::gallery::{DrawRequest, draw_gallery};
 
 fn overlays(c: &mut Criterion) {
     let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared");

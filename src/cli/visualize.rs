@@ -3,10 +3,10 @@
 
 use std::path::PathBuf;
 
-use posebench::compare::gallery::ImageFilter;
 use posebench::compare::{VisualizeConfig, visualize_run};
 use posebench::output::{Existing, publish};
 use posebench::visualize::Selection;
+use posebench::visualize::gallery::ImageFilter;
 
 use super::progress::progress_bar;
 

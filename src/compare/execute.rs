@@ -6,7 +6,6 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::gallery::{DrawRequest, DrawnGallery, draw_gallery, has_rgb};
 use super::{
     CompareSettings, HtmlReport, JsonReport, Metric, RunDirectory, TABLE_FORMATS, Table, ablation,
     compare, read_run, visibility,
@@ -20,6 +19,7 @@ use crate::protocol::{MissRule, Protocol};
 use crate::published::{built_in, parse_published};
 use crate::run::{Backend, RunConfig};
 use crate::visualize::Selection;
+use crate::visualize::gallery::{DrawRequest, DrawnGallery, draw_gallery, has_rgb};
 
 /// A run to compare: its label and where its outcomes are.
 #[derive(Clone, Debug, PartialEq)]

@@ -5,7 +5,6 @@
 use std::fmt::Write;
 
 use super::formats::{TABLE_FORMATS, metric_label};
-use super::gallery::Gallery;
 use super::plots::{
     Colours, HISTOGRAM_BIN, HISTOGRAM_MAX, bar_plot, histogram_plot, mean_only, threshold_plot,
     visibility_plot,
@@ -13,6 +12,7 @@ use super::plots::{
 use super::visibility::{VISIBILITY_CRITERIA, criterion_label, markdown_section, runs_with_bins};
 use super::{Column, ColumnKind, Table};
 use crate::error::Result;
+use crate::visualize::gallery::Gallery;
 
 /// The folder of the SVG files beside the page.
 pub const PLOTS_FOLDER: &str = "plots";

@@ -20,7 +20,6 @@ pub(crate) mod visibility;
 mod visualize_run;
 
 pub use crate::run_dir::{AccuracyCurve, RunDirectory, TargetOutcome, parse_run, read_run};
-pub use crate::visualize::gallery;
 pub use execute::{CompareConfig, CompareReport, RunSource, ScoringConfig, execute, parse_metric};
 pub use formats::{CsvTable, JsonReport, LatexTable, MarkdownTable, ReportFormat, TABLE_FORMATS};
 pub use html::{HtmlReport, PLOTS_FOLDER, Page};

@@ -6,7 +6,6 @@
 use std::fmt::Write;
 use std::path::PathBuf;
 
-use super::gallery::{DrawRequest, Gallery, ImageFilter, draw_gallery, has_rgb};
 use super::{CompareSettings, HtmlReport, Metric, RunDirectory, Table, ablation, read_run};
 use crate::dataset::open_dataset;
 use crate::error::{Error, Result};
@@ -14,6 +13,7 @@ use crate::output::FileSet;
 use crate::progress::Progress;
 use crate::run_dir::format_number;
 use crate::visualize::Selection;
+use crate::visualize::gallery::{DrawRequest, Gallery, ImageFilter, draw_gallery, has_rgb};
 
 /// What to draw of a run.
 #[derive(Clone, Debug, PartialEq)]
