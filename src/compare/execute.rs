@@ -18,6 +18,7 @@ use crate::progress::Progress;
 use crate::protocol::{MissRule, Protocol};
 use crate::published::{built_in, parse_published};
 use crate::run::{Backend, RunConfig};
+use crate::run_dir::SUMMARY_FILE;
 use crate::visualize::Selection;
 use crate::visualize::gallery::{DrawRequest, DrawnGallery, draw_gallery, has_rgb};
 
@@ -225,21 +226,13 @@ fn load_runs(
         } else if scoring.rescore {
             let run = read_run(name, path)?;
             let config = scoring.rescore_config(&run)?;
-            score(name, &config_poses(&config), &config, warnings, progress)?
+            score(name, &run.poses_file, &config, warnings, progress)?
         } else {
             read_run(name, path)?
         };
         runs.push(run);
     }
     Ok(runs)
-}
-
-/// The results file a poses config scores.
-fn config_poses(config: &RunConfig) -> PathBuf {
-    match &config.backend {
-        Backend::Poses { file } => file.clone(),
-        Backend::Method(_) => PathBuf::new(),
-    }
 }
 
 impl ScoringConfig {
@@ -272,7 +265,7 @@ impl ScoringConfig {
             .dataset
             .clone()
             .or_else(|| run.dataset_root.clone())
-            .ok_or_else(|| Error::data(run.dir.join("summary.json"), "names no dataset"))?;
+            .ok_or_else(|| Error::data(run.dir.join(SUMMARY_FILE), "names no dataset"))?;
         let own = own_config(&run.dir)?;
         Ok(RunConfig {
             dataset_kind: self.dataset_kind.or(Some(run.kind)),
