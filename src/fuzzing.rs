@@ -30,6 +30,7 @@ use crate::progress::Silent;
 use crate::protocol::Protocol;
 use crate::published::parse_published;
 use crate::report::{RunContext, run_files};
+use crate::run_dir::{ERRORS_FILE, read_errors};
 
 /// One fuzz target: a reader and the files it reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -50,7 +51,7 @@ pub enum FuzzTarget {
     /// A keypoints JSON file (`prepare-data keypoints`).
     KeypointsJson,
     /// A run directory's `summary.json` or `targets.csv` (compare-methods),
-    /// or a published-results CSV.
+    /// its `errors.csv` (visualize), or a published-results CSV.
     RunFiles,
     /// A run's journal (`run-eval --resume`, `merge`), read and then opened
     /// to resume.
@@ -147,7 +148,10 @@ impl FuzzTarget {
                     return parse_published(&path, &read_text(&path)?).map(drop);
                 }
                 let run = write_fixture_run(dir)?;
-                put(&run, file, content)?;
+                let path = put(&run, file, content)?;
+                if file == ERRORS_FILE {
+                    return read_errors(&path).map(drop);
+                }
                 read_run("fuzzed", &run).map(drop)
             }
             FuzzTarget::Journal => {
@@ -304,7 +308,7 @@ const LINEMOD_FILES: &[&str] = &[
 const TARGET_FILES: &[&str] = &["targets.json", "data/01/test.txt"];
 
 /// The files the run-files target replaces (the last is read alone).
-const RUN_FILES: &[&str] = &["summary.json", "targets.csv", "published.csv"];
+const RUN_FILES: &[&str] = &["summary.json", "targets.csv", "published.csv", "errors.csv"];
 
 /// A tetrahedron, 10 mm a side, as an ASCII PLY.
 const TETRAHEDRON_PLY: &str = "ply\nformat ascii 1.0\nelement vertex 4\n\
