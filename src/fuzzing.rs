@@ -389,7 +389,8 @@ mod tests {
     #[test]
     fn the_first_byte_picks_the_file() {
         assert_eq!(choose(RUN_FILES, b"\x01abc"), ("targets.csv", &b"abc"[..]));
-        assert_eq!(choose(RUN_FILES, b"\x05"), ("published.csv", &b""[..]));
+        assert_eq!(choose(RUN_FILES, b"\x06"), ("published.csv", &b""[..]));
+        assert_eq!(choose(RUN_FILES, b"\x03x"), ("errors.csv", &b"x"[..]));
         assert_eq!(choose(RUN_FILES, b""), ("summary.json", &b""[..]));
     }
 }

@@ -6,15 +6,17 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// The layers as `ARCHITECTURE.md` lists them between its markers, top
-/// first: each line names the modules of one layer.
-fn documented_layers(text: &str) -> Vec<Vec<String>> {
+/// The lines of `ARCHITECTURE.md` between its `<!-- NAME -->` markers,
+/// each as the module names before its comment.
+fn marked_modules(text: &str, name: &str) -> Vec<Vec<String>> {
+    let open = format!("<!-- {name} -->");
+    let close = format!("<!-- /{name} -->");
     let start = text
-        .find("<!-- layers -->")
-        .expect("ARCHITECTURE.md has a <!-- layers --> marker");
+        .find(&open)
+        .unwrap_or_else(|| panic!("ARCHITECTURE.md has a {open} marker"));
     let end = text
-        .find("<!-- /layers -->")
-        .expect("ARCHITECTURE.md has a <!-- /layers --> marker");
+        .find(&close)
+        .unwrap_or_else(|| panic!("ARCHITECTURE.md has a {close} marker"));
     text[start..end]
         .lines()
         .skip(1)
@@ -31,28 +33,15 @@ fn documented_layers(text: &str) -> Vec<Vec<String>> {
         .collect()
 }
 
-/// The API's modules as `ARCHITECTURE.md` lists them between its
-/// `<!-- api -->` markers.
+/// The layers as `ARCHITECTURE.md` lists them, top first: each line names
+/// the modules of one layer.
+fn documented_layers(text: &str) -> Vec<Vec<String>> {
+    marked_modules(text, "layers")
+}
+
+/// The API's modules as `ARCHITECTURE.md` lists them.
 fn documented_api(text: &str) -> Vec<String> {
-    let start = text
-        .find("<!-- api -->")
-        .expect("ARCHITECTURE.md has a <!-- api --> marker");
-    let end = text
-        .find("<!-- /api -->")
-        .expect("ARCHITECTURE.md has a <!-- /api --> marker");
-    text[start..end]
-        .lines()
-        .skip(1)
-        .filter(|l| !l.starts_with("```"))
-        .flat_map(|l| {
-            l.split('#')
-                .next()
-                .unwrap_or_default()
-                .split_whitespace()
-                .map(str::to_string)
-                .collect::<Vec<_>>()
-        })
-        .collect()
+    marked_modules(text, "api").concat()
 }
 
 /// The library modules that `source` names as `posebench::module`.
