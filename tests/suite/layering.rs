@@ -44,24 +44,6 @@ fn documented_api(text: &str) -> Vec<String> {
     marked_modules(text, "api").concat()
 }
 
-/// The library modules that `source` names as `posebench::module`.
-fn api_paths(source: &str) -> Vec<String> {
-    let mut used = Vec::new();
-    for line in source.lines() {
-        let code = line.split("//").next().unwrap_or_default();
-        for (at, _) in code.match_indices("posebench::") {
-            let name: String = code[at + "posebench::".len()..]
-                .chars()
-                .take_while(|c| c.is_ascii_lowercase() || *c == '_')
-                .collect();
-            if !name.is_empty() {
-                used.push(name);
-            }
-        }
-    }
-    used
-}
-
 #[test]
 fn the_binary_and_the_python_crate_use_only_the_documented_api() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -79,7 +61,11 @@ fn the_binary_and_the_python_crate_use_only_the_documented_api() {
     for dir in ["src/cli", "python/src"] {
         for file in rust_files(&root.join(dir)) {
             let source = std::fs::read_to_string(&file).unwrap();
-            for used in api_paths(&source) {
+            // Modules, not the root's re-exports (`posebench::Error`).
+            let modules = paths_after(&source, "posebench")
+                .into_iter()
+                .filter(|name| name.starts_with(|c: char| c.is_ascii_lowercase()));
+            for used in modules {
                 if !api.contains(&used) {
                     let rel = file.strip_prefix(root).unwrap();
                     outside.push(format!("{}: posebench::{used}", rel.display()));
@@ -113,15 +99,22 @@ fn rust_files(dir: &Path) -> Vec<PathBuf> {
 /// The top-level modules that the code of `source` names through
 /// `crate::module` (imports and inline paths; comments are not code).
 fn crate_paths(source: &str) -> Vec<String> {
+    paths_after(source, "crate")
+}
+
+/// The names that follow `root::` in the code of `source` (imports and
+/// inline paths; comments are not code), where `root` is a whole name.
+fn paths_after(source: &str, root: &str) -> Vec<String> {
+    let prefix = format!("{root}::");
     let mut used = Vec::new();
     for line in source.lines() {
         let code = line.split("//").next().unwrap_or_default();
         let mut rest = code;
-        while let Some(at) = rest.find("crate::") {
+        while let Some(at) = rest.find(&prefix) {
             let before = rest[..at].chars().last();
-            rest = &rest[at + "crate::".len()..];
+            rest = &rest[at + prefix.len()..];
             if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == '$') {
-                continue; // `$crate::` or another identifier ending in "crate"
+                continue; // `$crate::` or another identifier ending in `root`
             }
             let name: String = rest
                 .chars()
