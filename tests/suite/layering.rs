@@ -57,6 +57,17 @@ fn the_binary_and_the_python_crate_use_only_the_documented_api() {
             "ARCHITECTURE.md lists {module} in the API, which src/lib.rs does not make public"
         );
     }
+    // The converse: a public module is in the API, or is the fuzz targets'.
+    let undocumented: Vec<&str> = lib
+        .lines()
+        .filter_map(|l| l.strip_prefix("pub mod "))
+        .filter_map(|l| l.strip_suffix(';'))
+        .filter(|m| *m != "fuzzing" && !api.iter().any(|a| a == m))
+        .collect();
+    assert!(
+        undocumented.is_empty(),
+        "src/lib.rs makes public what ARCHITECTURE.md's API does not list: {undocumented:?}"
+    );
     let mut outside = Vec::new();
     for dir in ["src/cli", "python/src"] {
         for file in rust_files(&root.join(dir)) {
