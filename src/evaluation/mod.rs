@@ -19,6 +19,7 @@
 
 pub(crate) mod candidates;
 pub mod criteria;
+pub mod detection;
 pub mod errors;
 mod models;
 pub(crate) mod scores;

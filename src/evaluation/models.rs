@@ -50,6 +50,18 @@ pub fn load_eval_models(
     settings: &ProtocolSettings,
     obj_ids: &BTreeSet<u32>,
 ) -> Result<BTreeMap<u32, EvalModel>> {
+    load_models(dataset, settings, obj_ids, usize::MAX)
+}
+
+/// [`load_eval_models`] for about `nearest_queries` nearest-vertex queries
+/// per model: none (detection, whose errors need no ADD-S) builds no
+/// Delaunay graph.
+pub(super) fn load_models(
+    dataset: &Dataset,
+    settings: &ProtocolSettings,
+    obj_ids: &BTreeSet<u32>,
+    nearest_queries: usize,
+) -> Result<BTreeMap<u32, EvalModel>> {
     let mut files = obj_ids
         .iter()
         .map(|&obj_id| {
@@ -97,7 +109,7 @@ pub fn load_eval_models(
                     model_set,
                     diameter: settings.diameter(obj_id, model.info.diameter),
                     vertex_count: mesh.vertices.len(),
-                    index: NearestVertexIndex::new(&points),
+                    index: NearestVertexIndex::for_queries(&points, nearest_queries),
                     points,
                     drawn,
                     symmetries: symmetry_transformations(&model.info, BOP_MAX_SYM_DISC_STEP),

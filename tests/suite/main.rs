@@ -6,6 +6,7 @@ mod common;
 mod bad_input;
 mod bop_layout;
 mod cli;
+mod detection;
 mod compare;
 mod fuzz_corpus;
 mod layering;
