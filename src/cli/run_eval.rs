@@ -12,7 +12,7 @@ use posebench::dataset::TargetSet;
 use posebench::job::Shard;
 use posebench::protocol::{MissRule, Protocol};
 use posebench::run::{
-    Backend, Journalling, MethodConfig, RunConfig, RunResults, VotingConfig, parse_refiners,
+    Backend, Journalling, MethodConfig, RunConfig, RunResults, Task, VotingConfig, parse_refiners,
 };
 
 use super::progress::progress_bar;
@@ -40,7 +40,8 @@ pub struct Args {
     /// Output run directory (created; existing files are replaced).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Also write the BOP toolkit's error files and scores_bop19.json.
+    /// Also write the BOP toolkit's error files and scores_bop19.json
+    /// (with --task detection, its scores_bop24.json).
     ///
     /// Into --out: RESULT/error=TYPE_ntop=-1/errors_SCENE.json for ad, add,
     /// adi, mssd, mspd, proj, re, te, rete (and vsd per tau with depth), and
@@ -49,6 +50,12 @@ pub struct Args {
     /// protocol only.
     #[arg(long)]
     pub bop_layout: bool,
+    /// The task scored: `localization` (BOP'19: the number of instances is
+    /// known, recall) or `detection` (BOP'24: every estimate counts, mean
+    /// average precision as eval_bop24_pose.py computes it; saved poses,
+    /// the bop protocol, no --misses, --resume or --shard).
+    #[arg(long, value_name = "TASK", default_value = "localization", value_parser = parse_with(Task::parse))]
+    pub task: Task,
     /// Protocol: bop, densefusion, pvn3d or pvnet.
     ///
     /// Each is its reference's rules (README, "Protocols"): `bop` (the BOP
@@ -192,6 +199,9 @@ pub(super) fn parse_with<T>(
 /// Runs `run-eval` and prints its summary.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = args.config()?;
+    if args.task == Task::Detection {
+        return run_detection(&args, &config);
+    }
     if args.bop_layout {
         posebench::run::check_bop_layout(config.protocol).context("--bop-layout")?;
     }
@@ -212,6 +222,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .write(&args.out, args.bop_layout)
         .with_context(|| format!("writing the run directory {}", args.out.display()))?;
     print_summary(&results);
+    println!("wrote {}", args.out.display());
+    Ok(())
+}
+
+/// `run-eval --task detection`: scored whole, in memory (there is no
+/// journal to resume from, nor shards).
+fn run_detection(args: &Args, config: &RunConfig) -> anyhow::Result<()> {
+    if args.resume || args.shard.is_some() {
+        anyhow::bail!(
+            "--task detection scores a results file whole, in about a second per 20,000 \
+             estimates: it takes neither --resume nor --shard"
+        );
+    }
+    let results = posebench::run::execute_detection(config, &progress_bar())?;
+    results
+        .write(&args.out, args.bop_layout)
+        .with_context(|| format!("writing the run directory {}", args.out.display()))?;
+    for warning in &results.warnings {
+        eprintln!("warning: {warning}");
+    }
+    for line in results.summary_lines() {
+        println!("{line}");
+    }
     println!("wrote {}", args.out.display());
     Ok(())
 }

@@ -431,7 +431,7 @@ impl<'a> DetectionScoring<'a> {
         objects: &[u32],
     ) -> ErrorScores {
         let thresholds = error.thresholds();
-        let per_threshold: Vec<Vec<Outcome>> = thresholds
+        let per_threshold: Vec<(Vec<Outcome>, Vec<Option<usize>>)> = thresholds
             .par_iter()
             .map(|&th| self.outcomes(error, th, detected, groups))
             .collect();
@@ -440,7 +440,7 @@ impl<'a> DetectionScoring<'a> {
             let n_targets = targets[&obj_id];
             let curves: Vec<ThresholdCurve> = per_threshold
                 .iter()
-                .map(|outcomes| curve(detected, outcomes, obj_id, n_targets))
+                .map(|(outcomes, _)| curve(detected, outcomes, obj_id, n_targets))
                 .collect();
             let aps: Vec<f64> = curves.iter().map(|c| c.average_precision).collect();
             per_object.insert(
@@ -460,18 +460,21 @@ impl<'a> DetectionScoring<'a> {
             thresholds,
             map: numpy_mean(&object_aps),
             per_object,
+            matches: per_threshold.into_iter().map(|(_, m)| m).collect(),
         }
     }
 
-    /// What each evaluated estimate is at threshold `th` of `error`.
+    /// What each evaluated estimate is at threshold `th` of `error`, and the
+    /// ground truth it is matched to.
     fn outcomes(
         &self,
         error: DetectionError,
         th: f64,
         detected: &[DetectedEstimate],
         groups: &[std::ops::Range<usize>],
-    ) -> Vec<Outcome> {
+    ) -> (Vec<Outcome>, Vec<Option<usize>>) {
         let mut outcomes = vec![Outcome::FalsePositive; detected.len()];
+        let mut matches = vec![None; detected.len()];
         for group in groups {
             let ests = &detected[group.clone()];
             let first = &ests[0];
@@ -486,6 +489,7 @@ impl<'a> DetectionScoring<'a> {
             for (k, m) in matched.into_iter().enumerate() {
                 if let Some(g) = m {
                     let gt_id = ests[k].errors[g].0;
+                    matches[group.start + k] = Some(gt_id);
                     let visible = image.instances[gt_id].visib_fract.unwrap_or(0.0) >= VISIB_GT_MIN;
                     outcomes[group.start + k] = if visible {
                         Outcome::TruePositive
@@ -495,7 +499,7 @@ impl<'a> DetectionScoring<'a> {
                 }
             }
         }
-        outcomes
+        (outcomes, matches)
     }
 }
 
@@ -670,6 +674,9 @@ pub struct ErrorScores {
     pub map: f64,
     /// Per object with targets.
     pub per_object: BTreeMap<u32, ObjectScores>,
+    /// Per threshold, the ground truth (`gt_id`) each evaluated estimate is
+    /// matched to.
+    pub matches: Vec<Vec<Option<usize>>>,
 }
 
 /// One object's average precision for one error.

@@ -146,10 +146,10 @@ fn entry(
     visib: &[Option<f64>],
     errors: impl Fn(&ErrorSet) -> Vec<f64>,
 ) -> String {
-    // Python sorts the keys as strings ("10" before "2").
-    let mut gts: Vec<(String, &ErrorSet)> =
+    // `json.dumps(sort_keys=True)` sorts the toolkit's integer keys as
+    // numbers (2 before 10), and `e.errors` is by `gt_id`.
+    let gts: Vec<(String, &ErrorSet)> =
         e.errors.iter().map(|(g, s)| (g.to_string(), s)).collect();
-    gts.sort_by(|a, b| a.0.cmp(&b.0));
     let errors_json: Vec<String> = gts
         .iter()
         .map(|(g, s)| {

@@ -5,6 +5,7 @@
 //! failed or interrupted run leaves the previous run directory as it was.
 
 mod bop_layout;
+mod detection;
 mod errors_csv;
 mod pipeline_files;
 mod summary_json;
@@ -12,6 +13,7 @@ mod table_md;
 mod targets_csv;
 mod vertex_draws_csv;
 
+pub use detection::{DetectionContext, detection_files, detection_summary};
 pub use bop_layout::{bop_layout_files, python_float, result_name};
 pub use errors_csv::ErrorsCsv;
 pub use pipeline_files::{FailuresCsv, KeypointsCsv, PipelineContext, PosesCsv, TimingsJson};

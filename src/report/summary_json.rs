@@ -2,11 +2,12 @@
 //! recall of the run, as the run directory's format records them
 //! ([`crate::run_dir::Summary`]).
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 
 use super::{RunContext, RunReport};
+use crate::dataset::Dataset;
 use crate::error::{Error, Result};
-use crate::evaluation::{CRITERIA, Evaluation, ad_curve_thresholds};
+use crate::evaluation::{CRITERIA, EvalModel, Evaluation, ad_curve_thresholds};
 use crate::metrics::matching::{bop19_mspd_thresholds, bop19_mssd_thresholds};
 use crate::metrics::vsd::bop19_vsd_taus;
 use crate::run_dir::{
@@ -49,6 +50,42 @@ fn criteria_scores(ev: &Evaluation) -> Result<CriteriaScores> {
     Ok(CriteriaScores(scores))
 }
 
+/// The dataset of a run as its summary records it (its scenes left empty:
+/// each task records the scenes it scored).
+pub(super) fn dataset_summary(dataset: &Dataset) -> DatasetSummary {
+    DatasetSummary {
+        path: Some(dataset.root.display().to_string()),
+        format: dataset.format.to_string(),
+        kind: dataset.kind.name().to_string(),
+        split: dataset.split.name().to_string(),
+        depth: dataset.provenance.as_ref().map(|p| p.depth.clone()),
+        provenance: dataset.provenance.as_ref().map(|p| p.generator.clone()),
+        object_names: dataset.object_labels(),
+        scenes: Vec::new(),
+    }
+}
+
+/// The models a run scored with, as its summary records them.
+pub(super) fn model_summaries(models: &BTreeMap<u32, EvalModel>) -> BTreeMap<u32, ModelSummary> {
+    models
+        .iter()
+        .map(|(&id, m)| {
+            (
+                id,
+                ModelSummary {
+                    file: m.path.display().to_string(),
+                    model_set: m.model_set.folder().to_string(),
+                    diameter_mm: Some(m.diameter),
+                    vertices: m.vertex_count,
+                    points: m.points.len(),
+                    symmetric: m.symmetric,
+                    symmetry_transformations: m.symmetries.len(),
+                },
+            )
+        })
+        .collect()
+}
+
 impl SummaryJson {
     /// The summary of `run`, as its `summary.json` records it.
     pub fn summary(&self, run: &RunContext) -> Result<Summary> {
@@ -60,13 +97,6 @@ impl SummaryJson {
             protocol: s.protocol.name().to_string(),
             protocol_settings: s.summary(),
             dataset: DatasetSummary {
-                path: Some(run.dataset.root.display().to_string()),
-                format: run.dataset.format.to_string(),
-                kind: run.dataset.kind.name().to_string(),
-                split: run.dataset.split.name().to_string(),
-                depth: run.dataset.provenance.as_ref().map(|p| p.depth.clone()),
-                provenance: run.dataset.provenance.as_ref().map(|p| p.generator.clone()),
-                object_names: run.dataset.object_labels(),
                 scenes: run
                     .dataset
                     .targets
@@ -75,6 +105,7 @@ impl SummaryJson {
                     .collect::<BTreeSet<u32>>()
                     .into_iter()
                     .collect(),
+                ..dataset_summary(run.dataset)
             },
             warnings: run.warnings.to_vec(),
             backend: run.backend.clone(),
@@ -112,24 +143,7 @@ impl SummaryJson {
                 mean_object: ev.ad_curve.iter().map(|r| r.mean_object).collect(),
                 overall: ev.ad_curve.iter().map(|r| r.overall).collect(),
             },
-            models: ev
-                .models
-                .iter()
-                .map(|(&id, m)| {
-                    (
-                        id,
-                        ModelSummary {
-                            file: m.path.display().to_string(),
-                            model_set: m.model_set.folder().to_string(),
-                            diameter_mm: Some(m.diameter),
-                            vertices: m.vertex_count,
-                            points: m.points.len(),
-                            symmetric: m.symmetric,
-                            symmetry_transformations: m.symmetries.len(),
-                        },
-                    )
-                })
-                .collect(),
+            models: model_summaries(&ev.models),
             pipeline: run.pipeline.as_ref().map(|p| {
                 let v = &p.settings.voting;
                 PipelineSummary {

@@ -28,11 +28,13 @@
 //! ```
 
 mod config;
+mod detection;
 mod warnings;
 
 pub use crate::pipeline::Refiner;
 pub use crate::pipeline::refine::parse_refiners;
 pub use config::{Backend, MethodConfig, RunConfig, VotingConfig};
+pub use detection::{BOP24_TARGETS_FILE, DetectionResults, Task, execute_detection};
 pub use warnings::run_warnings;
 
 use std::collections::{BTreeMap, BTreeSet};

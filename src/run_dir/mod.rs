@@ -10,10 +10,15 @@
 //! a newer format is refused with both versions named, and one without a
 //! version (format 1, before it was stated) is read as it was written.
 
+mod detection;
 mod reader;
 mod summary;
 mod tables;
 
+pub use detection::{
+    DETECTION_TASK, DETECTIONS_FILE, DetectionRow, DetectionScoresSummary, DetectionSummary,
+    ErrorSummary, ObjectSummary, ThresholdSummary, detections_header, is_detection_summary,
+};
 pub use reader::{AccuracyCurve, RunDirectory, TargetOutcome, parse_run, read_run};
 pub use summary::{
     Bop19Summary, CriteriaScores, CriterionScore, Curve, DatasetSummary, ModelSummary,

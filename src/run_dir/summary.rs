@@ -339,6 +339,13 @@ pub fn parse_summary(path: &Path, bytes: &[u8]) -> Result<Summary> {
             ),
         ));
     }
+    if super::detection::is_detection_summary(bytes) {
+        return Err(Error::data(
+            path,
+            "is a detection run (the BOP'24 task), and this reads localization runs only: \
+             its scores are the detection object of the file",
+        ));
+    }
     serde_json::from_slice(bytes)
         .map_err(|e| Error::data(path, format!("{e} (is this a posebench run directory?)")))
 }
