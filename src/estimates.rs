@@ -60,6 +60,10 @@ pub struct BopResults<R: Read> {
     /// Where each row's fingerprint (a 128-bit hash of its scene, image,
     /// object, score, R and t) was first seen.
     first_seen: HashMap<u128, u64>,
+    /// Whether a repeated row is read (and counted) rather than refused.
+    keep_repeats: bool,
+    /// Rows read that repeat an earlier one.
+    repeated: usize,
     failed: bool,
 }
 
@@ -94,8 +98,25 @@ impl<R: Read> BopResults<R> {
             path: path.to_path_buf(),
             records: reader.into_records(),
             first_seen: HashMap::new(),
+            keep_repeats: false,
+            repeated: 0,
             failed: false,
         })
+    }
+
+    /// Reads a row that repeats an earlier one as an estimate of its own,
+    /// as the BOP toolkit does (detection scores every row: a repeated one
+    /// is a false positive), counting them ([`BopResults::repeated`]).
+    #[must_use]
+    pub fn keep_repeats(mut self) -> Self {
+        self.keep_repeats = true;
+        self
+    }
+
+    /// Rows read so far that repeat an earlier one (always 0 unless
+    /// [`BopResults::keep_repeats`], since otherwise the first ends the file).
+    pub fn repeated(&self) -> usize {
+        self.repeated
     }
 
     fn estimate(&mut self, record: &csv::StringRecord) -> Result<Estimate> {
@@ -139,9 +160,12 @@ impl<R: Read> BopResults<R> {
             Ok(values)
         };
         if let Some(first) = self.first_seen.insert(row_fingerprint(record), line) {
-            return Err(fail(format!(
-                "repeats line {first} (the same image, object and pose)"
-            )));
+            if !self.keep_repeats {
+                return Err(fail(format!(
+                    "repeats line {first} (the same image, object and pose)"
+                )));
+            }
+            self.repeated += 1;
         }
         let r: [f64; 9] = floats(4, 9)?.try_into().expect("length checked");
         let t: [f64; 3] = floats(5, 3)?.try_into().expect("length checked");

@@ -48,6 +48,7 @@ const SETTING_FLAGS: &[(&str, &str)] = &[
     ("dataset", "--dataset"),
     ("protocol", "--protocol"),
     ("miss rule", "--misses"),
+    ("task", "--task"),
     ("metric", "--metric"),
     ("refine", "--refine"),
     ("refiner iterations", "--refine net:MODEL.onnx,iterations="),

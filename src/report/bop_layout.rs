@@ -148,8 +148,7 @@ fn entry(
 ) -> String {
     // `json.dumps(sort_keys=True)` sorts the toolkit's integer keys as
     // numbers (2 before 10), and `e.errors` is by `gt_id`.
-    let gts: Vec<(String, &ErrorSet)> =
-        e.errors.iter().map(|(g, s)| (g.to_string(), s)).collect();
+    let gts: Vec<(String, &ErrorSet)> = e.errors.iter().map(|(g, s)| (g.to_string(), s)).collect();
     let errors_json: Vec<String> = gts
         .iter()
         .map(|(g, s)| {

@@ -47,18 +47,19 @@ pub fn detection_files(run: &DetectionContext, bop_layout: bool) -> Result<FileS
     files.add(DETECTIONS_FILE, detections_csv(run));
     if bop_layout {
         let name = match &run.poses_file {
-            Some(PosesFile::ResultsFile(path)) => result_name(
-                path,
-                run.dataset.kind.name(),
-                run.dataset.split.name(),
-            ),
+            Some(PosesFile::ResultsFile(path)) => {
+                result_name(path, run.dataset.kind.name(), run.dataset.split.name())
+            }
             _ => result_name(
                 "poses.csv".as_ref(),
                 run.dataset.kind.name(),
                 run.dataset.split.name(),
             ),
         };
-        files.add(PathBuf::from(name).join("scores_bop24.json"), scores_bop24(run));
+        files.add(
+            PathBuf::from(name).join("scores_bop24.json"),
+            scores_bop24(run),
+        );
     }
     Ok(files)
 }
@@ -167,12 +168,16 @@ fn detection_table(run: &DetectionContext) -> String {
         s.bop24_map,
         s.bop25_map_mm
     );
-    out.push_str("| Object | Targets | AP MSSD | AP MSSD (mm) | AP MSPD |\n|:--|--:|--:|--:|--:|\n");
+    out.push_str(
+        "| Object | Targets | AP MSSD | AP MSSD (mm) | AP MSPD |\n|:--|--:|--:|--:|--:|\n",
+    );
     let ap = |e: DetectionError, id: u32| {
         s.errors[e as usize]
             .per_object
             .get(&id)
-            .map_or_else(String::new, |o| format!("{:.1}", 100.0 * o.average_precision))
+            .map_or_else(String::new, |o| {
+                format!("{:.1}", 100.0 * o.average_precision)
+            })
     };
     for (&id, &targets) in s.targets.iter().filter(|(_, n)| **n > 0) {
         let name = run

@@ -13,8 +13,8 @@ mod table_md;
 mod targets_csv;
 mod vertex_draws_csv;
 
-pub use detection::{DetectionContext, detection_files, detection_summary};
 pub use bop_layout::{bop_layout_files, python_float, result_name};
+pub use detection::{DetectionContext, detection_files, detection_summary};
 pub use errors_csv::ErrorsCsv;
 pub use pipeline_files::{FailuresCsv, KeypointsCsv, PipelineContext, PosesCsv, TimingsJson};
 pub use summary_json::SummaryJson;

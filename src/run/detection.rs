@@ -80,25 +80,28 @@ pub fn execute_detection(config: &RunConfig, progress: &dyn Progress) -> Result<
              task, then score its poses.csv as detections",
         ));
     };
-    if config.misses.is_some() {
+    if let Some(rule) = config.misses {
         return Err(Error::setting(
-            "misses",
-            "set",
+            "miss rule",
+            rule.name(),
             "has no meaning for detection, where every estimate counts and a ground truth \
              without one lowers recall",
         ));
     }
     let (dataset, settings) = scoring_setup(config)?;
     let (images, targets_file) = detection_images(config, &dataset)?;
-    let evaluation = evaluate_detection(
-        &dataset,
-        &settings,
-        &images,
-        open_bop_results(file)?,
-        file,
-        progress,
-    )?;
+    let mut estimates = open_bop_results(file)?.keep_repeats();
+    let evaluation =
+        evaluate_detection(&dataset, &settings, &images, &mut estimates, file, progress)?;
     let mut warnings = Vec::new();
+    if estimates.repeated() > 0 {
+        warnings.push(format!(
+            "{} rows of {} repeat an earlier row (the same image, object, score and pose): \
+             each is scored, as the toolkit scores it",
+            estimates.repeated(),
+            file.display()
+        ));
+    }
     if evaluation.estimates_dropped > 0 {
         warnings.push(format!(
             "{} estimates beyond the {} with the highest scores in their image were dropped, \

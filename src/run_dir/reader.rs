@@ -248,6 +248,8 @@ pub fn read_run(name: &str, dir: &Path) -> Result<RunDirectory> {
         ));
     }
     let summary = read_file(&summary_path)?;
+    // A detection run has no targets.csv: say what it is first.
+    parse_summary(&summary_path, &summary)?;
     let targets = read_file(&dir.join(TARGETS_FILE))?;
     parse_run(name, dir, &summary, &targets)
 }
