@@ -131,12 +131,14 @@ def scale(rng, gt, images, base):
     for im in images:
         have = per_image.get(im, [])
         rows += have
+        # Every estimate of an image gives the image's time.
+        time = float(have[0].split(",")[6]) if have else 2.0
         insts = gt[str(im)]
         for _ in range(max(0, 100 - len(have))):
             g = rng.choice(insts)
             near = rng.random() < 0.3
             r, t = jittered(rng, g, 3 if near else 25, 5 if near else 60)
-            rows.append(row(2, im, g["obj_id"], rng.random() * (1.0 if near else 0.8), r, t, 2.0))
+            rows.append(row(2, im, g["obj_id"], rng.random() * (1.0 if near else 0.8), r, t, time))
     return rows
 
 
