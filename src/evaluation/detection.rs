@@ -40,9 +40,10 @@ use super::models::{EvalModel, load_models};
 use crate::dataset::{Dataset, ImageId};
 use crate::error::{Error, Result};
 use crate::estimates::Estimate;
+use crate::math::Pose;
 use crate::metrics::matching::{bop19_mspd_thresholds, bop19_mssd_thresholds, greedy_match};
 use crate::metrics::numpy_mean;
-use crate::metrics::pose_error::{self, PosedPair};
+use crate::metrics::pose_error::{self, PointsInImage, SymmetricTarget};
 use crate::progress::Progress;
 use crate::protocol::{Protocol, ProtocolSettings};
 
@@ -336,29 +337,42 @@ impl<'a> DetectionScoring<'a> {
         let mut detected = Vec::new();
         for obj_id in objects {
             let model = &self.models[&obj_id];
-            let gt_ids: Vec<usize> = (0..image.instances.len())
+            let of_object: Vec<&Estimate> = kept.iter().filter(|e| e.obj_id == obj_id).collect();
+            if of_object.is_empty() {
+                continue;
+            }
+            // Each ground truth posed once, each estimate posed once, for
+            // all the pairs of the object in the image.
+            let targets: Vec<(usize, SymmetricTarget)> = (0..image.instances.len())
                 .filter(|&g| image.instances[g].obj_id == obj_id)
+                .map(|g| {
+                    let gt = &image.instances[g].pose;
+                    let target =
+                        SymmetricTarget::new(&model.points, &model.symmetries, gt, &image.camera);
+                    (g, target)
+                })
                 .collect();
-            for est in kept.iter().filter(|e| e.obj_id == obj_id) {
-                let errors = gt_ids
+            let mut posed = PointsInImage::new(&[], &Pose::identity(), &image.camera);
+            for est in of_object {
+                posed.pose(&model.points, &est.pose, &image.camera);
+                let errors = targets
                     .iter()
-                    .map(|&g| {
-                        let gt = &image.instances[g].pose;
+                    .map(|(g, target)| {
+                        let gt = &image.instances[*g].pose;
                         let te = pose_error::translation_error_mm(&est.pose, gt);
-                        let posed = PosedPair::new(&model.points, &est.pose, gt);
                         // As the toolkit: MSSD only where the spheres overlap.
                         let far = self.settings.far_estimates_infinite && te >= model.diameter;
                         let errors = DetectionPairErrors {
                             mssd: if far {
                                 f64::INFINITY
                             } else {
-                                posed.mssd(&model.symmetries)
+                                target.mssd(&posed)
                             },
-                            mspd: posed.in_image(&image.camera).mspd(&model.symmetries),
+                            mspd: target.mspd(&posed),
                             re: pose_error::rotation_error_deg(&est.pose, gt),
                             te,
                         };
-                        (g, errors)
+                        (*g, errors)
                     })
                     .collect();
                 detected.push(DetectedEstimate {

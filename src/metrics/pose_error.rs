@@ -64,12 +64,15 @@ impl<'a> PosedPair<'a> {
     pub fn mssd(&self, symmetries: &[Pose]) -> f64 {
         min_over_symmetries(symmetries, |sym| {
             if is_identity(sym) {
-                farthest((self.est_points.iter().zip(&self.gt_points)).map(|(e, g)| (e - g).norm()))
+                farthest(
+                    (self.est_points.iter().zip(&self.gt_points))
+                        .map(|(e, g)| (e - g).norm_squared()),
+                )
             } else {
                 let gt_sym = self.gt.compose(sym);
                 farthest(
                     (self.points.iter().zip(&self.est_points))
-                        .map(|(x, e)| (e - gt_sym.transform_point(x)).norm()),
+                        .map(|(x, e)| (e - gt_sym.transform_point(x)).norm_squared()),
                 )
             }
         })
@@ -113,18 +116,136 @@ impl ProjectedPair<'_> {
             if is_identity(sym) {
                 farthest(
                     (self.est_pixels.iter().zip(&self.gt_pixels))
-                        .map(|(&e, &g)| pixel_distance(e, g)),
+                        .map(|(&e, &g)| squared_pixel_distance(e, g)),
                 )
             } else {
                 let gt_sym = self.pair.gt.compose(sym);
                 farthest(
                     (self.pair.points.iter().zip(&self.est_pixels)).map(|(x, &e)| {
-                        pixel_distance(e, self.camera.project(&gt_sym.transform_point(x)))
+                        squared_pixel_distance(e, self.camera.project(&gt_sym.transform_point(x)))
                     }),
                 )
             }
         })
     }
+}
+
+/// A model's points posed by one pose and projected into the image, held
+/// as columns (x, y, z, u, v) so that the errors between two such sets run
+/// over contiguous numbers. Each value is the one [`Pose::transform_point`]
+/// and [`Camera::project`] give, bit for bit.
+pub struct PointsInImage {
+    xyz: [Vec<f64>; 3],
+    uv: [Vec<f64>; 2],
+}
+
+impl PointsInImage {
+    /// Poses `points` (model frame) by `pose` and projects them by `camera`:
+    /// `y = R x + t` and `(K y)_{xy} / (K y)_z`, each sum in the order of
+    /// nalgebra's matrix-vector product (tested against it).
+    pub fn new(points: &[Point3], pose: &Pose, camera: &Camera) -> Self {
+        let mut posed = PointsInImage {
+            xyz: Default::default(),
+            uv: Default::default(),
+        };
+        posed.pose(points, pose, camera);
+        posed
+    }
+
+    /// As [`PointsInImage::new`], into this set's memory (one set serves
+    /// every estimate of an object in an image).
+    pub fn pose(&mut self, points: &[Point3], pose: &Pose, camera: &Camera) {
+        let n = points.len();
+        let (r, t, k) = (&pose.rotation, &pose.translation, &camera.k);
+        for column in self.xyz.iter_mut().chain(self.uv.iter_mut()) {
+            column.resize(n, 0.0);
+        }
+        let [xs, ys, zs] = &mut self.xyz;
+        let [us, vs] = &mut self.uv;
+        let columns = xs.iter_mut().zip(ys.iter_mut()).zip(zs.iter_mut());
+        for (p, ((x, y), z)) in points.iter().zip(columns) {
+            let row = |i: usize| r[(i, 0)] * p.x + r[(i, 1)] * p.y + r[(i, 2)] * p.z + t[i];
+            (*x, *y, *z) = (row(0), row(1), row(2));
+        }
+        let pixels = us.iter_mut().zip(vs.iter_mut());
+        for (((u, v), &x), (&y, &z)) in pixels.zip(&*xs).zip(ys.iter().zip(&*zs)) {
+            let h = |i: usize| k[(i, 0)] * x + k[(i, 1)] * y + k[(i, 2)] * z;
+            let hz = h(2);
+            (*u, *v) = (h(0) / hz, h(1) / hz);
+        }
+    }
+}
+
+/// A ground truth's model points under each symmetry transformation,
+/// posed and projected once for every estimate scored against it (6D
+/// detection scores up to 100 estimates of an image against each of its
+/// ground truths). Its errors equal [`PosedPair::mssd`] and
+/// [`ProjectedPair::mspd`] bit for bit.
+pub struct SymmetricTarget {
+    /// Per symmetry `S`: the points posed by `R_g S x_i + t_g`.
+    per_symmetry: Vec<PointsInImage>,
+}
+
+impl SymmetricTarget {
+    /// Poses `points` by `gt` under each of `symmetries` (which hold the
+    /// identity, as for [`PosedPair::mssd`]) and projects them by `camera`.
+    pub fn new(points: &[Point3], symmetries: &[Pose], gt: &Pose, camera: &Camera) -> Self {
+        let per_symmetry = symmetries
+            .iter()
+            .map(|sym| {
+                let pose = if is_identity(sym) {
+                    *gt
+                } else {
+                    gt.compose(sym)
+                };
+                PointsInImage::new(points, &pose, camera)
+            })
+            .collect();
+        SymmetricTarget { per_symmetry }
+    }
+
+    /// MSSD (mm) of the estimate whose points are `est`.
+    pub fn mssd(&self, est: &PointsInImage) -> f64 {
+        (self.per_symmetry.iter())
+            .map(|gt| farthest_columns(&est.xyz, &gt.xyz))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// MSPD (px) of the estimate whose points are `est`.
+    pub fn mspd(&self, est: &PointsInImage) -> f64 {
+        (self.per_symmetry.iter())
+            .map(|gt| farthest_columns(&est.uv, &gt.uv))
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// The largest distance between the points `a[.][i]` and `b[.][i]` given
+/// as `D` columns each: the square summed over the columns in order
+/// (`dx² + dy² (+ dz²)`, as the norms of [`PosedPair`] sum it), the largest
+/// square kept in four independent lanes (a maximum does not depend on
+/// the order), its root taken once ([`farthest`]).
+fn farthest_columns<const D: usize>(a: &[Vec<f64>; D], b: &[Vec<f64>; D]) -> f64 {
+    const LANES: usize = 4;
+    let n = a[0].len();
+    let a: [&[f64]; D] = std::array::from_fn(|c| &a[c][..n]);
+    let b: [&[f64]; D] = std::array::from_fn(|c| &b[c][..n]);
+    let squared = |i: usize| {
+        let mut sum = 0.0;
+        for c in 0..D {
+            let d = a[c][i] - b[c][i];
+            sum += d * d;
+        }
+        sum
+    };
+    let mut lanes = [f64::NEG_INFINITY; LANES];
+    let full = n - n % LANES;
+    for start in (0..full).step_by(LANES) {
+        for (k, lane) in lanes.iter_mut().enumerate() {
+            let d = squared(start + k);
+            *lane = if d > *lane { d } else { *lane };
+        }
+    }
+    farthest(lanes.into_iter().chain((full..n).map(squared)))
 }
 
 /// ADD (mm); see [`PosedPair::add`].
@@ -202,9 +323,16 @@ fn is_identity(pose: &Pose) -> bool {
     *pose == Pose::identity()
 }
 
-/// The largest of `distances`.
-fn farthest(distances: impl Iterator<Item = f64>) -> f64 {
-    distances.fold(f64::NEG_INFINITY, f64::max)
+/// The largest of the distances whose squares are `squared`: the root of
+/// the largest square, which is the largest root (the square root is
+/// monotonic and correctly rounded), one root instead of one per point.
+fn farthest(squared: impl Iterator<Item = f64>) -> f64 {
+    let largest = squared.fold(f64::NEG_INFINITY, f64::max);
+    if largest == f64::NEG_INFINITY {
+        largest
+    } else {
+        largest.sqrt()
+    }
 }
 
 /// `min_S per_symmetry(S)`.
@@ -220,6 +348,12 @@ fn min_over_symmetries(symmetries: &[Pose], per_symmetry: impl Fn(&Pose) -> f64)
 /// in the last bit).
 #[inline]
 fn pixel_distance(a: [f64; 2], b: [f64; 2]) -> f64 {
+    squared_pixel_distance(a, b).sqrt()
+}
+
+/// `dx² + dy²`, the square of [`pixel_distance`].
+#[inline]
+fn squared_pixel_distance(a: [f64; 2], b: [f64; 2]) -> f64 {
     let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
-    (dx * dx + dy * dy).sqrt()
+    dx * dx + dy * dy
 }

@@ -114,5 +114,13 @@ proptest! {
         let sym_est = gt.compose(&flip);
         prop_assert!(mssd(&points, &syms, &sym_est, &gt) < 1e-9);
         prop_assert!(mspd(&points, &syms, &camera, &sym_est, &gt) < 1e-7);
+        // Detection's columns and per-ground-truth cache: the same bits.
+        let target = SymmetricTarget::new(&points, &syms, &gt, &camera);
+        let mut posed = PointsInImage::new(&[], &Pose::identity(), &camera);
+        for e in [est, sym_est] {
+            posed.pose(&points, &e, &camera);
+            prop_assert_eq!(target.mssd(&posed).to_bits(), mssd(&points, &syms, &e, &gt).to_bits());
+            prop_assert_eq!(target.mspd(&posed).to_bits(), mspd(&points, &syms, &camera, &e, &gt).to_bits());
+        }
     }
 }
