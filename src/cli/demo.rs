@@ -103,7 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         results
             .write(&out, false)
             .with_context(|| format!("writing the run directory {}", out.display()))?;
-        run_eval::print_summary(&results);
+        run_eval::print_summary(&results.warnings, &results.summary_lines());
         println!("\n{}", per_object_table(&results.context()).trim_end());
         println!("run directory: {}", out.display());
     }

@@ -33,7 +33,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     results
         .write(&args.out, args.bop_layout)
         .with_context(|| format!("writing the run directory {}", args.out.display()))?;
-    print_summary(&results);
+    print_summary(&results.warnings, &results.summary_lines());
     println!("wrote {}", args.out.display());
     Ok(())
 }

@@ -12,7 +12,7 @@ use posebench::dataset::TargetSet;
 use posebench::job::Shard;
 use posebench::protocol::{MissRule, Protocol};
 use posebench::run::{
-    Backend, Journalling, MethodConfig, RunConfig, RunResults, Task, VotingConfig, parse_refiners,
+    Backend, Journalling, MethodConfig, RunConfig, Task, VotingConfig, parse_refiners,
 };
 
 use super::progress::progress_bar;
@@ -40,20 +40,22 @@ pub struct Args {
     /// Output run directory (created; existing files are replaced).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Also write the BOP toolkit's error files and scores_bop19.json
-    /// (with --task detection, its scores_bop24.json).
+    /// Also write the BOP toolkit's error and score files.
     ///
     /// Into --out: RESULT/error=TYPE_ntop=-1/errors_SCENE.json for ad, add,
     /// adi, mssd, mspd, proj, re, te, rete (and vsd per tau with depth), and
-    /// RESULT/scores_bop19.json, RESULT being the results file's name (or
+    /// RESULT/scores_bop19.json (with --task detection,
+    /// RESULT/scores_bop24.json), RESULT being the results file's name (or
     /// posebench_DATASET-SPLIT), as the toolkit's scripts read them. The bop
     /// protocol only.
     #[arg(long)]
     pub bop_layout: bool,
-    /// The task scored: `localization` (BOP'19: the number of instances is
-    /// known, recall) or `detection` (BOP'24: every estimate counts, mean
-    /// average precision as eval_bop24_pose.py computes it; saved poses,
-    /// the bop protocol, no --misses, --resume or --shard).
+    /// Task scored: localization (BOP'19) or detection
+    ///
+    /// `localization`: the number of instances is known, scored by recall;
+    /// `detection`: every estimate counts, scored by mean average precision
+    /// as eval_bop24_pose.py computes it (the bop protocol; no --misses,
+    /// --resume or --shard).
     #[arg(long, value_name = "TASK", default_value = "localization", value_parser = parse_with(Task::parse))]
     pub task: Task,
     /// Protocol: bop, densefusion, pvn3d or pvnet.
@@ -199,52 +201,37 @@ pub(super) fn parse_with<T>(
 /// Runs `run-eval` and prints its summary.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = args.config()?;
-    if args.task == Task::Detection {
-        return run_detection(&args, &config);
-    }
-    if args.bop_layout {
-        posebench::run::check_bop_layout(config.protocol).context("--bop-layout")?;
-    }
-    let resume = args.resume && Journalling::journal_in(&args.out);
-    if args.resume && !resume {
-        eprintln!(
-            "note: {} has no journal to resume from: starting the run",
-            args.out.display()
+    let (written, warnings, lines) = if args.task == Task::Detection {
+        anyhow::ensure!(
+            !args.resume && args.shard.is_none(),
+            "--task detection scores a run whole, in about a second per 20,000 estimates: it \
+             takes neither --resume nor --shard"
         );
-    }
-    let journalling = Journalling {
-        dir: args.out.clone(),
-        resume,
-        shard: args.shard,
+        let results = posebench::run::execute_detection(&config, &progress_bar())?;
+        let written = results.write(&args.out, args.bop_layout);
+        (written, results.warnings.clone(), results.summary_lines())
+    } else {
+        if args.bop_layout {
+            posebench::run::check_bop_layout(config.protocol).context("--bop-layout")?;
+        }
+        let resume = args.resume && Journalling::journal_in(&args.out);
+        if args.resume && !resume {
+            eprintln!(
+                "note: {} has no journal to resume from: starting the run",
+                args.out.display()
+            );
+        }
+        let journalling = Journalling {
+            dir: args.out.clone(),
+            resume,
+            shard: args.shard,
+        };
+        let results = posebench::run::execute_journalled(&config, &journalling, &progress_bar())?;
+        let written = results.write(&args.out, args.bop_layout);
+        (written, results.warnings.clone(), results.summary_lines())
     };
-    let results = posebench::run::execute_journalled(&config, &journalling, &progress_bar())?;
-    results
-        .write(&args.out, args.bop_layout)
-        .with_context(|| format!("writing the run directory {}", args.out.display()))?;
-    print_summary(&results);
-    println!("wrote {}", args.out.display());
-    Ok(())
-}
-
-/// `run-eval --task detection`: scored whole, in memory (there is no
-/// journal to resume from, nor shards).
-fn run_detection(args: &Args, config: &RunConfig) -> anyhow::Result<()> {
-    if args.resume || args.shard.is_some() {
-        anyhow::bail!(
-            "--task detection scores a results file whole, in about a second per 20,000 \
-             estimates: it takes neither --resume nor --shard"
-        );
-    }
-    let results = posebench::run::execute_detection(config, &progress_bar())?;
-    results
-        .write(&args.out, args.bop_layout)
-        .with_context(|| format!("writing the run directory {}", args.out.display()))?;
-    for warning in &results.warnings {
-        eprintln!("warning: {warning}");
-    }
-    for line in results.summary_lines() {
-        println!("{line}");
-    }
+    written.with_context(|| format!("writing the run directory {}", args.out.display()))?;
+    print_summary(&warnings, &lines);
     println!("wrote {}", args.out.display());
     Ok(())
 }
@@ -298,13 +285,13 @@ impl MethodArgs {
     }
 }
 
-/// Prints the summary of a run ([`RunResults::summary_lines`]), and its
-/// warnings on stderr.
-pub(super) fn print_summary(results: &RunResults) {
-    for warning in &results.warnings {
+/// Prints the summary lines of a run ([`posebench::run::RunResults::summary_lines`]), and
+/// its warnings on stderr.
+pub(super) fn print_summary(warnings: &[String], lines: &[String]) {
+    for warning in warnings {
         eprintln!("warning: {warning}");
     }
-    for line in results.summary_lines() {
+    for line in lines {
         println!("{line}");
     }
 }

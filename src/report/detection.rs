@@ -1,25 +1,27 @@
 //! The files of a detection run (the BOP'24 task): `summary.json` (a
 //! [`DetectionSummary`]), `table.md` (per-object average precisions),
 //! `detections.csv` (one row per evaluated estimate and ground truth of its
-//! object) and, with the toolkit's layout, `RESULT/scores_bop24.json` as
+//! object), the method's `poses.csv` when it made the estimates and, with the toolkit's layout, `RESULT/scores_bop24.json` as
 //! `eval_bop24_pose.py` writes it.
 
 use std::collections::BTreeSet;
 use std::fmt::Write;
 use std::path::PathBuf;
 
+use super::PipelineContext;
 use super::bop_layout::{python_float, result_name};
-use super::summary_json::{dataset_summary, model_summaries};
+use super::summary_json::{dataset_summary, model_summaries, pipeline_summary};
 use crate::dataset::Dataset;
-use crate::error::Result;
+use crate::error::{Error, Result};
+use crate::estimates::write_bop_results;
 use crate::evaluation::detection::{
     DetectionError, DetectionEvaluation, MAX_ESTIMATES_PER_IMAGE, VISIB_GT_MIN,
 };
 use crate::output::FileSet;
 use crate::run_dir::{
     DETECTION_TASK, DETECTIONS_FILE, DetectionRow, DetectionScoresSummary, DetectionSummary,
-    ErrorSummary, FORMAT_VERSION, ObjectSummary, PosesFile, SUMMARY_FILE, ThresholdSummary,
-    detections_header,
+    ErrorSummary, FORMAT_VERSION, ObjectSummary, POSES_FILE, PosesFile, SUMMARY_FILE,
+    ThresholdSummary, detections_header,
 };
 
 /// What the files of a detection run are rendered from.
@@ -36,6 +38,8 @@ pub struct DetectionContext<'a> {
     pub targets_file: String,
     /// Warnings about likely wrong results.
     pub warnings: &'a [String],
+    /// The method's pipeline, when it made the estimates.
+    pub pipeline: Option<PipelineContext<'a>>,
 }
 
 /// Every file of a detection run; with `bop_layout`, the toolkit's
@@ -45,13 +49,19 @@ pub fn detection_files(run: &DetectionContext, bop_layout: bool) -> Result<FileS
     files.add(SUMMARY_FILE, detection_summary(run).to_json()?);
     files.add("table.md", detection_table(run));
     files.add(DETECTIONS_FILE, detections_csv(run));
+    if let Some(p) = &run.pipeline {
+        let mut poses = Vec::new();
+        write_bop_results(&mut poses, &p.run.estimates(p.omit_times))
+            .map_err(|e| Error::Config(format!("rendering {POSES_FILE}: {e}")))?;
+        files.add(POSES_FILE, poses);
+    }
     if bop_layout {
         let name = match &run.poses_file {
             Some(PosesFile::ResultsFile(path)) => {
                 result_name(path, run.dataset.kind.name(), run.dataset.split.name())
             }
             _ => result_name(
-                "poses.csv".as_ref(),
+                POSES_FILE.as_ref(),
                 run.dataset.kind.name(),
                 run.dataset.split.name(),
             ),
@@ -142,6 +152,7 @@ pub fn detection_summary(run: &DetectionContext) -> DetectionSummary {
             errors,
         },
         models: model_summaries(&ev.models),
+        pipeline: run.pipeline.as_ref().map(pipeline_summary),
         warnings: run.warnings.to_vec(),
     }
 }

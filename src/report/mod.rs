@@ -17,7 +17,7 @@ pub use bop_layout::{bop_layout_files, python_float, result_name};
 pub use detection::{DetectionContext, detection_files, detection_summary};
 pub use errors_csv::ErrorsCsv;
 pub use pipeline_files::{FailuresCsv, KeypointsCsv, PipelineContext, PosesCsv, TimingsJson};
-pub use summary_json::SummaryJson;
+pub use summary_json::{SummaryJson, pipeline_summary};
 pub use table_md::{TableMarkdown, per_object_table};
 pub use targets_csv::TargetsCsv;
 pub use vertex_draws_csv::VertexDrawsCsv;

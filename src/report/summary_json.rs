@@ -4,7 +4,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use super::{RunContext, RunReport};
+use super::{PipelineContext, RunContext, RunReport};
 use crate::dataset::Dataset;
 use crate::error::{Error, Result};
 use crate::evaluation::{CRITERIA, EvalModel, Evaluation, ad_curve_thresholds};
@@ -144,40 +144,7 @@ impl SummaryJson {
                 overall: ev.ad_curve.iter().map(|r| r.overall).collect(),
             },
             models: model_summaries(&ev.models),
-            pipeline: run.pipeline.as_ref().map(|p| {
-                let v = &p.settings.voting;
-                PipelineSummary {
-                    points: p.settings.points,
-                    seed: p.settings.seed,
-                    hypotheses: v.hypotheses,
-                    theta: v.theta,
-                    ransac_confidence: v.confidence,
-                    vote_refine: v.refine,
-                    refine: if p.settings.refiners.is_empty() {
-                        "none".to_string()
-                    } else {
-                        let described: Vec<String> =
-                            p.settings.refiners.iter().map(|r| r.describe()).collect();
-                        described.join(", then ")
-                    },
-                    icp_mean_iterations: {
-                        let iterations: Vec<usize> = p
-                            .run
-                            .solved
-                            .iter()
-                            .filter_map(|s| s.icp_iterations)
-                            .collect();
-                        (!iterations.is_empty()).then(|| {
-                            iterations.iter().sum::<usize>() as f64 / iterations.len() as f64
-                        })
-                    },
-                    masks: p.settings.masks.describe(),
-                    keypoints: p.keypoints_source.clone(),
-                    instances: p.run.instance_count(),
-                    solved: p.run.solved.len(),
-                    failed: p.run.failures.len(),
-                }
-            }),
+            pipeline: run.pipeline.as_ref().map(pipeline_summary),
         })
     }
 }
@@ -189,5 +156,40 @@ impl RunReport for SummaryJson {
 
     fn render(&self, run: &RunContext) -> Result<Vec<u8>> {
         self.summary(run)?.to_json()
+    }
+}
+
+/// The method's settings and counts in `summary.json`, for a run whose
+/// poses its pipeline made.
+pub fn pipeline_summary(p: &PipelineContext) -> PipelineSummary {
+    let v = &p.settings.voting;
+    PipelineSummary {
+        points: p.settings.points,
+        seed: p.settings.seed,
+        hypotheses: v.hypotheses,
+        theta: v.theta,
+        ransac_confidence: v.confidence,
+        vote_refine: v.refine,
+        refine: if p.settings.refiners.is_empty() {
+            "none".to_string()
+        } else {
+            let described: Vec<String> = p.settings.refiners.iter().map(|r| r.describe()).collect();
+            described.join(", then ")
+        },
+        icp_mean_iterations: {
+            let iterations: Vec<usize> = p
+                .run
+                .solved
+                .iter()
+                .filter_map(|s| s.icp_iterations)
+                .collect();
+            (!iterations.is_empty())
+                .then(|| iterations.iter().sum::<usize>() as f64 / iterations.len() as f64)
+        },
+        masks: p.settings.masks.describe(),
+        keypoints: p.keypoints_source.clone(),
+        instances: p.run.instance_count(),
+        solved: p.run.solved.len(),
+        failed: p.run.failures.len(),
     }
 }

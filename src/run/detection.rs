@@ -12,15 +12,19 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use super::{Backend, RunConfig, describe_backend, scoring_setup};
+use super::{
+    Backend, MethodConfig, MethodSetup, RunConfig, describe_backend, load_model, method_setup,
+    scoring_setup,
+};
 use crate::dataset::{Dataset, ImageId, TargetSet};
 use crate::error::{Error, Result};
 use crate::estimates::open_bop_results;
 use crate::evaluation::detection::{DetectionEvaluation, evaluate_detection};
 use crate::output::{Existing, FileSet, publish};
+use crate::pipeline::{Pipeline, PipelineRun};
 use crate::progress::Progress;
-use crate::report::{DetectionContext, detection_files};
-use crate::run_dir::PosesFile;
+use crate::report::{DetectionContext, PipelineContext, detection_files};
+use crate::run_dir::{POSES_FILE, PosesFile};
 
 /// The BOP'24 target file of a BOP dataset.
 pub const BOP24_TARGETS_FILE: &str = "test_targets_bop24.json";
@@ -65,21 +69,22 @@ pub struct DetectionResults {
     pub targets_file: String,
     /// Warnings about likely wrong results.
     pub warnings: Vec<String>,
+    /// The method's run and settings, when its pipeline made the estimates.
+    pub method: Option<(PipelineRun, MethodSetup)>,
+    /// Worker threads of the run.
+    pub threads: usize,
 }
 
-/// Scores the saved poses of `config` as BOP'24 detections. The config's
-/// protocol must be `bop` and it sets no miss rule (detection has no
-/// misses: a ground truth without an estimate lowers recall).
+/// Images the method solves between two progress updates.
+const METHOD_BLOCK_IMAGES: usize = 16;
+
+/// Scores the estimates of `config` as BOP'24 detections: a results file's
+/// rows, or the method's estimates of the target instances of each image
+/// (one per instance, as for localization, each with the method's score).
+/// The config's protocol must be `bop` and it sets no miss rule (detection
+/// has no misses: a ground truth without an estimate lowers recall).
 pub fn execute_detection(config: &RunConfig, progress: &dyn Progress) -> Result<DetectionResults> {
     config.validate()?;
-    let Backend::Poses { file } = &config.backend else {
-        return Err(Error::setting(
-            "task",
-            "detection",
-            "scores saved poses (--backend poses:FILE): run the method for the localization \
-             task, then score its poses.csv as detections",
-        ));
-    };
     if let Some(rule) = config.misses {
         return Err(Error::setting(
             "miss rule",
@@ -90,18 +95,31 @@ pub fn execute_detection(config: &RunConfig, progress: &dyn Progress) -> Result<
     }
     let (dataset, settings) = scoring_setup(config)?;
     let (images, targets_file) = detection_images(config, &dataset)?;
-    let mut estimates = open_bop_results(file)?.keep_repeats();
-    let evaluation =
-        evaluate_detection(&dataset, &settings, &images, &mut estimates, file, progress)?;
     let mut warnings = Vec::new();
-    if estimates.repeated() > 0 {
-        warnings.push(format!(
-            "{} rows of {} repeat an earlier row (the same image, object, score and pose): \
-             each is scored, as the toolkit scores it",
-            estimates.repeated(),
-            file.display()
-        ));
-    }
+    let (evaluation, method) = match &config.backend {
+        Backend::Poses { file } => {
+            let mut estimates = open_bop_results(file)?.keep_repeats();
+            let evaluation =
+                evaluate_detection(&dataset, &settings, &images, &mut estimates, file, progress)?;
+            if estimates.repeated() > 0 {
+                warnings.push(format!(
+                    "{} rows of {} repeat an earlier row (the same image, object, score and \
+                     pose): each is scored, as the toolkit scores it",
+                    estimates.repeated(),
+                    file.display()
+                ));
+            }
+            (evaluation, None)
+        }
+        Backend::Method(m) => {
+            let (run, setup) = solve_detection_images(m, config.seed, &dataset, &images, progress)?;
+            let estimates = run.estimates(m.omit_times).into_iter().map(Ok);
+            let source = Path::new(POSES_FILE);
+            let evaluation =
+                evaluate_detection(&dataset, &settings, &images, estimates, source, progress)?;
+            (evaluation, Some((run, setup)))
+        }
+    };
     if evaluation.estimates_dropped > 0 {
         warnings.push(format!(
             "{} estimates beyond the {} with the highest scores in their image were dropped, \
@@ -116,7 +134,35 @@ pub fn execute_detection(config: &RunConfig, progress: &dyn Progress) -> Result<
         evaluation,
         targets_file,
         warnings,
+        method,
+        threads: rayon::current_num_threads(),
     })
+}
+
+/// The method's estimates for the target instances of `images`, solved in
+/// blocks of images with progress.
+fn solve_detection_images(
+    config: &MethodConfig,
+    seed: u64,
+    dataset: &Dataset,
+    images: &BTreeSet<ImageId>,
+    progress: &dyn Progress,
+) -> Result<(PipelineRun, MethodSetup)> {
+    let setup = method_setup(config, seed, dataset)?;
+    let run = {
+        let model = load_model(&config.model, config.batch_size, &setup, dataset)?;
+        let pipeline = Pipeline::new(dataset, model.as_ref(), &setup.keypoints, &setup.settings)?;
+        let images: Vec<ImageId> = images.iter().copied().collect();
+        progress.begin("running the method", images.len() as u64);
+        let mut run = pipeline.solve_images(&[])?;
+        for block in images.chunks(METHOD_BLOCK_IMAGES) {
+            run.append(pipeline.solve_images(block)?);
+            progress.advance(block.len() as u64);
+        }
+        progress.end();
+        run
+    };
+    Ok((run, setup))
 }
 
 /// The images a detection run scores and the target file they come from.
@@ -163,10 +209,17 @@ impl DetectionResults {
     /// The files of the run directory; with `bop_layout`, the toolkit's
     /// `scores_bop24.json` too.
     pub fn files(&self, bop_layout: bool) -> Result<FileSet> {
-        let poses_file = match &self.config.backend {
-            Backend::Poses { file } => Some(PosesFile::ResultsFile(file.clone())),
-            Backend::Method(_) => None,
-        };
+        let poses_file = Some(match &self.config.backend {
+            Backend::Poses { file } => PosesFile::ResultsFile(file.clone()),
+            Backend::Method(_) => PosesFile::InRunDirectory(POSES_FILE.to_string()),
+        });
+        let pipeline = self.method.as_ref().map(|(run, setup)| PipelineContext {
+            run,
+            settings: &setup.settings,
+            keypoints_source: setup.keypoints_source.clone(),
+            omit_times: matches!(&self.config.backend, Backend::Method(m) if m.omit_times),
+            threads: self.threads,
+        });
         detection_files(
             &DetectionContext {
                 evaluation: &self.evaluation,
@@ -175,6 +228,7 @@ impl DetectionResults {
                 poses_file,
                 targets_file: self.targets_file.clone(),
                 warnings: &self.warnings,
+                pipeline,
             },
             bop_layout,
         )

@@ -9,7 +9,7 @@ use std::fmt::Write;
 use serde::{Deserialize, Serialize};
 
 use super::format_number;
-use super::summary::{DatasetSummary, ModelSummary, PosesFile};
+use super::summary::{DatasetSummary, ModelSummary, PipelineSummary, PosesFile};
 use crate::error::{Error, Result};
 
 /// The per-estimate table of a detection run.
@@ -56,6 +56,10 @@ pub struct DetectionSummary {
     pub detection: DetectionScoresSummary,
     /// The models scored with.
     pub models: BTreeMap<u32, ModelSummary>,
+    /// The method's settings and counts, when its pipeline made the
+    /// estimates (one per target instance, as for localization).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pipeline: Option<PipelineSummary>,
     /// Warnings about likely wrong results.
     #[serde(default)]
     pub warnings: Vec<String>,

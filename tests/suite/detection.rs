@@ -341,3 +341,46 @@ fn detection_refuses_what_it_cannot_score_by_name() {
         assert!(stderr.contains(says), "{extra:?}: {stderr}");
     }
 }
+
+#[test]
+fn the_methods_detections_score_as_its_poses_file_does() {
+    let (_tmp, dataset) = common::generate_synth(&["--images", "4"]);
+    let out = tempfile::tempdir().unwrap();
+    let run = |name: &str, backend: &str| {
+        assert_cmd::Command::cargo_bin("posebench")
+            .unwrap()
+            .args([
+                "run-eval",
+                "--task",
+                "detection",
+                "--bop-layout",
+                "--omit-times",
+            ])
+            .arg("--dataset")
+            .arg(&dataset)
+            .arg(format!("--backend={backend}"))
+            .arg("--out")
+            .arg(out.path().join(name))
+            .assert()
+            .success();
+        let dir = out.path().join(name);
+        let summary = common::json(&dir.join("summary.json"));
+        let scores = std::fs::read(dir.join("posebench_lm-test/scores_bop24.json")).unwrap();
+        (dir, summary, scores)
+    };
+    let (method_dir, method, method_scores) =
+        run("method", "oracle:sigma_deg=8,outliers=0.4,seed=3");
+    assert_eq!(method["poses_file"]["in_run_directory"], "poses.csv");
+    let pipeline = &method["pipeline"];
+    assert!(pipeline["instances"].as_u64().unwrap() > 0, "{pipeline}");
+    let map = method["detection"]["bop24_mAP"].as_f64().unwrap();
+    assert!(
+        map > 0.0 && map < 1.0,
+        "noisy votes score between 0 and 1: {map}"
+    );
+    let poses = method_dir.join("poses.csv");
+    let (_, saved, saved_scores) = run("saved", &format!("poses:{}", poses.display()));
+    assert_eq!(method["detection"], saved["detection"]);
+    assert_eq!(method_scores, saved_scores);
+    assert!(saved.get("pipeline").is_none());
+}
