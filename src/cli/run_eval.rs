@@ -50,7 +50,7 @@ pub struct Args {
     /// protocol only.
     #[arg(long)]
     pub bop_layout: bool,
-    /// Task scored: localization (BOP'19) or detection
+    /// Task scored: localization or detection
     ///
     /// `localization`: the number of instances is known, scored by recall;
     /// `detection`: every estimate counts, scored by mean average precision
