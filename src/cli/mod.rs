@@ -12,6 +12,7 @@
 //! chain of causes. The library names its settings in words ("points");
 //! here they become the flags that set them (`--points`).
 
+mod check_results;
 mod compare_methods;
 mod demo;
 mod merge;
@@ -91,6 +92,16 @@ enum Command {
             posebench run-eval --dataset results/demo/synthetic --backend onnx:data/models/pkvnet-synth.onnx --refine icp --out results/net"
     )]
     RunEval(run_eval::Args),
+    /// Check a BOP results file before scoring it: format, poses, ids, times.
+    ///
+    /// What the BOP toolkit checks (the name METHOD_DATASET-SPLIT.csv, the
+    /// header, seven fields, numbers, one time per image) and what it does
+    /// not (rotations off orthonormal, translations in metres, objects and
+    /// images outside the dataset or its targets, images over 100
+    /// estimates, repeated rows). Exit 0 when good, 2 with the problems.
+    #[command(after_help = "Example:\n  \
+        posebench check-results results/mine_lmo-test.csv --dataset ../shared/lmo --task detection")]
+    CheckResults(check_results::Args),
     /// Combine the shard directories of a sharded run-eval into the whole run.
     #[command(after_help = "Example:\n  \
         posebench merge --out results/lmo results/lmo-1of2 results/lmo-2of2")]
@@ -220,6 +231,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::RunEval(args) => run_eval::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Merge(args) => merge::run(args),
+        Command::CheckResults(args) => check_results::run(args),
         Command::CompareMethods(args) => compare_methods::run(args),
         Command::PrepareData(args) => prepare_data::run(args),
         Command::Synth(args) => synth::run(args),

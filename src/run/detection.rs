@@ -12,12 +12,14 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use super::check::{check_warning, check_with};
 use super::{
     Backend, MethodConfig, MethodSetup, RunConfig, describe_backend, load_model, method_setup,
     scoring_setup,
 };
 use crate::dataset::{Dataset, ImageId, TargetSet};
 use crate::error::{Error, Result};
+use crate::estimates::check::ProblemKind;
 use crate::estimates::open_bop_results;
 use crate::evaluation::detection::{DetectionEvaluation, evaluate_detection};
 use crate::output::{Existing, FileSet, publish};
@@ -98,6 +100,9 @@ pub fn execute_detection(config: &RunConfig, progress: &dyn Progress) -> Result<
     let mut warnings = Vec::new();
     let (evaluation, method) = match &config.backend {
         Backend::Poses { file } => {
+            let checked = check_with(config, Task::Detection, &dataset)?;
+            let told = [ProblemKind::Repeated, ProblemKind::OverLimit];
+            warnings.extend(check_warning(&checked, &told));
             let mut estimates = open_bop_results(file)?.keep_repeats();
             let evaluation =
                 evaluate_detection(&dataset, &settings, &images, &mut estimates, file, progress)?;
@@ -166,7 +171,10 @@ fn solve_detection_images(
 }
 
 /// The images a detection run scores and the target file they come from.
-fn detection_images(config: &RunConfig, dataset: &Dataset) -> Result<(BTreeSet<ImageId>, String)> {
+pub(super) fn detection_images(
+    config: &RunConfig,
+    dataset: &Dataset,
+) -> Result<(BTreeSet<ImageId>, String)> {
     let bop24 = dataset.root.join(BOP24_TARGETS_FILE);
     if config.targets.is_none() && bop24.is_file() {
         #[derive(Deserialize)]

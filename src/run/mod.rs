@@ -27,12 +27,14 @@
 //! # Ok::<(), posebench::Error>(())
 //! ```
 
+mod check;
 mod config;
 mod detection;
 mod warnings;
 
 pub use crate::pipeline::Refiner;
 pub use crate::pipeline::refine::parse_refiners;
+pub use check::check_results_file;
 pub use config::{Backend, MethodConfig, RunConfig, VotingConfig};
 pub use detection::{BOP24_TARGETS_FILE, DetectionResults, Task, execute_detection};
 pub use warnings::run_warnings;
@@ -292,6 +294,14 @@ fn run(
         return Err(Error::data(&j.dir, "is a file, not a folder"));
     }
     let prepared = Prepared::new(config)?;
+    let checked = match &config.backend {
+        Backend::Poses { .. } => Some(check::check_with(
+            config,
+            Task::Localization,
+            &prepared.dataset,
+        )?),
+        Backend::Method(_) => None,
+    };
     let scoring = Scoring::new(&prepared.dataset, &prepared.protocol)?;
     let shard = journalling.and_then(|j| j.shard);
     let blocks = plan_blocks(&scoring, block_instances(config));
@@ -317,7 +327,11 @@ fn run(
     };
     let (waves, estimates_read) = compute(&prepared, &scoring, &blocks, &owned, progress, &open)?;
     let scored = score_waves(scoring, &blocks, &owned, waves, estimates_read)?;
-    Ok(prepared.results(scored, shard))
+    let mut results = prepared.results(scored, shard);
+    results
+        .warnings
+        .extend(checked.and_then(|c| check::check_warning(&c, &[])));
+    Ok(results)
 }
 
 /// Opens the journal of a run (none for a run in memory) given the number

@@ -5,6 +5,7 @@ mod common;
 
 mod bad_input;
 mod bop_layout;
+mod check_results;
 mod cli;
 mod compare;
 mod detection;

@@ -14,6 +14,8 @@ use crate::dataset::ImageId;
 use crate::error::{Error, Result};
 use crate::math::Pose;
 
+pub mod check;
+
 /// The header of a BOP results file.
 pub const HEADER: [&str; 7] = ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"];
 
@@ -120,45 +122,8 @@ impl<R: Read> BopResults<R> {
     }
 
     fn estimate(&mut self, record: &csv::StringRecord) -> Result<Estimate> {
-        let path = &self.path;
         let line = record.position().map_or(0, |p| p.line());
-        let fail = |msg: String| Error::data(path, format!("line {line}: {msg}"));
-        let int = |i: usize| {
-            record[i].parse::<u32>().map_err(|_| {
-                fail(format!(
-                    "{} '{}' is not a non-negative integer",
-                    HEADER[i], &record[i]
-                ))
-            })
-        };
-        let float = |i: usize| {
-            let v = record[i]
-                .parse::<f64>()
-                .map_err(|_| fail(format!("{} '{}' is not a number", HEADER[i], &record[i])))?;
-            if v.is_finite() {
-                Ok(v)
-            } else {
-                Err(fail(format!("{} is {v}", HEADER[i])))
-            }
-        };
-        let floats = |i: usize, n: usize| -> Result<Vec<f64>> {
-            let values = record[i]
-                .split_ascii_whitespace()
-                .map(|s| {
-                    s.parse::<f64>().map_err(|_| {
-                        fail(format!("{} has '{s}', which is not a number", HEADER[i]))
-                    })
-                })
-                .collect::<Result<Vec<_>>>()?;
-            if values.len() != n {
-                return Err(fail(format!(
-                    "{} has {} values, expected {n}",
-                    HEADER[i],
-                    values.len()
-                )));
-            }
-            Ok(values)
-        };
+        let fail = |msg: String| Error::data(&self.path, format!("line {line}: {msg}"));
         if let Some(first) = self.first_seen.insert(row_fingerprint(record), line) {
             if !self.keep_repeats {
                 return Err(fail(format!(
@@ -167,24 +132,83 @@ impl<R: Read> BopResults<R> {
             }
             self.repeated += 1;
         }
-        let r: [f64; 9] = floats(4, 9)?.try_into().expect("length checked");
-        let t: [f64; 3] = floats(5, 3)?.try_into().expect("length checked");
-        let pose = Pose::from_row_major(&r, &t);
-        if let Some(fault) = pose.rotation_fault() {
-            return Err(fail(fault));
-        }
-        Ok(Estimate {
-            image: ImageId {
-                scene_id: int(0)?,
-                im_id: int(1)?,
-            },
-            obj_id: int(2)?,
-            score: float(3)?,
-            pose,
-            time: float(6)?,
-            line,
-        })
+        parse_row(record, line).map_err(|fault| fail(fault.message))
     }
+}
+
+/// What is wrong with a row of a results file ([`parse_row`]).
+pub(crate) struct RowFault {
+    /// The pose (not a rotation, or not finite) rather than a field's text.
+    pub pose: bool,
+    /// What is wrong, without the line.
+    pub message: String,
+}
+
+/// The estimate a row of seven fields gives (`line` is its line), every
+/// field checked.
+pub(crate) fn parse_row(
+    record: &csv::StringRecord,
+    line: u64,
+) -> std::result::Result<Estimate, RowFault> {
+    let fail = |message: String| RowFault {
+        pose: false,
+        message,
+    };
+    let int = |i: usize| {
+        record[i].parse::<u32>().map_err(|_| {
+            fail(format!(
+                "{} '{}' is not a non-negative integer",
+                HEADER[i], &record[i]
+            ))
+        })
+    };
+    let float = |i: usize| {
+        let v = record[i]
+            .parse::<f64>()
+            .map_err(|_| fail(format!("{} '{}' is not a number", HEADER[i], &record[i])))?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(fail(format!("{} is {v}", HEADER[i])))
+        }
+    };
+    let floats = |i: usize, n: usize| -> std::result::Result<Vec<f64>, RowFault> {
+        let values = record[i]
+            .split_ascii_whitespace()
+            .map(|s| {
+                s.parse::<f64>()
+                    .map_err(|_| fail(format!("{} has '{s}', which is not a number", HEADER[i])))
+            })
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        if values.len() != n {
+            return Err(fail(format!(
+                "{} has {} values, expected {n}",
+                HEADER[i],
+                values.len()
+            )));
+        }
+        Ok(values)
+    };
+    let r: [f64; 9] = floats(4, 9)?.try_into().expect("length checked");
+    let t: [f64; 3] = floats(5, 3)?.try_into().expect("length checked");
+    let pose = Pose::from_row_major(&r, &t);
+    if let Some(message) = pose.rotation_fault() {
+        return Err(RowFault {
+            pose: true,
+            message,
+        });
+    }
+    Ok(Estimate {
+        image: ImageId {
+            scene_id: int(0)?,
+            im_id: int(1)?,
+        },
+        obj_id: int(2)?,
+        score: float(3)?,
+        pose,
+        time: float(6)?,
+        line,
+    })
 }
 
 impl<R: Read> Iterator for BopResults<R> {
@@ -213,7 +237,7 @@ impl<R: Read> Iterator for BopResults<R> {
 /// R and t), with runs of whitespace inside a field read as one space: two
 /// rows that say the same thing have the same fingerprint, and two that do
 /// not collide with a chance of about 2^-128 per pair.
-fn row_fingerprint(record: &csv::StringRecord) -> u128 {
+pub(crate) fn row_fingerprint(record: &csv::StringRecord) -> u128 {
     let half = |salt: u8| {
         let mut hasher = std::hash::DefaultHasher::new();
         salt.hash(&mut hasher);
@@ -229,7 +253,7 @@ fn row_fingerprint(record: &csv::StringRecord) -> u128 {
 }
 
 /// A one-line description of a CSV error without its position.
-fn csv_error_kind(e: &csv::Error) -> String {
+pub(crate) fn csv_error_kind(e: &csv::Error) -> String {
     match e.kind() {
         csv::ErrorKind::UnequalLengths {
             expected_len, len, ..

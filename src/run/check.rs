@@ -1,0 +1,75 @@
+//! The checks of a results file before a run scores it
+//! ([`crate::estimates::check`]), against the dataset and targets the run
+//! would score: `posebench check-results`, and run-eval's warning.
+
+use std::collections::BTreeSet;
+
+use super::detection::detection_images;
+use super::{Backend, RunConfig, Task, scoring_setup};
+use crate::dataset::{Dataset, ImageId};
+use crate::error::{Error, Result};
+use crate::estimates::check::{CheckScope, ProblemKind, ResultsCheck, check_results};
+use crate::evaluation::detection::MAX_ESTIMATES_PER_IMAGE;
+
+/// Checks the results file of `config` (whose backend must be saved poses)
+/// for `task`: against the dataset, scenes and target set the run would
+/// score (for detection, its images; the per-image limit too).
+pub fn check_results_file(config: &RunConfig, task: Task) -> Result<ResultsCheck> {
+    config.validate()?;
+    let (dataset, _) = scoring_setup(config)?;
+    check_with(config, task, &dataset)
+}
+
+/// [`check_results_file`] on the dataset the run has opened.
+pub(super) fn check_with(
+    config: &RunConfig,
+    task: Task,
+    dataset: &Dataset,
+) -> Result<ResultsCheck> {
+    let Backend::Poses { file } = &config.backend else {
+        return Err(Error::setting(
+            "backend",
+            super::describe_backend(&config.backend),
+            "has no results file to check (check-results reads poses:FILE.csv)",
+        ));
+    };
+    let (images, targets_name): (BTreeSet<ImageId>, String) = match task {
+        Task::Localization => (
+            dataset.targets.iter().map(|t| t.image).collect(),
+            dataset.target_set.name(),
+        ),
+        Task::Detection => detection_images(config, dataset)?,
+    };
+    let scope = CheckScope {
+        dataset,
+        target_images: &images,
+        targets_name: &targets_name,
+        per_image_limit: (task == Task::Detection).then_some(MAX_ESTIMATES_PER_IMAGE),
+    };
+    check_results(file, &scope)
+}
+
+/// run-eval's warning about a checked results file: the problems that did
+/// not stop the run, counted per kind, with the first. The file name is
+/// left out: it matters to the toolkit, which reads the dataset from it,
+/// not to posebench; so are the kinds in `told` (which the run's own
+/// warnings tell).
+pub(super) fn check_warning(check: &ResultsCheck, told: &[ProblemKind]) -> Option<String> {
+    let mut check = check.clone();
+    check
+        .problems
+        .retain(|p| p.kind != ProblemKind::FileName && !told.contains(&p.kind));
+    let first = check.problems.first()?;
+    let verb = if check.problems.len() == 1 {
+        "does"
+    } else {
+        "do"
+    };
+    Some(format!(
+        "{} has {} that {verb} not stop scoring ({}); the first, {first}; posebench \
+         check-results lists them all",
+        check.path.display(),
+        check.problem_count(),
+        check.counts_line()
+    ))
+}
