@@ -12,14 +12,17 @@
 //! `tests/suite/fuzz_corpus.rs` replays the seed corpus (`fuzz/corpus/`) and every
 //! past finding (`fuzz/regressions/`) through these same entry points.
 
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use crate::compare::{CompareSettings, Metric, TABLE_FORMATS, compare, read_run};
 use crate::dataset::{
-    Dataset, DatasetKind, TargetSet, open_dataset, parse_split_list, select_targets,
+    Dataset, DatasetKind, ImageId, TargetSet, open_dataset, parse_split_list, select_targets,
 };
 use crate::error::{Error, Result, read_text};
-use crate::estimates::{Estimate, read_bop_results};
+use crate::estimates::check::{CheckScope, check_results_bytes};
+use crate::estimates::{Estimate, open_bop_results, read_bop_results};
+use crate::evaluation::detection::{MAX_ESTIMATES_PER_IMAGE, evaluate_detection};
 use crate::evaluation::evaluate;
 use crate::image_io::{read_depth_png, read_mask_png, read_rgb, read_segnet_label};
 use crate::job::journal::{JOURNAL_FILE, Journal, read_journal};
@@ -44,7 +47,9 @@ pub enum FuzzTarget {
     /// One file of a `Linemod_preprocessed` dataset (`gt.yml`, `info.yml`,
     /// `models_info.yml`, `test.txt`).
     LinemodYaml,
-    /// A BOP results CSV, scored against the small dataset.
+    /// A BOP results CSV, checked (`check-results`) and scored against the
+    /// small dataset for both tasks: detection (repeated rows kept) and
+    /// localization.
     ResultsCsv,
     /// A PNG read as a depth image, a mask and an RGB image.
     Png,
@@ -125,9 +130,23 @@ impl FuzzTarget {
             FuzzTarget::ResultsCsv => {
                 let dataset = open_dataset(&write_fixture(dir, BOP_FIXTURE)?, FIXTURE_KIND)?;
                 let path = put(dir, "results.csv", data)?;
-                let estimates = read_bop_results(&path)?;
                 let settings = Protocol::BOP.settings(dataset.kind, 0);
-                evaluate(&dataset, &estimates, &path, &settings, &Silent).map(drop)
+                // The checks, the detection task's reader (repeated rows
+                // kept) and scoring, then the localization task's.
+                let images: BTreeSet<ImageId> = dataset.images.keys().copied().collect();
+                let scope = CheckScope {
+                    dataset: &dataset,
+                    target_images: &images,
+                    targets_name: "the fixture's images",
+                    per_image_limit: Some(MAX_ESTIMATES_PER_IMAGE),
+                };
+                drop(check_results_bytes(&path, data, &scope).report(20));
+                let mut estimates = open_bop_results(&path)?.keep_repeats();
+                let detection =
+                    evaluate_detection(&dataset, &settings, &images, &mut estimates, &path, &Silent);
+                let estimates = read_bop_results(&path)?;
+                let localization = evaluate(&dataset, &estimates, &path, &settings, &Silent);
+                detection.and(localization).map(drop)
             }
             FuzzTarget::Png => {
                 let path = put(dir, "image.png", data)?;
