@@ -142,8 +142,14 @@ impl FuzzTarget {
                 };
                 drop(check_results_bytes(&path, data, &scope).report(20));
                 let mut estimates = open_bop_results(&path)?.keep_repeats();
-                let detection =
-                    evaluate_detection(&dataset, &settings, &images, &mut estimates, &path, &Silent);
+                let detection = evaluate_detection(
+                    &dataset,
+                    &settings,
+                    &images,
+                    &mut estimates,
+                    &path,
+                    &Silent,
+                );
                 let estimates = read_bop_results(&path)?;
                 let localization = evaluate(&dataset, &estimates, &path, &settings, &Silent);
                 detection.and(localization).map(drop)

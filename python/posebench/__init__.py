@@ -29,7 +29,9 @@ def _result(summary, pairs, targets):
     return result
 
 
-def evaluate(dataset, results, protocol="bop", *, targets=None, misses=None, scenes=None):
+def evaluate(
+    dataset, results, protocol="bop", *, targets=None, misses=None, scenes=None, task="localization"
+):
     """Scores the BOP results file ``results`` on the dataset folder ``dataset``.
 
     Returns the content of the run's ``summary.json`` (the protocol and its rules, the
@@ -44,8 +46,18 @@ def evaluate(dataset, results, protocol="bop", *, targets=None, misses=None, sce
     ``protocol`` is ``bop``, ``densefusion``, ``pvn3d`` or ``pvnet``; ``targets``
     (``bop19``, ``classic``, ``all`` or a targets file) and ``misses`` (``count``,
     ``left-out``, ``identity``) default to the protocol's; ``scenes`` keeps only those.
+
+    ``task="detection"`` scores the BOP'24 6D detection task as ``run-eval --task detection``
+    does: ``result["detection"]["bop24_mAP"]`` and the other keys of the toolkit's
+    ``scores_bop24.json``, with per-object average precisions and per-threshold precision and
+    recall under ``result["detection"]["errors"]``; ``pair_errors`` holds every evaluated
+    estimate and ground truth of its object (``scene_id``, ``im_id``, ``obj_id``, ``gt_id``,
+    ``line``, ``est_score``, ``visib_fract``, ``mssd_mm``, ``mspd_px``, ``re_deg``, ``te_mm``)
+    and ``target_values`` is empty. The protocol must be ``bop``, without ``misses``.
     """
-    return _result(*_evaluate(str(dataset), str(results), protocol, targets, misses, scenes))
+    return _result(
+        *_evaluate(str(dataset), str(results), protocol, targets, misses, scenes, task)
+    )
 
 
 class Scorer:

@@ -20,6 +20,7 @@ def evaluate(
     targets: str | None = None,
     misses: str | None = None,
     scenes: Sequence[int] | None = None,
+    task: str = "localization",
 ) -> dict[str, Any]: ...
 
 class Scorer:

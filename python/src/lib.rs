@@ -13,6 +13,7 @@ use numpy::{
 };
 use posebench::dataset::{Dataset, ImageId, TargetSet};
 use posebench::estimates::Estimate;
+use posebench::evaluation::detection::{DetectedEstimate, DetectionPairErrors};
 use posebench::evaluation::errors::PAIR_ERRORS;
 use posebench::evaluation::{
     CRITERIA, Candidates, EvalModel, Evaluation, Scoring, VSD_TAU_COUNT, load_eval_models,
@@ -22,8 +23,10 @@ use posebench::metrics::nearest::NearestVertexIndex;
 use posebench::metrics::pose_error;
 use posebench::progress::Silent;
 use posebench::protocol::{MissRule, Protocol, ProtocolSettings};
-use posebench::report::{RunContext, RunReport, SummaryJson};
-use posebench::run::{Backend, RunConfig, execute, scoring_setup};
+use posebench::report::{RunContext, RunReport, SummaryJson, detection_summary};
+use posebench::run::{
+    Backend, DetectionResults, RunConfig, Task, execute, execute_detection, scoring_setup,
+};
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
@@ -352,10 +355,13 @@ fn parse_targets(name: Option<&str>) -> PyResult<Option<TargetSet>> {
 }
 
 /// Scores the BOP results file `results` on `dataset` as `run-eval
-/// --backend poses:RESULTS` does: the `summary.json` text, and the per-pair
-/// errors and per-target values as dicts of arrays.
+/// --backend poses:RESULTS --task TASK` does: the `summary.json` text, and
+/// the per-pair errors and per-target values as dicts of arrays (for the
+/// detection task, the pairs of each evaluated estimate and ground truth
+/// of its object, and no per-target values).
 #[pyfunction]
-#[pyo3(signature = (dataset, results, protocol="bop", targets=None, misses=None, scenes=None))]
+#[pyo3(signature = (dataset, results, protocol="bop", targets=None, misses=None, scenes=None, task="localization"))]
+#[allow(clippy::too_many_arguments)]
 fn evaluate<'py>(
     py: Python<'py>,
     dataset: PathBuf,
@@ -364,6 +370,7 @@ fn evaluate<'py>(
     targets: Option<&str>,
     misses: Option<&str>,
     scenes: Option<Vec<u32>>,
+    task: &str,
 ) -> PyResult<(String, Bound<'py, PyDict>, Bound<'py, PyDict>)> {
     let mut config = RunConfig::new(
         dataset,
@@ -375,6 +382,16 @@ fn evaluate<'py>(
     config.targets = parse_targets(targets)?;
     config.misses = parse_misses(misses)?;
     config.scenes = scenes.unwrap_or_default();
+    if Task::parse(task).map_err(library_error)? == Task::Detection {
+        let run = py
+            .detach(|| execute_detection(&config, &Silent))
+            .map_err(library_error)?;
+        let summary = detection_summary(&run.context())
+            .to_json()
+            .map_err(library_error)?;
+        let summary = String::from_utf8(summary).map_err(|e| input_error(e.to_string()))?;
+        return Ok((summary, detection_arrays(py, &run)?, PyDict::new(py)));
+    }
     let run = py
         .detach(|| execute(&config, &Silent))
         .map_err(library_error)?;
@@ -382,6 +399,40 @@ fn evaluate<'py>(
     let summary = String::from_utf8(bytes).map_err(|e| input_error(e.to_string()))?;
     let (pairs, targets) = arrays(py, &run.evaluation, &run.dataset)?;
     Ok((summary, pairs, targets))
+}
+
+/// The pairs of a detection run as arrays: the ids, the estimate's score
+/// and line, the ground truth's visible fraction and the errors.
+fn detection_arrays<'py>(py: Python<'py>, run: &DetectionResults) -> PyResult<Bound<'py, PyDict>> {
+    let rows: Vec<_> = (run.evaluation.detected.iter())
+        .flat_map(|e| e.errors.iter().map(move |(g, errors)| (e, *g, errors)))
+        .collect();
+    let pairs = PyDict::new(py);
+    let ints = |f: &dyn Fn(&(&DetectedEstimate, usize, &DetectionPairErrors)) -> i64| {
+        PyArray1::from_vec(py, rows.iter().map(f).collect())
+    };
+    let floats = |f: &dyn Fn(&(&DetectedEstimate, usize, &DetectionPairErrors)) -> f64| {
+        PyArray1::from_vec(py, rows.iter().map(f).collect())
+    };
+    pairs.set_item("scene_id", ints(&|r| i64::from(r.0.image.scene_id)))?;
+    pairs.set_item("im_id", ints(&|r| i64::from(r.0.image.im_id)))?;
+    pairs.set_item("obj_id", ints(&|r| i64::from(r.0.obj_id)))?;
+    pairs.set_item("gt_id", ints(&|r| r.1 as i64))?;
+    pairs.set_item("line", ints(&|r| r.0.line as i64))?;
+    pairs.set_item("est_score", floats(&|r| r.0.score))?;
+    pairs.set_item(
+        "visib_fract",
+        floats(&|r| {
+            run.dataset.images[&r.0.image].instances[r.1]
+                .visib_fract
+                .unwrap_or(f64::NAN)
+        }),
+    )?;
+    pairs.set_item("mssd_mm", floats(&|r| r.2.mssd))?;
+    pairs.set_item("mspd_px", floats(&|r| r.2.mspd))?;
+    pairs.set_item("re_deg", floats(&|r| r.2.re))?;
+    pairs.set_item("te_mm", floats(&|r| r.2.te))?;
+    Ok(pairs)
 }
 
 /// A scorer built once per dataset (its targets, models and indexes), that

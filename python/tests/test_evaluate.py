@@ -60,3 +60,19 @@ def test_bad_input_raises_posebenchs_one_line_messages(shared, tmp_path):
         posebench.PosebenchError, match="protocol 'bogus' is unknown: the protocols are bop, densefusion"
     ):
         posebench.evaluate(shared / "lmo", shared / MEGAPOSE, protocol="bogus")
+
+
+def test_evaluate_scores_the_detection_task_as_the_toolkit(shared):
+    result = posebench.evaluate(shared / "lmo", shared / MEGAPOSE, task="detection")
+    detection = result["detection"]
+    # The toolkit's own test values (eval_bop24_pose_test.py).
+    assert detection["bop24_mAP"] == pytest.approx(0.5042672464610656, abs=1e-12)
+    assert detection["bop24_mAP_mssd"] == pytest.approx(0.44000810549674874, abs=1e-12)
+    assert detection["bop24_mAP_mspd"] == pytest.approx(0.5685263874253823, abs=1e-12)
+    assert detection["bop25_mAP_mm"] == pytest.approx(0.10325256804363071, abs=1e-12)
+    assert result["task"] == "detection"
+    pairs = result["pair_errors"]
+    assert len(pairs["mssd_mm"]) == result["evaluated"] > 0
+    assert result["target_values"] == {}
+    with pytest.raises(posebench.PosebenchError, match="the tasks are localization, detection"):
+        posebench.evaluate(shared / "lmo", shared / MEGAPOSE, task="detect")

@@ -6,19 +6,20 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use super::detection::{DETECTION_STEM, DetectionRun, detection_files, read_detection_run};
 use super::{
     CompareSettings, HtmlReport, JsonReport, Metric, RunDirectory, TABLE_FORMATS, Table, ablation,
     compare, read_run, visibility,
 };
 use crate::dataset::{Dataset, DatasetKind, TargetSet, open_dataset};
-use crate::error::{Error, Result, read_text};
+use crate::error::{Error, Result, read_file, read_text};
 use crate::job::journal::{JOURNAL_FILE, read_journal};
 use crate::output::FileSet;
 use crate::progress::Progress;
 use crate::protocol::{MissRule, Protocol};
 use crate::published::{built_in, parse_published};
 use crate::run::{Backend, RunConfig};
-use crate::run_dir::SUMMARY_FILE;
+use crate::run_dir::{SUMMARY_FILE, is_detection_summary};
 use crate::visualize::Selection;
 use crate::visualize::gallery::{DrawRequest, DrawnGallery, draw_gallery, has_rgb};
 
@@ -129,24 +130,51 @@ pub fn execute(config: &CompareConfig, progress: &dyn Progress) -> Result<Compar
         None => built_in()?,
     };
     let mut warnings = Vec::new();
-    let runs = load_runs(
-        "run",
-        &config.runs,
-        &config.scoring,
-        &mut warnings,
-        progress,
-    )?;
-    let variants = load_runs(
-        "variant",
-        &config.ablation,
-        &config.scoring,
-        &mut warnings,
-        progress,
-    )?;
-    let mut tables = compare(&published, &runs, &config.settings)?;
+    let mut notes = Vec::new();
+    let mut detection_runs = Vec::new();
+    let mut load = |what, list| {
+        load_runs(
+            what,
+            list,
+            &config.scoring,
+            &mut warnings,
+            &mut detection_runs,
+            progress,
+        )
+    };
+    let runs = load("run", &config.runs)?;
+    let variants = load("variant", &config.ablation)?;
+    let mut tables = if runs.is_empty() && variants.is_empty() {
+        Vec::new()
+    } else {
+        compare(&published, &runs, &config.settings)?
+    };
     tables.extend(ablation(&variants, &config.settings)?);
     let mut files = table_files(&tables);
-    let mut notes = Vec::new();
+    let detection_section =
+        if detection_runs.is_empty() {
+            None
+        } else {
+            if config.scoring.rescore {
+                notes.push(
+                    "detection runs are shown as they were scored (--rescore scores localization \
+                 runs)"
+                        .to_string(),
+                );
+            }
+            let (detection_files, section) = detection_files(&detection_runs, !tables.is_empty())?;
+            for (name, bytes) in detection_files.files() {
+                files.add(name.clone(), bytes.clone());
+            }
+            for table in &tables {
+                notes.push(format!(
+                "{}: the detection runs ({}) are in {DETECTION_STEM}.md, scored by another task",
+                table.file_stem(),
+                detection_runs.iter().map(|r| r.name.as_str()).collect::<Vec<_>>().join(", ")
+            ));
+            }
+            Some(section)
+        };
     let mut galleries = Vec::new();
     if config.galleries {
         let mut datasets = BTreeMap::new();
@@ -162,7 +190,10 @@ pub fn execute(config: &CompareConfig, progress: &dyn Progress) -> Result<Compar
             }
         }
     }
-    let page = HtmlReport.render_page(&tables, &galleries)?;
+    let mut page = HtmlReport.render_page(&tables, &galleries)?;
+    if let Some(section) = detection_section {
+        page.add_section(&section);
+    }
     files.add("index.html", page.html);
     for (name, svg) in page.svg_files {
         files.add(name, svg);
@@ -196,18 +227,26 @@ fn table_files(tables: &[Table]) -> FileSet {
 }
 
 /// Reads the runs of `list` (`what`: "run" or "variant"), scoring results
-/// files and, with `rescore`, every run's poses; their names unique.
+/// files and, with `rescore`, every run's poses; their names unique. The
+/// detection runs among them go to `detection`.
 fn load_runs(
     what: &str,
     list: &[RunSource],
     scoring: &ScoringConfig,
     warnings: &mut Vec<String>,
+    detection: &mut Vec<DetectionRun>,
     progress: &dyn Progress,
 ) -> Result<Vec<RunDirectory>> {
     let mut runs: Vec<RunDirectory> = Vec::new();
     for RunSource { name, path } in list {
-        if runs.iter().any(|r| &r.name == name) {
+        let taken = runs.iter().any(|r| &r.name == name);
+        if taken || detection.iter().any(|r| &r.name == name) {
             return Err(Error::Config(format!("{what} {name} is given twice")));
+        }
+        let summary = path.join(SUMMARY_FILE);
+        if summary.is_file() && is_detection_summary(&read_file(&summary)?) {
+            detection.push(read_detection_run(name, path)?);
+            continue;
         }
         let run = if path.is_file() {
             let dataset = scoring.dataset.clone().ok_or_else(|| Error::NeedsSetting {

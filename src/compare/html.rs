@@ -26,6 +26,14 @@ pub struct Page {
     pub svg_files: Vec<(String, String)>,
 }
 
+impl Page {
+    /// Adds `section` (HTML) at the end of the page's body.
+    pub fn add_section(&mut self, section: &str) {
+        let end = self.html.rfind("</body>").unwrap_or(self.html.len());
+        self.html.insert_str(end, section);
+    }
+}
+
 /// A figure of the page: the plot inline, a link to its SVG file, and its
 /// file recorded in `files`.
 fn figure(
@@ -176,7 +184,7 @@ fn gallery_section(out: &mut String, gallery: &Gallery) {
 }
 
 /// Escapes text for HTML.
-fn esc(s: &str) -> String {
+pub(super) fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

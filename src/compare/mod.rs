@@ -12,6 +12,7 @@
 //! marked as mixed. Both tables are always built, with their published
 //! columns.
 
+mod detection;
 mod execute;
 mod formats;
 mod html;
@@ -20,6 +21,7 @@ pub(crate) mod visibility;
 mod visualize_run;
 
 pub use crate::run_dir::{AccuracyCurve, RunDirectory, TargetOutcome, parse_run, read_run};
+pub use detection::{DETECTION_STEM, DetectionRun, read_detection_run};
 pub use execute::{CompareConfig, CompareReport, RunSource, ScoringConfig, execute, parse_metric};
 pub use formats::{CsvTable, JsonReport, LatexTable, MarkdownTable, ReportFormat, TABLE_FORMATS};
 pub use html::{HtmlReport, PLOTS_FOLDER, Page};

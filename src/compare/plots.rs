@@ -553,6 +553,43 @@ pub fn histogram_plot(table: &Table, obj_id: u32, colours: &Colours) -> Result<O
     Ok(Some(svg))
 }
 
+/// A precision-recall plot: one line per run (`(palette index, precision
+/// at each recall 0, 0.01, ..., 1)`), titled `title`; a later line is
+/// narrower, so one on an earlier one leaves it visible.
+pub fn precision_recall_plot(title: &str, lines: &[(usize, &[f64])]) -> Result<String> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (380, 280)).into_drawing_area();
+        let axes = Axes {
+            x: 0.0..1.0,
+            y: 0.0..100.0,
+            x_desc: "recall",
+            y_desc: "precision (%)",
+            x_labels: 6,
+            y_decimals: 0,
+        };
+        let mut chart = line_chart(&root, title, &axes)?;
+        let n = lines.len() as u32;
+        for (k, (colour, precisions)) in lines.iter().enumerate() {
+            let c = PALETTE[colour % PALETTE.len()];
+            let width = 2 + 2 * (n - 1 - k as u32).min(3);
+            let last = precisions.len().saturating_sub(1).max(1) as f64;
+            let points = (precisions.iter().enumerate()).map(|(i, p)| (i as f64 / last, 100.0 * p));
+            chart
+                .draw_series(LineSeries::new(points, c.stroke_width(width)))
+                .map_err(plot_error)?;
+        }
+        root.present().map_err(plot_error)?;
+    }
+    Ok(svg)
+}
+
+/// The CSS colour (`#rrggbb`) of palette entry `index`.
+pub fn palette_css(index: usize) -> String {
+    let RGBColor(r, g, b) = PALETTE[index % PALETTE.len()];
+    format!("#{r:02x}{g:02x}{b:02x}")
+}
+
 #[cfg(test)]
 mod tests {
     use super::histogram_counts;

@@ -624,13 +624,14 @@ fn curve(
         recalls.push(tp as f64 / n_targets as f64);
         precisions.push(tp as f64 / (tp + fp) as f64);
     }
+    let interpolated = interpolated_precisions(&recalls, &precisions);
     ThresholdCurve {
-        average_precision: average_precision(&recalls, &precisions),
+        average_precision: numpy_mean(&interpolated),
         true_positives: tp,
         false_positives: fp,
         recall: recalls.last().copied().unwrap_or(0.0),
         precision: precisions.last().copied().unwrap_or(0.0),
-        points: recalls.into_iter().zip(precisions).collect(),
+        interpolated_precisions: interpolated,
     }
 }
 
@@ -639,20 +640,33 @@ fn curve(
 /// (`np.linspace`), the highest precision at that recall or above (0 where
 /// there is none), averaged. `recalls` do not decrease.
 pub fn average_precision(recalls: &[f64], precisions: &[f64]) -> f64 {
+    numpy_mean(&interpolated_precisions(recalls, precisions))
+}
+
+/// The recalls at which [`interpolated_precisions`] are taken: 0, 0.01,
+/// ..., 1.
+pub fn interpolation_recalls() -> Vec<f64> {
+    (0..=100)
+        .map(|i| if i == 100 { 1.0 } else { f64::from(i) * 0.01 })
+        .collect()
+}
+
+/// The interpolated precisions whose mean is [`average_precision`]: at
+/// each of [`interpolation_recalls`], the highest precision at that recall
+/// or above (0 where there is none).
+pub fn interpolated_precisions(recalls: &[f64], precisions: &[f64]) -> Vec<f64> {
     // The highest precision from each point on.
     let mut best_from = precisions.to_vec();
     for i in (0..best_from.len().saturating_sub(1)).rev() {
         best_from[i] = best_from[i].max(best_from[i + 1]);
     }
-    let interpolated: Vec<f64> = (0..=100)
-        .map(|i| {
-            let at = if i == 100 { 1.0 } else { f64::from(i) * 0.01 };
+    (interpolation_recalls().into_iter())
+        .map(|at| {
             let first = recalls.partition_point(|&r| r < at);
             // Beyond the last recall, only the toolkit's end point (1, 0).
             best_from.get(first).copied().unwrap_or(0.0)
         })
-        .collect();
-    numpy_mean(&interpolated)
+        .collect()
 }
 
 /// The BOP'24 detection scores of a run, with the toolkit's key names.
@@ -715,8 +729,9 @@ pub struct ThresholdCurve {
     pub recall: f64,
     /// Precision over every estimate.
     pub precision: f64,
-    /// `(recall, precision)` after each estimate, by decreasing score.
-    pub points: Vec<(f64, f64)>,
+    /// The interpolated precision at each of [`interpolation_recalls`]
+    /// (their mean is the average precision).
+    pub interpolated_precisions: Vec<f64>,
 }
 
 #[cfg(test)]

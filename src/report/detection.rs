@@ -16,7 +16,9 @@ use crate::error::{Error, Result};
 use crate::estimates::write_bop_results;
 use crate::evaluation::detection::{
     DetectionError, DetectionEvaluation, MAX_ESTIMATES_PER_IMAGE, VISIB_GT_MIN,
+    interpolation_recalls,
 };
+use crate::metrics::numpy_mean;
 use crate::output::FileSet;
 use crate::run_dir::{
     DETECTION_TASK, DETECTIONS_FILE, DetectionRow, DetectionScoresSummary, DetectionSummary,
@@ -97,10 +99,21 @@ pub fn detection_summary(run: &DetectionContext) -> DetectionSummary {
                             false_positives: c.false_positives,
                         })
                         .collect();
+                    // The mean over the thresholds at each recall: the
+                    // curve whose mean is the object's AP.
+                    let precision_at_recall = (0..interpolation_recalls().len())
+                        .map(|i| {
+                            let at: Vec<f64> = (o.per_threshold.iter())
+                                .map(|c| c.interpolated_precisions[i])
+                                .collect();
+                            numpy_mean(&at)
+                        })
+                        .collect();
                     (
                         id,
                         ObjectSummary {
                             ap: o.average_precision,
+                            precision_at_recall,
                             per_threshold,
                         },
                     )

@@ -214,9 +214,8 @@ pub(super) fn detection_images(
 }
 
 impl DetectionResults {
-    /// The files of the run directory; with `bop_layout`, the toolkit's
-    /// `scores_bop24.json` too.
-    pub fn files(&self, bop_layout: bool) -> Result<FileSet> {
+    /// What the files of the run directory are rendered from.
+    pub fn context(&self) -> DetectionContext<'_> {
         let poses_file = Some(match &self.config.backend {
             Backend::Poses { file } => PosesFile::ResultsFile(file.clone()),
             Backend::Method(_) => PosesFile::InRunDirectory(POSES_FILE.to_string()),
@@ -228,18 +227,21 @@ impl DetectionResults {
             omit_times: matches!(&self.config.backend, Backend::Method(m) if m.omit_times),
             threads: self.threads,
         });
-        detection_files(
-            &DetectionContext {
-                evaluation: &self.evaluation,
-                dataset: &self.dataset,
-                backend: describe_backend(&self.config.backend),
-                poses_file,
-                targets_file: self.targets_file.clone(),
-                warnings: &self.warnings,
-                pipeline,
-            },
-            bop_layout,
-        )
+        DetectionContext {
+            evaluation: &self.evaluation,
+            dataset: &self.dataset,
+            backend: describe_backend(&self.config.backend),
+            poses_file,
+            targets_file: self.targets_file.clone(),
+            warnings: &self.warnings,
+            pipeline,
+        }
+    }
+
+    /// The files of the run directory; with `bop_layout`, the toolkit's
+    /// `scores_bop24.json` too.
+    pub fn files(&self, bop_layout: bool) -> Result<FileSet> {
+        detection_files(&self.context(), bop_layout)
     }
 
     /// Writes the run directory `out` as a whole (see

@@ -5,11 +5,12 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::format_number;
 use super::summary::{DatasetSummary, ModelSummary, PipelineSummary, PosesFile};
+use super::{FORMAT_VERSION, format_number};
 use crate::error::{Error, Result};
 
 /// The per-estimate table of a detection run.
@@ -114,6 +115,11 @@ pub struct ObjectSummary {
     /// Mean over the thresholds.
     #[serde(rename = "AP")]
     pub ap: f64,
+    /// The precision-recall curve: at each recall 0, 0.01, ..., 1, the
+    /// interpolated precision averaged over the thresholds (its mean is
+    /// `AP`).
+    #[serde(default)]
+    pub precision_at_recall: Vec<f64>,
     /// Per threshold, in order.
     pub per_threshold: Vec<ThresholdSummary>,
 }
@@ -214,4 +220,26 @@ pub fn is_detection_summary(bytes: &[u8]) -> bool {
         task: Option<String>,
     }
     serde_json::from_slice::<Task>(bytes).is_ok_and(|t| t.task.as_deref() == Some(DETECTION_TASK))
+}
+
+/// Reads the `summary.json` of a detection run (`path` names it in
+/// errors), refusing a newer format or a localization run.
+pub fn parse_detection_summary(path: &Path, bytes: &[u8]) -> Result<DetectionSummary> {
+    if !is_detection_summary(bytes) {
+        return Err(Error::data(path, "is not the summary of a detection run"));
+    }
+    let summary: DetectionSummary = serde_json::from_slice(bytes)
+        .map_err(|e| Error::data(path, format!("{e} (is this a posebench detection run?)")))?;
+    if summary.format_version > FORMAT_VERSION {
+        return Err(Error::data(
+            path,
+            format!(
+                "a run directory of format {}, and this posebench ({}) reads formats 1 to \
+                 {FORMAT_VERSION}: score it with a newer posebench",
+                summary.format_version,
+                env!("CARGO_PKG_VERSION")
+            ),
+        ));
+    }
+    Ok(summary)
 }

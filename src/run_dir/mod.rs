@@ -18,6 +18,7 @@ mod tables;
 pub use detection::{
     DETECTION_TASK, DETECTIONS_FILE, DetectionRow, DetectionScoresSummary, DetectionSummary,
     ErrorSummary, ObjectSummary, ThresholdSummary, detections_header, is_detection_summary,
+    parse_detection_summary,
 };
 pub use reader::{AccuracyCurve, RunDirectory, TargetOutcome, parse_run, read_run};
 pub use summary::{

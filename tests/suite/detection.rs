@@ -292,12 +292,14 @@ fn run_eval_task_detection_writes_a_detection_run_that_localization_readers_refu
         1 + 398,
         "one row per estimate and ground truth"
     );
+    // visualize draws a localization run's targets; a detection run has none.
     let refused = assert_cmd::Command::cargo_bin("posebench")
         .unwrap()
-        .args(["compare-methods", "--run"])
-        .arg(format!("det={}", run.display()))
+        .arg("visualize")
+        .arg("--run")
+        .arg(&run)
         .arg("--out")
-        .arg(out.path().join("cmp"))
+        .arg(out.path().join("pictures"))
         .assert()
         .failure();
     let stderr = String::from_utf8_lossy(&refused.get_output().stderr).into_owned();
@@ -383,4 +385,97 @@ fn the_methods_detections_score_as_its_poses_file_does() {
     assert_eq!(method["detection"], saved["detection"]);
     assert_eq!(method_scores, saved_scores);
     assert!(saved.get("pipeline").is_none());
+}
+
+#[test]
+fn compare_methods_puts_detection_runs_in_ap_tables_marked_as_another_task() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let out = tempfile::tempdir().unwrap();
+    let megapose = common::megapose_csv(&shared);
+    let ground_truth = common::ground_truth_csv(&shared);
+    let mut run_dirs = Vec::new();
+    for (name, csv, task) in [
+        ("mp", &megapose, "detection"),
+        ("gt", &ground_truth, "detection"),
+        ("loc", &megapose, "localization"),
+    ] {
+        let dir = out.path().join(name);
+        common::run_eval_poses(&shared.join("lmo"), csv, &dir, &["--task", task]);
+        run_dirs.push(dir);
+    }
+    let compare = |runs: &[(&str, &PathBuf)], report: &Path| {
+        let mut cmd = assert_cmd::Command::cargo_bin("posebench").unwrap();
+        cmd.arg("compare-methods");
+        for (name, dir) in runs {
+            cmd.arg("--run").arg(format!("{name}={}", dir.display()));
+        }
+        let output = cmd.arg("--out").arg(report).assert().success();
+        String::from_utf8_lossy(&output.get_output().stderr).into_owned()
+    };
+    // Detection runs alone: their table, unmarked, and no ADD(-S) table.
+    let alone = out.path().join("alone");
+    compare(&[("MegaPose", &run_dirs[0]), ("GT", &run_dirs[1])], &alone);
+    let md = std::fs::read_to_string(alone.join("detection_ap.md")).unwrap();
+    assert!(
+        md.contains("| Object | MegaPose MSSD | MegaPose MSSD mm | MegaPose MSPD | GT MSSD |"),
+        "{md}"
+    );
+    assert!(!md.contains("Another task"), "{md}");
+    assert!(!alone.join("occlusion.md").exists());
+    // The cells are the runs' APs; the curves' means are the APs.
+    let summary = common::json(&run_dirs[0].join("summary.json"));
+    let errors = &summary["detection"]["errors"];
+    let csv = std::fs::read_to_string(alone.join("detection_ap.csv")).unwrap();
+    let ape: Vec<&str> = csv
+        .lines()
+        .find(|l| l.starts_with("ape (1),"))
+        .unwrap()
+        .split(',')
+        .collect();
+    for (k, key) in ["mssd", "mssd_mm", "mspd"].iter().enumerate() {
+        let ap = errors[key]["per_object"]["1"]["AP"].as_f64().unwrap();
+        assert_eq!(ape[1 + k], format!("{:.1}", 100.0 * ap));
+        for (id, object) in errors[key]["per_object"].as_object().unwrap() {
+            let curve: Vec<f64> = object["precision_at_recall"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            assert_eq!(curve.len(), 101);
+            let mean = curve.iter().sum::<f64>() / 101.0;
+            let ap = object["AP"].as_f64().unwrap();
+            assert!((mean - ap).abs() < 1e-12, "{key} {id}: {mean} {ap}");
+        }
+    }
+    let mean_row = csv.lines().find(|l| l.starts_with("mAP,")).unwrap();
+    assert!(
+        mean_row.starts_with("mAP,44.0,10.3,56.9,96.8,96.8,96.8"),
+        "{mean_row}"
+    );
+    let html = std::fs::read_to_string(alone.join("index.html")).unwrap();
+    let section = &html[html.find("id=\"detection_ap\"").unwrap()..];
+    assert_eq!(
+        section.matches("<svg").count(),
+        16,
+        "MSSD and MSPD curves of 8 objects"
+    );
+    for ext in ["tex", "json"] {
+        assert!(alone.join(format!("detection_ap.{ext}")).is_file());
+    }
+    // Beside a localization run: both kinds of table, each marked.
+    let mixed = out.path().join("mixed");
+    let stderr = compare(
+        &[("MegaPose", &run_dirs[0]), ("MegaPose-loc", &run_dirs[2])],
+        &mixed,
+    );
+    let md = std::fs::read_to_string(mixed.join("detection_ap.md")).unwrap();
+    assert!(md.contains("Another task than the ADD(-S) tables"), "{md}");
+    assert!(mixed.join("occlusion.md").is_file());
+    assert!(
+        stderr.contains("occlusion: the detection runs (MegaPose) are in detection_ap.md, scored by another task"),
+        "{stderr}"
+    );
 }
