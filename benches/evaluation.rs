@@ -3,7 +3,8 @@
 //! force at 5,000 model points; the Delaunay graph's build on the LM-O
 //! driller against the hierarchy's; and the whole MegaPose LM-O
 //! evaluation as `run-eval` makes it (ad, add, adi, mssd, mspd, proj, rete
-//! and every score), reading and writing the run directory included.
+//! and every score), reading and writing the run directory included; and
+//! BOP'24 detection on MegaPose's file and on 20,000 estimates.
 
 use std::path::Path;
 use std::time::Duration;
@@ -14,7 +15,7 @@ use posebench::math::{Point3, Pose};
 use posebench::metrics::nearest::NearestVertexIndex;
 use posebench::metrics::pose_error::adds_gt_to_est;
 use posebench::progress::Silent;
-use posebench::run::{Backend, RunConfig, execute};
+use posebench::run::{Backend, RunConfig, execute, execute_detection};
 use rand::{RngExt, SeedableRng};
 
 /// 5,000 points on an ellipsoid surface (a model-like distribution).
@@ -327,5 +328,51 @@ fn megapose_lmo(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, adds, delaunay_graph, megapose_lmo);
+/// BOP'24 detection as `run-eval --task detection` makes it (the check,
+/// every error of every estimate against every ground truth of its object,
+/// the mAPs, the run directory): MegaPose's LM-O file, and the 20,000
+/// estimates of `scripts/detection_files.py scale` (MegaPose's plus seeded
+/// detections, 100 per image) that the README times beside the toolkit.
+fn detection_lmo(c: &mut Criterion) {
+    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared");
+    let megapose = shared.join("peer/bop_toolkit_lmo/cnos-fastsammegapose_lmo-test_16ab01bd-f020-4194-9750-d42fc7f875d2.csv");
+    if !megapose.is_file() {
+        eprintln!("skipping the detection benchmarks: ../shared not found");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scale = dir.path().join("scale_lmo-test.csv");
+    let made = std::process::Command::new("python3")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/detection_files.py"))
+        .arg("scale")
+        .arg(shared.join("lmo"))
+        .arg(&scale)
+        .arg("--base")
+        .arg(&megapose)
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let mut group = c.benchmark_group("detection_lmo");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(20));
+    let mut files = vec![("megapose_1645", megapose)];
+    if made {
+        files.push(("scale_20000", scale));
+    } else {
+        eprintln!("skipping the 20,000-estimate benchmark: python3 could not make the file");
+    }
+    for (name, file) in files {
+        let config = RunConfig::new(shared.join("lmo"), Backend::Poses { file });
+        let out = dir.path().join(name);
+        group.bench_function(format!("run_eval_detection_{name}"), |b| {
+            b.iter(|| {
+                let results = execute_detection(&config, &Silent).unwrap();
+                results.write(&out, false).unwrap().len()
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, adds, delaunay_graph, megapose_lmo, detection_lmo);
 criterion_main!(benches);

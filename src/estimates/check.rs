@@ -12,16 +12,21 @@ use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use super::{HEADER, csv_error_kind, parse_row, row_fingerprint};
+use super::{Estimate, HEADER, csv_error_kind, parse_row, row_fingerprint};
 use crate::dataset::{Dataset, ImageId};
 use crate::error::{Error, Result};
 use crate::math::Matrix3;
 
 /// Largest `|R Rᵀ - I|` that is never reported: a rotation written in
 /// float32 is orthonormal to about 1e-7. A rotation is reported when it is
-/// further off than this and than every ground-truth rotation of the
-/// dataset (LM-O's are off by up to 9.6e-3, written with few digits).
+/// further off than this and than [`GROUND_TRUTH_MARGIN`] times every
+/// ground-truth rotation of the dataset (LM-O's are off by up to 9.6e-3,
+/// written with few digits; an estimate made from one inherits it).
 pub const ORTHONORMAL_REPORTED: f64 = 1e-5;
+
+/// How much further off orthonormal than the dataset's own ground truth a
+/// rotation may be before it is reported.
+pub const GROUND_TRUTH_MARGIN: f64 = 1.1;
 
 /// Below this distance from the camera (mm) a translation looks like
 /// metres: objects of BOP's datasets are hundreds of millimetres away.
@@ -232,19 +237,35 @@ pub fn check_results(path: &Path, scope: &CheckScope) -> Result<ResultsCheck> {
 
 /// [`check_results`] of a file's bytes (`path` names it).
 pub fn check_results_bytes(path: &Path, bytes: &[u8], scope: &CheckScope) -> ResultsCheck {
+    check_and_parse(path, bytes, scope).0
+}
+
+/// [`check_results`], and the estimates of the rows that parse (repeated
+/// ones included, in file order): the file read once where a run scores
+/// what it checked.
+pub fn check_and_parse_results(
+    path: &Path,
+    scope: &CheckScope,
+) -> Result<(ResultsCheck, Vec<Estimate>)> {
+    let bytes = std::fs::read(path).map_err(|e| Error::read(path, e))?;
+    Ok(check_and_parse(path, &bytes, scope))
+}
+
+fn check_and_parse(path: &Path, bytes: &[u8], scope: &CheckScope) -> (ResultsCheck, Vec<Estimate>) {
     let ground_truth_defect = (scope.dataset.images.values())
         .flat_map(|image| image.instances.iter())
         .map(|gt| orthonormal_defect(&gt.pose.rotation))
         .fold(0.0, f64::max);
     let mut checker = Checker {
         scope,
-        orthonormal_reported: ORTHONORMAL_REPORTED.max(ground_truth_defect),
+        orthonormal_reported: ORTHONORMAL_REPORTED.max(GROUND_TRUTH_MARGIN * ground_truth_defect),
         problems: Vec::new(),
         first_seen: HashMap::new(),
         image_time: HashMap::new(),
         image_rows: BTreeMap::new(),
         objects: BTreeSet::new(),
         times_given: true,
+        estimates: Vec::new(),
     };
     checker.file_name(path);
     let mut reader = csv::ReaderBuilder::new()
@@ -289,14 +310,15 @@ pub fn check_results_bytes(path: &Path, bytes: &[u8], scope: &CheckScope) -> Res
     }
     checker.per_image_limit();
     checker.problems.sort_by_key(|p| p.line.unwrap_or(0));
-    ResultsCheck {
+    let check = ResultsCheck {
         path: path.to_path_buf(),
         rows,
         images: checker.image_rows.len(),
         objects: checker.objects,
         times_given: checker.times_given,
         problems: checker.problems,
-    }
+    };
+    (check, checker.estimates)
 }
 
 /// `max |R Rᵀ - I|`.
@@ -318,6 +340,8 @@ struct Checker<'a> {
     image_rows: BTreeMap<ImageId, (usize, u64)>,
     objects: BTreeSet<u32>,
     times_given: bool,
+    /// The estimates of the rows that parsed.
+    estimates: Vec<Estimate>,
 }
 
 impl Checker<'_> {
@@ -375,14 +399,15 @@ impl Checker<'_> {
             );
             return;
         }
-        if let Some(&first) = self.first_seen.get(&row_fingerprint(record)) {
+        let fingerprint = row_fingerprint(record);
+        if let Some(&first) = self.first_seen.get(&fingerprint) {
             self.push(
                 Some(line),
                 ProblemKind::Repeated,
                 format!("repeats line {first} (the same image, object, score and pose)"),
             );
         } else {
-            self.first_seen.insert(row_fingerprint(record), line);
+            self.first_seen.insert(fingerprint, line);
         }
         let estimate = match parse_row(record, line) {
             Ok(estimate) => estimate,
@@ -404,7 +429,8 @@ impl Checker<'_> {
                 ProblemKind::NotOrthonormal,
                 format!(
                     "R is off orthonormal by max |R R^T - I| = {defect:.2e}, more than the \
-                     dataset's ground truth ({:.2e}); errors are computed with R as written",
+                     dataset's ground truth with a margin ({:.2e}); errors are computed with R \
+                     as written",
                     self.orthonormal_reported
                 ),
             );
@@ -474,6 +500,7 @@ impl Checker<'_> {
         }
         self.objects.insert(estimate.obj_id);
         self.image_rows.entry(image).or_insert((0, line)).0 += 1;
+        self.estimates.push(estimate);
     }
 
     /// One problem per image with more estimates than the limit.

@@ -40,10 +40,9 @@ use super::models::{EvalModel, load_models};
 use crate::dataset::{Dataset, ImageId};
 use crate::error::{Error, Result};
 use crate::estimates::Estimate;
-use crate::math::Pose;
 use crate::metrics::matching::{bop19_mspd_thresholds, bop19_mssd_thresholds, greedy_match};
 use crate::metrics::numpy_mean;
-use crate::metrics::pose_error::{self, PointsInImage, SymmetricTarget};
+use crate::metrics::pose_error::{self, SymmetricTarget, detection_errors};
 use crate::progress::Progress;
 use crate::protocol::{Protocol, ProtocolSettings};
 
@@ -352,23 +351,19 @@ impl<'a> DetectionScoring<'a> {
                     (g, target)
                 })
                 .collect();
-            let mut posed = PointsInImage::new(&[], &Pose::identity(), &image.camera);
+            let target_refs: Vec<&SymmetricTarget> = targets.iter().map(|(_, t)| t).collect();
             for est in of_object {
-                posed.pose(&model.points, &est.pose, &image.camera);
-                let errors = targets
-                    .iter()
-                    .map(|(g, target)| {
+                let pair_errors =
+                    detection_errors(&model.points, &est.pose, &image.camera, &target_refs);
+                let errors = (targets.iter().zip(pair_errors))
+                    .map(|((g, _), (mssd, mspd))| {
                         let gt = &image.instances[*g].pose;
                         let te = pose_error::translation_error_mm(&est.pose, gt);
                         // As the toolkit: MSSD only where the spheres overlap.
                         let far = self.settings.far_estimates_infinite && te >= model.diameter;
                         let errors = DetectionPairErrors {
-                            mssd: if far {
-                                f64::INFINITY
-                            } else {
-                                target.mssd(&posed)
-                            },
-                            mspd: target.mspd(&posed),
+                            mssd: if far { f64::INFINITY } else { mssd },
+                            mspd,
                             re: pose_error::rotation_error_deg(&est.pose, gt),
                             te,
                         };

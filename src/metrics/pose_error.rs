@@ -140,35 +140,52 @@ pub struct PointsInImage {
 }
 
 impl PointsInImage {
-    /// Poses `points` (model frame) by `pose` and projects them by `camera`:
-    /// `y = R x + t` and `(K y)_{xy} / (K y)_z`, each sum in the order of
-    /// nalgebra's matrix-vector product (tested against it).
+    /// Poses `points` (model frame) by `pose` and projects them by `camera`.
     pub fn new(points: &[Point3], pose: &Pose, camera: &Camera) -> Self {
-        let mut posed = PointsInImage {
-            xyz: Default::default(),
-            uv: Default::default(),
-        };
-        posed.pose(points, pose, camera);
-        posed
-    }
-
-    /// As [`PointsInImage::new`], into this set's memory (one set serves
-    /// every estimate of an object in an image).
-    pub fn pose(&mut self, points: &[Point3], pose: &Pose, camera: &Camera) {
         let n = points.len();
-        let (r, t, k) = (&pose.rotation, &pose.translation, &camera.k);
-        for column in self.xyz.iter_mut().chain(self.uv.iter_mut()) {
-            column.resize(n, 0.0);
+        let mut xyz = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+        let mut uv = [vec![0.0; n], vec![0.0; n]];
+        {
+            let [xs, ys, zs] = &mut xyz;
+            let [us, vs] = &mut uv;
+            pose_and_project(points, pose, camera, [xs, ys, zs], [us, vs]);
         }
-        let [xs, ys, zs] = &mut self.xyz;
-        let [us, vs] = &mut self.uv;
-        let columns = xs.iter_mut().zip(ys.iter_mut()).zip(zs.iter_mut());
-        for (p, ((x, y), z)) in points.iter().zip(columns) {
-            let row = |i: usize| r[(i, 0)] * p.x + r[(i, 1)] * p.y + r[(i, 2)] * p.z + t[i];
-            (*x, *y, *z) = (row(0), row(1), row(2));
+        PointsInImage { xyz, uv }
+    }
+}
+
+/// `y = R x + t` and `(K y)_{xy} / (K y)_z` of each of `points` into the
+/// columns (each as long as `points`), each sum in the order of nalgebra's
+/// matrix-vector product (tested against it). Where `K` is a pinhole
+/// matrix (no skew, last row `0 0 1`) its zero terms are left out, which
+/// changes no bit: adding an exact zero to a sum does not change it.
+fn pose_and_project(
+    points: &[Point3],
+    pose: &Pose,
+    camera: &Camera,
+    [xs, ys, zs]: [&mut [f64]; 3],
+    [us, vs]: [&mut [f64]; 2],
+) {
+    let (r, t, k) = (&pose.rotation, &pose.translation, &camera.k);
+    let columns = xs.iter_mut().zip(ys.iter_mut()).zip(zs.iter_mut());
+    for (p, ((x, y), z)) in points.iter().zip(columns) {
+        let row = |i: usize| r[(i, 0)] * p.x + r[(i, 1)] * p.y + r[(i, 2)] * p.z + t[i];
+        (*x, *y, *z) = (row(0), row(1), row(2));
+    }
+    let pixels = us.iter_mut().zip(vs.iter_mut());
+    let posed = xs.iter().zip(ys.iter().zip(zs.iter()));
+    let pinhole = k[(0, 1)] == 0.0
+        && k[(1, 0)] == 0.0
+        && k[(2, 0)] == 0.0
+        && k[(2, 1)] == 0.0
+        && k[(2, 2)] == 1.0;
+    if pinhole {
+        let (fx, cx, fy, cy) = (k[(0, 0)], k[(0, 2)], k[(1, 1)], k[(1, 2)]);
+        for ((u, v), (&x, (&y, &z))) in pixels.zip(posed) {
+            (*u, *v) = ((fx * x + cx * z) / z, (fy * y + cy * z) / z);
         }
-        let pixels = us.iter_mut().zip(vs.iter_mut());
-        for (((u, v), &x), (&y, &z)) in pixels.zip(&*xs).zip(ys.iter().zip(&*zs)) {
+    } else {
+        for ((u, v), (&x, (&y, &z))) in pixels.zip(posed) {
             let h = |i: usize| k[(i, 0)] * x + k[(i, 1)] * y + k[(i, 2)] * z;
             let hz = h(2);
             (*u, *v) = (h(0) / hz, h(1) / hz);
@@ -179,8 +196,8 @@ impl PointsInImage {
 /// A ground truth's model points under each symmetry transformation,
 /// posed and projected once for every estimate scored against it (6D
 /// detection scores up to 100 estimates of an image against each of its
-/// ground truths). Its errors equal [`PosedPair::mssd`] and
-/// [`ProjectedPair::mspd`] bit for bit.
+/// ground truths). Its errors ([`detection_errors`]) equal
+/// [`PosedPair::mssd`] and [`ProjectedPair::mspd`] bit for bit.
 pub struct SymmetricTarget {
     /// Per symmetry `S`: the points posed by `R_g S x_i + t_g`.
     per_symmetry: Vec<PointsInImage>,
@@ -203,49 +220,107 @@ impl SymmetricTarget {
             .collect();
         SymmetricTarget { per_symmetry }
     }
-
-    /// MSSD (mm) of the estimate whose points are `est`.
-    pub fn mssd(&self, est: &PointsInImage) -> f64 {
-        (self.per_symmetry.iter())
-            .map(|gt| farthest_columns(&est.xyz, &gt.xyz))
-            .fold(f64::INFINITY, f64::min)
-    }
-
-    /// MSPD (px) of the estimate whose points are `est`.
-    pub fn mspd(&self, est: &PointsInImage) -> f64 {
-        (self.per_symmetry.iter())
-            .map(|gt| farthest_columns(&est.uv, &gt.uv))
-            .fold(f64::INFINITY, f64::min)
-    }
 }
 
-/// The largest distance between the points `a[.][i]` and `b[.][i]` given
-/// as `D` columns each: the square summed over the columns in order
-/// (`dx² + dy² (+ dz²)`, as the norms of [`PosedPair`] sum it), the largest
-/// square kept in four independent lanes (a maximum does not depend on
-/// the order), its root taken once ([`farthest`]).
-fn farthest_columns<const D: usize>(a: &[Vec<f64>; D], b: &[Vec<f64>; D]) -> f64 {
-    const LANES: usize = 4;
+/// Points posed at a time by [`detection_errors`]: five columns of them
+/// (10 KB) stay in the first-level cache while every target reads them.
+const ERROR_BLOCK: usize = 256;
+
+/// Independent lanes of a running maximum: a maximum does not depend on
+/// the order, and four lanes let the compiler keep them in registers.
+const LANES: usize = 4;
+
+/// The MSSD (mm) and MSPD (px) of the estimate `est` of the model whose
+/// points are `points` against each of `targets` (built over the same
+/// points): the points posed and projected block by block, each block
+/// compared with every target's symmetries while it is in the cache. Equal
+/// bit for bit to [`PosedPair::mssd`] and [`ProjectedPair::mspd`]: the same
+/// squares (`dx² + dy² (+ dz²)` in order), the largest kept, its root
+/// taken once ([`farthest`]).
+pub fn detection_errors(
+    points: &[Point3],
+    est: &Pose,
+    camera: &Camera,
+    targets: &[&SymmetricTarget],
+) -> Vec<(f64, f64)> {
+    let pairs: Vec<&PointsInImage> = targets.iter().flat_map(|t| &t.per_symmetry).collect();
+    let mut largest = vec![([f64::NEG_INFINITY; LANES], [f64::NEG_INFINITY; LANES]); pairs.len()];
+    let mut xyz = [[0.0; ERROR_BLOCK]; 3];
+    let mut uv = [[0.0; ERROR_BLOCK]; 2];
+    for (b, block) in points.chunks(ERROR_BLOCK).enumerate() {
+        let (start, m) = (b * ERROR_BLOCK, block.len());
+        {
+            let [xs, ys, zs] = &mut xyz;
+            let [us, vs] = &mut uv;
+            let (xs, ys, zs) = (&mut xs[..m], &mut ys[..m], &mut zs[..m]);
+            pose_and_project(
+                block,
+                est,
+                camera,
+                [xs, ys, zs],
+                [us, vs].map(|c| &mut c[..m]),
+            );
+        }
+        for (gt, (l3, l2)) in pairs.iter().zip(largest.iter_mut()) {
+            let gt3: [&[f64]; 3] = std::array::from_fn(|c| &gt.xyz[c][start..start + m]);
+            let gt2: [&[f64]; 2] = std::array::from_fn(|c| &gt.uv[c][start..start + m]);
+            update_largest(&xyz.each_ref().map(|c| &c[..m]), &gt3, l3);
+            update_largest(&uv.each_ref().map(|c| &c[..m]), &gt2, l2);
+        }
+    }
+    let mut errors = Vec::with_capacity(targets.len());
+    let mut next = largest.iter();
+    for target in targets {
+        let (mut mssd, mut mspd) = (f64::INFINITY, f64::INFINITY);
+        for (l3, l2) in next.by_ref().take(target.per_symmetry.len()) {
+            mssd = mssd.min(farthest(l3.iter().copied()));
+            mspd = mspd.min(farthest(l2.iter().copied()));
+        }
+        errors.push((mssd, mspd));
+    }
+    errors
+}
+
+/// Raises `lanes` to the largest squared distance between the points
+/// `a[.][i]` and `b[.][i]` given as `D` columns of equal length: the square
+/// summed over the columns in order.
+fn update_largest<const D: usize>(a: &[&[f64]; D], b: &[&[f64]; D], lanes: &mut [f64; LANES]) {
     let n = a[0].len();
     let a: [&[f64]; D] = std::array::from_fn(|c| &a[c][..n]);
     let b: [&[f64]; D] = std::array::from_fn(|c| &b[c][..n]);
-    let squared = |i: usize| {
-        let mut sum = 0.0;
-        for c in 0..D {
-            let d = a[c][i] - b[c][i];
-            sum += d * d;
-        }
-        sum
-    };
-    let mut lanes = [f64::NEG_INFINITY; LANES];
+    // In registers while the loop runs (a store per point otherwise).
+    let mut local = *lanes;
     let full = n - n % LANES;
     for start in (0..full).step_by(LANES) {
-        for (k, lane) in lanes.iter_mut().enumerate() {
-            let d = squared(start + k);
-            *lane = if d > *lane { d } else { *lane };
+        let mut squared = [0.0; LANES];
+        for c in 0..D {
+            let (a, b) = (&a[c][start..start + LANES], &b[c][start..start + LANES]);
+            for k in 0..LANES {
+                let d = a[k] - b[k];
+                squared[k] += d * d;
+            }
+        }
+        for k in 0..LANES {
+            local[k] = if squared[k] > local[k] {
+                squared[k]
+            } else {
+                local[k]
+            };
         }
     }
-    farthest(lanes.into_iter().chain((full..n).map(squared)))
+    for i in full..n {
+        let mut squared = 0.0;
+        for c in 0..D {
+            let d = a[c][i] - b[c][i];
+            squared += d * d;
+        }
+        local[0] = if squared > local[0] {
+            squared
+        } else {
+            local[0]
+        };
+    }
+    *lanes = local;
 }
 
 /// ADD (mm); see [`PosedPair::add`].

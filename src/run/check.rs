@@ -8,7 +8,8 @@ use super::detection::detection_images;
 use super::{Backend, RunConfig, Task, scoring_setup};
 use crate::dataset::{Dataset, ImageId};
 use crate::error::{Error, Result};
-use crate::estimates::check::{CheckScope, ProblemKind, ResultsCheck, check_results};
+use crate::estimates::Estimate;
+use crate::estimates::check::{CheckScope, ProblemKind, ResultsCheck, check_and_parse_results};
 use crate::evaluation::detection::MAX_ESTIMATES_PER_IMAGE;
 
 /// Checks the results file of `config` (whose backend must be saved poses)
@@ -26,6 +27,15 @@ pub(super) fn check_with(
     task: Task,
     dataset: &Dataset,
 ) -> Result<ResultsCheck> {
+    Ok(check_and_parse_with(config, task, dataset)?.0)
+}
+
+/// [`check_with`], and the estimates of the rows that parse.
+pub(super) fn check_and_parse_with(
+    config: &RunConfig,
+    task: Task,
+    dataset: &Dataset,
+) -> Result<(ResultsCheck, Vec<Estimate>)> {
     let Backend::Poses { file } = &config.backend else {
         return Err(Error::setting(
             "backend",
@@ -46,7 +56,7 @@ pub(super) fn check_with(
         targets_name: &targets_name,
         per_image_limit: (task == Task::Detection).then_some(MAX_ESTIMATES_PER_IMAGE),
     };
-    check_results(file, &scope)
+    check_and_parse_results(file, &scope)
 }
 
 /// run-eval's warning about a checked results file: the problems that did

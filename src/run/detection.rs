@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use super::check::{check_warning, check_with};
+use super::check::{check_and_parse_with, check_warning};
 use super::{
     Backend, MethodConfig, MethodSetup, RunConfig, describe_backend, load_model, method_setup,
     scoring_setup,
@@ -100,17 +100,22 @@ pub fn execute_detection(config: &RunConfig, progress: &dyn Progress) -> Result<
     let mut warnings = Vec::new();
     let (evaluation, method) = match &config.backend {
         Backend::Poses { file } => {
-            let checked = check_with(config, Task::Detection, &dataset)?;
+            let (checked, parsed) = check_and_parse_with(config, Task::Detection, &dataset)?;
             let told = [ProblemKind::Repeated, ProblemKind::OverLimit];
             warnings.extend(check_warning(&checked, &told));
-            let mut estimates = open_bop_results(file)?.keep_repeats();
-            let evaluation =
-                evaluate_detection(&dataset, &settings, &images, &mut estimates, file, progress)?;
-            if estimates.repeated() > 0 {
+            let evaluation = if checked.problems.iter().any(|p| p.kind.stops_scoring()) {
+                // The reader's own error names the first fault.
+                let estimates = open_bop_results(file)?.keep_repeats();
+                evaluate_detection(&dataset, &settings, &images, estimates, file, progress)?
+            } else {
+                let estimates = parsed.into_iter().map(Ok);
+                evaluate_detection(&dataset, &settings, &images, estimates, file, progress)?
+            };
+            let repeated = checked.counts().get(&ProblemKind::Repeated).copied();
+            if let Some(repeated) = repeated {
                 warnings.push(format!(
-                    "{} rows of {} repeat an earlier row (the same image, object, score and \
-                     pose): each is scored, as the toolkit scores it",
-                    estimates.repeated(),
+                    "{repeated} rows of {} repeat an earlier row (the same image, object, score \
+                     and pose): each is scored, as the toolkit scores it",
                     file.display()
                 ));
             }

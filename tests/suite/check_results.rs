@@ -82,7 +82,7 @@ fn each_bad_file_exits_2_naming_the_line_and_the_kind() {
     let dir = tempfile::tempdir().unwrap();
     let r0 = &rows[0];
     let scaled_r = "0.7 -0.68 -0.22 -0.32 -0.02 -0.95 0.64 0.73 -0.23";
-    let off_by_1e_2 = "1.005 0 0 0 1 0 0 0 1";
+    let off_by_1e_2 = "1.006 0 0 0 1 0 0 0 1";
     let other_time = with_field(&rows[1], 6, "12.5");
     let cases: Vec<Case> = vec![
         (
@@ -174,7 +174,7 @@ fn each_bad_file_exits_2_naming_the_line_and_the_kind() {
             vec![with_field(r0, 4, off_by_1e_2)],
             HEADER,
             Some(2),
-            "off orthonormal by max |R R^T - I| = 1.00e-2",
+            "off orthonormal by max |R R^T - I| = 1.20e-2",
             "rotation not orthonormal",
             "localization",
         ),

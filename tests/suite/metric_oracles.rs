@@ -24,6 +24,12 @@ fn pose_near(center_z: f64) -> impl Strategy<Value = Pose> {
     )
 }
 
+/// `k` with a skew term: the general projection, not the pinhole one.
+fn skewed(mut k: posebench::math::Matrix3) -> posebench::math::Matrix3 {
+    k[(0, 1)] = 0.5;
+    k
+}
+
 fn brute_adds(points: &[Point3], from: &Pose, to: &Pose) -> f64 {
     let d: Vec<f64> = points
         .iter()
@@ -115,12 +121,22 @@ proptest! {
         prop_assert!(mssd(&points, &syms, &sym_est, &gt) < 1e-9);
         prop_assert!(mspd(&points, &syms, &camera, &sym_est, &gt) < 1e-7);
         // Detection's columns and per-ground-truth cache: the same bits.
-        let target = SymmetricTarget::new(&points, &syms, &gt, &camera);
-        let mut posed = PointsInImage::new(&[], &Pose::identity(), &camera);
-        for e in [est, sym_est] {
-            posed.pose(&points, &e, &camera);
-            prop_assert_eq!(target.mssd(&posed).to_bits(), mssd(&points, &syms, &e, &gt).to_bits());
-            prop_assert_eq!(target.mspd(&posed).to_bits(), mspd(&points, &syms, &camera, &e, &gt).to_bits());
+        // Two targets (the second its ground truth moved), so that blocks
+        // and lanes serve several; models longer than a block too.
+        let moved = Pose { translation: gt.translation + Vector3::new(7.0, -3.0, 11.0), ..gt };
+        let long: Vec<Point3> = points.iter().cycle().take(points.len() * 3 + 1).copied().collect();
+        for (points, camera) in [(&points, camera), (&long, Camera { k: skewed(camera.k), ..camera })] {
+            let targets = [
+                SymmetricTarget::new(points, &syms, &gt, &camera),
+                SymmetricTarget::new(points, &syms, &moved, &camera),
+            ];
+            for e in [est, sym_est] {
+                let errors = detection_errors(points, &e, &camera, &[&targets[0], &targets[1]]);
+                for ((got_mssd, got_mspd), g) in errors.into_iter().zip([gt, moved]) {
+                    prop_assert_eq!(got_mssd.to_bits(), mssd(points, &syms, &e, &g).to_bits());
+                    prop_assert_eq!(got_mspd.to_bits(), mspd(points, &syms, &camera, &e, &g).to_bits());
+                }
+            }
         }
     }
 }
