@@ -461,14 +461,23 @@ impl Checker<'_> {
             );
         }
         if !dataset.images.contains_key(&image) {
-            self.push(
-                Some(line),
-                ProblemKind::UnknownImage,
+            let scene_known = (dataset.images.keys()).any(|id| id.scene_id == image.scene_id);
+            let message = if scene_known {
                 format!(
                     "scene {} image {} is not in the dataset",
                     image.scene_id, image.im_id
-                ),
-            );
+                )
+            } else {
+                let scenes: BTreeSet<u32> = dataset.images.keys().map(|id| id.scene_id).collect();
+                let scenes: Vec<String> = scenes.iter().map(u32::to_string).collect();
+                format!(
+                    "scene {} image {} is not in the dataset: its scenes (those kept) are {}",
+                    image.scene_id,
+                    image.im_id,
+                    scenes.join(" ")
+                )
+            };
+            self.push(Some(line), ProblemKind::UnknownImage, message);
         } else if !self.scope.target_images.contains(&image) {
             self.push(
                 Some(line),

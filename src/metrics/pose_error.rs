@@ -236,7 +236,7 @@ const LANES: usize = 4;
 /// compared with every target's symmetries while it is in the cache. Equal
 /// bit for bit to [`PosedPair::mssd`] and [`ProjectedPair::mspd`]: the same
 /// squares (`dx² + dy² (+ dz²)` in order), the largest kept, its root
-/// taken once ([`farthest`]).
+/// taken once.
 pub fn detection_errors(
     points: &[Point3],
     est: &Pose,
