@@ -123,10 +123,11 @@ def ties(rng, gt, info, images):
 
 
 def scale(rng, gt, images, base):
-    lines = [l.rstrip("\n") for l in open(base)][1:]
+    with open(base) as f:
+        lines = [line.rstrip("\n") for line in f][1:]
     per_image = {}
-    for l in lines:
-        per_image.setdefault(int(l.split(",")[1]), []).append(l)
+    for line in lines:
+        per_image.setdefault(int(line.split(",")[1]), []).append(line)
     rows = []
     for im in images:
         have = per_image.get(im, [])
