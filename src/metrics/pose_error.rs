@@ -159,6 +159,7 @@ impl PointsInImage {
 /// matrix-vector product (tested against it). Where `K` is a pinhole
 /// matrix (no skew, last row `0 0 1`) its zero terms are left out, which
 /// changes no bit: adding an exact zero to a sum does not change it.
+#[inline(always)]
 fn pose_and_project(
     points: &[Point3],
     pose: &Pose,
@@ -243,6 +244,34 @@ pub fn detection_errors(
     camera: &Camera,
     targets: &[&SymmetricTarget],
 ) -> Vec<(f64, f64)> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { detection_errors_avx2(points, est, camera, targets) };
+    }
+    detection_errors_portable(points, est, camera, targets)
+}
+
+/// [`detection_errors`] compiled for AVX2 (four f64 lanes). Without FMA, so
+/// every lane rounds as the portable code does: the same bits on any CPU.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn detection_errors_avx2(
+    points: &[Point3],
+    est: &Pose,
+    camera: &Camera,
+    targets: &[&SymmetricTarget],
+) -> Vec<(f64, f64)> {
+    detection_errors_portable(points, est, camera, targets)
+}
+
+#[inline(always)]
+fn detection_errors_portable(
+    points: &[Point3],
+    est: &Pose,
+    camera: &Camera,
+    targets: &[&SymmetricTarget],
+) -> Vec<(f64, f64)> {
     let pairs: Vec<&PointsInImage> = targets.iter().flat_map(|t| &t.per_symmetry).collect();
     let mut largest = vec![([f64::NEG_INFINITY; LANES], [f64::NEG_INFINITY; LANES]); pairs.len()];
     let mut xyz = [[0.0; ERROR_BLOCK]; 3];
@@ -284,6 +313,7 @@ pub fn detection_errors(
 /// Raises `lanes` to the largest squared distance between the points
 /// `a[.][i]` and `b[.][i]` given as `D` columns of equal length: the square
 /// summed over the columns in order.
+#[inline(always)]
 fn update_largest<const D: usize>(a: &[&[f64]; D], b: &[&[f64]; D], lanes: &mut [f64; LANES]) {
     let n = a[0].len();
     let a: [&[f64]; D] = std::array::from_fn(|c| &a[c][..n]);
