@@ -37,10 +37,15 @@ pub struct DetectionRun {
 /// Reads the detection run `name` in `dir`.
 pub fn read_detection_run(name: &str, dir: &Path) -> Result<DetectionRun> {
     let path = dir.join(SUMMARY_FILE);
+    parse_detection_run(name, dir, &read_file(&path)?)
+}
+
+/// The detection run `name` in `dir` whose `summary.json` holds `bytes`.
+pub fn parse_detection_run(name: &str, dir: &Path, bytes: &[u8]) -> Result<DetectionRun> {
     Ok(DetectionRun {
         name: name.to_string(),
         dir: dir.to_path_buf(),
-        summary: parse_detection_summary(&path, &read_file(&path)?)?,
+        summary: parse_detection_summary(&dir.join(SUMMARY_FILE), bytes)?,
     })
 }
 

@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::detection::{DETECTION_STEM, DetectionRun, detection_files, read_detection_run};
+use super::detection::{DETECTION_STEM, DetectionRun, detection_files, parse_detection_run};
 use super::{
     CompareSettings, HtmlReport, JsonReport, Metric, RunDirectory, TABLE_FORMATS, Table, ablation,
     compare, read_run, visibility,
@@ -244,9 +244,12 @@ fn load_runs(
             return Err(Error::Config(format!("{what} {name} is given twice")));
         }
         let summary = path.join(SUMMARY_FILE);
-        if summary.is_file() && is_detection_summary(&read_file(&summary)?) {
-            detection.push(read_detection_run(name, path)?);
-            continue;
+        if summary.is_file() {
+            let bytes = read_file(&summary)?;
+            if is_detection_summary(&bytes) {
+                detection.push(parse_detection_run(name, path, &bytes)?);
+                continue;
+            }
         }
         let run = if path.is_file() {
             let dataset = scoring.dataset.clone().ok_or_else(|| Error::NeedsSetting {

@@ -206,14 +206,10 @@ pub fn threshold_plot(
             y_decimals: 0,
         };
         let mut chart = line_chart(&root, &table.object_label(obj_id), &axes)?;
-        let n = curves.len() as u32;
-        for (k, (column, line)) in curves.iter().enumerate() {
-            let c = colours.colour(column);
-            let width = 2 + 2 * (n - 1 - k as u32).min(3);
-            chart
-                .draw_series(LineSeries::new(line.iter().copied(), c.stroke_width(width)))
-                .map_err(plot_error)?;
-        }
+        let lines: Vec<(RGBColor, &Line)> = (curves.iter())
+            .map(|(column, line)| (colours.colour(column), line))
+            .collect();
+        draw_narrowing_lines(&mut chart, &lines)?;
         for (column, v) in &points {
             let c = colours.colour(column);
             chart
@@ -553,6 +549,22 @@ pub fn histogram_plot(table: &Table, obj_id: u32, colours: &Colours) -> Result<O
     Ok(Some(svg))
 }
 
+/// Draws `lines` in order, each narrower than the one before, so that a
+/// line lying on an earlier one leaves it visible around it.
+fn draw_narrowing_lines(chart: &mut Chart, lines: &[(RGBColor, &Line)]) -> Result<()> {
+    let n = lines.len() as u32;
+    for (k, (colour, line)) in lines.iter().enumerate() {
+        let width = 2 + 2 * (n - 1 - k as u32).min(3);
+        chart
+            .draw_series(LineSeries::new(
+                line.iter().copied(),
+                colour.stroke_width(width),
+            ))
+            .map_err(plot_error)?;
+    }
+    Ok(())
+}
+
 /// A precision-recall plot: one line per run (`(palette index, precision
 /// at each recall 0, 0.01, ..., 1)`), titled `title`; a later line is
 /// narrower, so one on an earlier one leaves it visible.
@@ -569,16 +581,17 @@ pub fn precision_recall_plot(title: &str, lines: &[(usize, &[f64])]) -> Result<S
             y_decimals: 0,
         };
         let mut chart = line_chart(&root, title, &axes)?;
-        let n = lines.len() as u32;
-        for (k, (colour, precisions)) in lines.iter().enumerate() {
-            let c = PALETTE[colour % PALETTE.len()];
-            let width = 2 + 2 * (n - 1 - k as u32).min(3);
-            let last = precisions.len().saturating_sub(1).max(1) as f64;
-            let points = (precisions.iter().enumerate()).map(|(i, p)| (i as f64 / last, 100.0 * p));
-            chart
-                .draw_series(LineSeries::new(points, c.stroke_width(width)))
-                .map_err(plot_error)?;
-        }
+        let curves: Vec<(RGBColor, Line)> = (lines.iter())
+            .map(|(colour, precisions)| {
+                let last = precisions.len().saturating_sub(1).max(1) as f64;
+                let points = (precisions.iter().enumerate())
+                    .map(|(i, p)| (i as f64 / last, 100.0 * p))
+                    .collect();
+                (PALETTE[colour % PALETTE.len()], points)
+            })
+            .collect();
+        let lines: Vec<(RGBColor, &Line)> = curves.iter().map(|(c, l)| (*c, l)).collect();
+        draw_narrowing_lines(&mut chart, &lines)?;
         root.present().map_err(plot_error)?;
     }
     Ok(svg)

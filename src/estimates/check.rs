@@ -164,27 +164,17 @@ impl ResultsCheck {
 
     /// Problems per kind.
     pub fn counts(&self) -> BTreeMap<ProblemKind, usize> {
-        let mut counts = BTreeMap::new();
-        for p in &self.problems {
-            *counts.entry(p.kind).or_insert(0) += 1;
-        }
-        counts
+        count_kinds(&self.problems)
     }
 
     /// `1 problem`, `3 problems`.
     pub fn problem_count(&self) -> String {
-        match self.problems.len() {
-            1 => "1 problem".to_string(),
-            n => format!("{n} problems"),
-        }
+        problem_count(self.problems.len())
     }
 
     /// The counts per kind in one line: `3 not a number, 1 repeated row`.
     pub fn counts_line(&self) -> String {
-        let counts: Vec<String> = (self.counts().iter())
-            .map(|(kind, n)| format!("{n} {}", kind.name()))
-            .collect();
-        counts.join(", ")
+        counts_line(&self.problems)
     }
 
     /// The report as `check-results` prints it: a summary line when the
@@ -228,6 +218,34 @@ impl ResultsCheck {
     }
 }
 
+/// Problems per kind of `problems`.
+fn count_kinds<'a>(
+    problems: impl IntoIterator<Item = &'a Problem>,
+) -> BTreeMap<ProblemKind, usize> {
+    let mut counts = BTreeMap::new();
+    for p in problems {
+        *counts.entry(p.kind).or_insert(0) += 1;
+    }
+    counts
+}
+
+/// `1 problem`, `3 problems`.
+pub fn problem_count(n: usize) -> String {
+    match n {
+        1 => "1 problem".to_string(),
+        n => format!("{n} problems"),
+    }
+}
+
+/// The counts per kind of `problems` in one line: `3 not a number, 1
+/// repeated row`.
+pub fn counts_line<'a>(problems: impl IntoIterator<Item = &'a Problem>) -> String {
+    let counts: Vec<String> = (count_kinds(problems).iter())
+        .map(|(kind, n)| format!("{n} {}", kind.name()))
+        .collect();
+    counts.join(", ")
+}
+
 /// Checks the results file `path` against `scope`. An error only when the
 /// file cannot be read; every problem of its content is in the check.
 pub fn check_results(path: &Path, scope: &CheckScope) -> Result<ResultsCheck> {
@@ -237,7 +255,7 @@ pub fn check_results(path: &Path, scope: &CheckScope) -> Result<ResultsCheck> {
 
 /// [`check_results`] of a file's bytes (`path` names it).
 pub fn check_results_bytes(path: &Path, bytes: &[u8], scope: &CheckScope) -> ResultsCheck {
-    check_and_parse(path, bytes, scope).0
+    check_and_parse(path, bytes, scope, false).0
 }
 
 /// [`check_results`], and the estimates of the rows that parse (repeated
@@ -248,10 +266,16 @@ pub fn check_and_parse_results(
     scope: &CheckScope,
 ) -> Result<(ResultsCheck, Vec<Estimate>)> {
     let bytes = std::fs::read(path).map_err(|e| Error::read(path, e))?;
-    Ok(check_and_parse(path, &bytes, scope))
+    Ok(check_and_parse(path, &bytes, scope, true))
 }
 
-fn check_and_parse(path: &Path, bytes: &[u8], scope: &CheckScope) -> (ResultsCheck, Vec<Estimate>) {
+/// The check of `bytes` and, with `keep_estimates`, the estimates parsed.
+fn check_and_parse(
+    path: &Path,
+    bytes: &[u8],
+    scope: &CheckScope,
+    keep_estimates: bool,
+) -> (ResultsCheck, Vec<Estimate>) {
     let ground_truth_defect = (scope.dataset.images.values())
         .flat_map(|image| image.instances.iter())
         .map(|gt| orthonormal_defect(&gt.pose.rotation))
@@ -266,6 +290,7 @@ fn check_and_parse(path: &Path, bytes: &[u8], scope: &CheckScope) -> (ResultsChe
         objects: BTreeSet::new(),
         times_given: true,
         estimates: Vec::new(),
+        keep_estimates,
     };
     checker.file_name(path);
     let mut reader = csv::ReaderBuilder::new()
@@ -340,8 +365,9 @@ struct Checker<'a> {
     image_rows: BTreeMap<ImageId, (usize, u64)>,
     objects: BTreeSet<u32>,
     times_given: bool,
-    /// The estimates of the rows that parsed.
+    /// The estimates of the rows that parsed, when kept.
     estimates: Vec<Estimate>,
+    keep_estimates: bool,
 }
 
 impl Checker<'_> {
@@ -509,7 +535,9 @@ impl Checker<'_> {
         }
         self.objects.insert(estimate.obj_id);
         self.image_rows.entry(image).or_insert((0, line)).0 += 1;
-        self.estimates.push(estimate);
+        if self.keep_estimates {
+            self.estimates.push(estimate);
+        }
     }
 
     /// One problem per image with more estimates than the limit.

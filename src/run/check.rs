@@ -9,7 +9,10 @@ use super::{Backend, RunConfig, Task, scoring_setup};
 use crate::dataset::{Dataset, ImageId};
 use crate::error::{Error, Result};
 use crate::estimates::Estimate;
-use crate::estimates::check::{CheckScope, ProblemKind, ResultsCheck, check_and_parse_results};
+use crate::estimates::check::{
+    CheckScope, Problem, ProblemKind, ResultsCheck, check_and_parse_results, counts_line,
+    problem_count,
+};
 use crate::evaluation::detection::MAX_ESTIMATES_PER_IMAGE;
 
 /// Checks the results file of `config` (whose backend must be saved poses)
@@ -65,21 +68,16 @@ pub(super) fn check_and_parse_with(
 /// not to posebench; so are the kinds in `told` (which the run's own
 /// warnings tell).
 pub(super) fn check_warning(check: &ResultsCheck, told: &[ProblemKind]) -> Option<String> {
-    let mut check = check.clone();
-    check
-        .problems
-        .retain(|p| p.kind != ProblemKind::FileName && !told.contains(&p.kind));
-    let first = check.problems.first()?;
-    let verb = if check.problems.len() == 1 {
-        "does"
-    } else {
-        "do"
-    };
+    let problems: Vec<&Problem> = (check.problems.iter())
+        .filter(|p| p.kind != ProblemKind::FileName && !told.contains(&p.kind))
+        .collect();
+    let first = problems.first()?;
+    let verb = if problems.len() == 1 { "does" } else { "do" };
     Some(format!(
         "{} has {} that {verb} not stop scoring ({}); the first, {first}; posebench \
          check-results lists them all",
         check.path.display(),
-        check.problem_count(),
-        check.counts_line()
+        problem_count(problems.len()),
+        counts_line(problems.iter().copied())
     ))
 }

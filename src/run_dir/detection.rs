@@ -9,8 +9,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use super::format_number;
+use super::summary::check_format_version;
 use super::summary::{DatasetSummary, ModelSummary, PipelineSummary, PosesFile};
-use super::{FORMAT_VERSION, format_number};
 use crate::error::{Error, Result};
 
 /// The per-estimate table of a detection run.
@@ -230,16 +231,6 @@ pub fn parse_detection_summary(path: &Path, bytes: &[u8]) -> Result<DetectionSum
     }
     let summary: DetectionSummary = serde_json::from_slice(bytes)
         .map_err(|e| Error::data(path, format!("{e} (is this a posebench detection run?)")))?;
-    if summary.format_version > FORMAT_VERSION {
-        return Err(Error::data(
-            path,
-            format!(
-                "a run directory of format {}, and this posebench ({}) reads formats 1 to \
-                 {FORMAT_VERSION}: score it with a newer posebench",
-                summary.format_version,
-                env!("CARGO_PKG_VERSION")
-            ),
-        ));
-    }
+    check_format_version(path, summary.format_version)?;
     Ok(summary)
 }

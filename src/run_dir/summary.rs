@@ -318,6 +318,22 @@ pub fn read_summary(path: &Path) -> Result<Summary> {
     parse_summary(path, &read_file(path)?)
 }
 
+/// Refuses a run directory of a format newer than this posebench's
+/// (`path` names its `summary.json`), naming both.
+pub(super) fn check_format_version(path: &Path, format_version: u32) -> Result<()> {
+    if format_version <= FORMAT_VERSION {
+        return Ok(());
+    }
+    Err(Error::data(
+        path,
+        format!(
+            "a run directory of format {format_version}, and this posebench ({}) reads \
+             formats 1 to {FORMAT_VERSION}: score it with a newer posebench",
+            env!("CARGO_PKG_VERSION")
+        ),
+    ))
+}
+
 /// Parses the bytes of a `summary.json` (`path` names it in errors),
 /// refusing a format newer than this posebench's.
 pub fn parse_summary(path: &Path, bytes: &[u8]) -> Result<Summary> {
@@ -328,17 +344,7 @@ pub fn parse_summary(path: &Path, bytes: &[u8]) -> Result<Summary> {
     }
     let version: Version = serde_json::from_slice(bytes)
         .map_err(|e| Error::data(path, format!("malformed JSON: {e}")))?;
-    if version.format_version > FORMAT_VERSION {
-        return Err(Error::data(
-            path,
-            format!(
-                "a run directory of format {}, and this posebench ({}) reads formats 1 to \
-                 {FORMAT_VERSION}: score it with a newer posebench",
-                version.format_version,
-                env!("CARGO_PKG_VERSION")
-            ),
-        ));
-    }
+    check_format_version(path, version.format_version)?;
     if super::detection::is_detection_summary(bytes) {
         return Err(Error::data(
             path,
