@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use posebench::dataset::{ModelSet, open_dataset};
-use posebench::image_io::{read_depth_png, read_mask_png, read_rgb, write_mask_png};
+use posebench::image_io::{read_depth_image, read_mask_png, read_rgb, write_mask_png};
 use posebench::keypoints::KeypointsFile;
 use posebench::keypoints::{bounding_box_centre, farthest_point_sampling};
 use posebench::math::Point3;
@@ -82,7 +82,7 @@ fn samples(c: &mut Criterion) {
             dataset.images.par_iter().for_each(|(_, image)| {
                 let size = Some((image.camera.width, image.camera.height));
                 read_rgb(image.files.rgb.as_deref().unwrap(), size).unwrap();
-                read_depth_png(image.files.depth.as_deref().unwrap(), 1.0, size).unwrap();
+                read_depth_image(image.files.depth.as_deref().unwrap(), 1.0, size).unwrap();
                 for m in image.files.visible_masks.iter().flatten() {
                     read_mask_png(m, size).unwrap();
                 }

@@ -24,7 +24,7 @@ use crate::estimates::check::{CheckScope, check_results_bytes};
 use crate::estimates::{Estimate, open_bop_results, read_bop_results};
 use crate::evaluation::detection::{MAX_ESTIMATES_PER_IMAGE, evaluate_detection};
 use crate::evaluation::evaluate;
-use crate::image_io::{read_depth_png, read_mask_png, read_rgb, read_segnet_label};
+use crate::image_io::{read_depth_image, read_mask_png, read_rgb, read_segnet_label};
 use crate::job::journal::{JOURNAL_FILE, Journal, read_journal};
 use crate::keypoints::KeypointsFile;
 use crate::mesh::load_mesh;
@@ -130,7 +130,7 @@ impl FuzzTarget {
             FuzzTarget::ResultsCsv => {
                 let dataset = open_dataset(&write_fixture(dir, BOP_FIXTURE)?, FIXTURE_KIND)?;
                 let path = put(dir, "results.csv", data)?;
-                let settings = Protocol::BOP.settings(dataset.kind, 0);
+                let settings = Protocol::BOP.settings(&dataset, 0);
                 // The checks, the detection task's reader (repeated rows
                 // kept) and scoring, then the localization task's.
                 let images: BTreeSet<ImageId> = dataset.images.keys().copied().collect();
@@ -157,8 +157,8 @@ impl FuzzTarget {
             FuzzTarget::Png => {
                 let path = put(dir, "image.png", data)?;
                 // As the datasets read them (the camera's size), and of any size.
-                let sized = read_depth_png(&path, 0.1, Some((8, 6)));
-                let depth = read_depth_png(&path, 0.1, None);
+                let sized = read_depth_image(&path, 0.1, Some((8, 6)));
+                let depth = read_depth_image(&path, 0.1, None);
                 let mask = read_mask_png(&path, None);
                 let rgb = read_rgb(&path, None);
                 sized.and(depth).and(mask).and(rgb).map(drop)
@@ -200,7 +200,7 @@ impl FuzzTarget {
                 };
                 let estimates = ground_truth_estimates(&dataset);
                 for protocol in Protocol::all() {
-                    let mut settings = protocol.settings(dataset.kind, 0);
+                    let mut settings = protocol.settings(&dataset, 0);
                     settings.targets = dataset.target_set.clone();
                     evaluate(&dataset, &estimates, &dataset.root, &settings, &Silent)?;
                 }
@@ -264,7 +264,7 @@ fn write_fixture(dir: &Path, files: &[(&str, &str)]) -> Result<PathBuf> {
 /// every value the reader accepted (poses, cameras, models, symmetries).
 fn score_ground_truth(dataset: &Dataset) -> Result<()> {
     let estimates = ground_truth_estimates(dataset);
-    let settings = Protocol::BOP.settings(dataset.kind, 0);
+    let settings = Protocol::BOP.settings(dataset, 0);
     evaluate(dataset, &estimates, &dataset.root, &settings, &Silent).map(drop)
 }
 
@@ -291,7 +291,7 @@ fn ground_truth_estimates(dataset: &Dataset) -> Vec<Estimate> {
 fn write_fixture_run(dir: &Path) -> Result<PathBuf> {
     let dataset = open_dataset(&write_fixture(dir, BOP_FIXTURE)?, FIXTURE_KIND)?;
     let estimates = ground_truth_estimates(&dataset);
-    let settings = Protocol::BOP.settings(dataset.kind, 0);
+    let settings = Protocol::BOP.settings(&dataset, 0);
     let evaluation = evaluate(&dataset, &estimates, &dataset.root, &settings, &Silent)?;
     let run = dir.join("run");
     let files = run_files(&RunContext {
@@ -308,7 +308,7 @@ fn write_fixture_run(dir: &Path) -> Result<PathBuf> {
 }
 
 /// The kind the fixtures are read as (their folder names do not tell).
-const FIXTURE_KIND: Option<DatasetKind> = Some(DatasetKind::Lmo);
+const FIXTURE_KIND: Option<DatasetKind> = Some(DatasetKind::LMO);
 
 /// The files of [`BOP_FIXTURE`] that the BOP JSON target replaces.
 const BOP_FILES: &[&str] = &[

@@ -1,4 +1,5 @@
-//! PNG images of datasets: 16-bit depth, 8-bit masks and RGB, read and
+//! Images of datasets: 16-bit depth (PNG, or TIFF), 8-bit masks, RGB and
+//! grey images (PNG, JPEG, TIFF), read (PNG written) and
 //! written through the `image` crate, with errors that name the file and
 //! what is wrong with it.
 
@@ -52,15 +53,19 @@ fn decode(path: &Path, size: Option<(u32, u32)>) -> Result<DynamicImage> {
     reader.decode().map_err(cannot)
 }
 
-/// Reads a 16-bit depth PNG as millimetres (`value * depth_scale`; 0 where
+/// Reads a 16-bit depth image (PNG, or TIFF as ITODD's) as millimetres (`value * depth_scale`; 0 where
 /// there is no depth). `size` is the expected `(width, height)`.
-pub fn read_depth_png(path: &Path, depth_scale: f64, size: Option<(u32, u32)>) -> Result<Vec<f32>> {
+pub fn read_depth_image(
+    path: &Path,
+    depth_scale: f64,
+    size: Option<(u32, u32)>,
+) -> Result<Vec<f32>> {
     let image = decode(path, size)?;
     let DynamicImage::ImageLuma16(buffer) = image else {
         return Err(Error::data(
             path,
             format!(
-                "depth image is {:?}, expected a 16-bit single-channel PNG",
+                "depth image is {:?}, expected a 16-bit single-channel PNG or TIFF",
                 image.color()
             ),
         ));
@@ -209,12 +214,12 @@ mod tests {
     #[test]
     fn a_header_claiming_a_huge_image_is_refused_before_decoding() {
         let path = huge_header();
-        let e = read_depth_png(&path, 1.0, None).unwrap_err().to_string();
+        let e = read_depth_image(&path, 1.0, None).unwrap_err().to_string();
         assert!(
             e.contains("cannot decode image") && e.contains("limit"),
             "{e}"
         );
-        let e = read_depth_png(&path, 1.0, Some((640, 480)))
+        let e = read_depth_image(&path, 1.0, Some((640, 480)))
             .unwrap_err()
             .to_string();
         assert!(
@@ -232,8 +237,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("d.png");
         write_png_u16(&path, 4, 3, (0..12).collect()).unwrap();
-        assert_eq!(read_depth_png(&path, 0.5, Some((4, 3))).unwrap()[11], 5.5);
-        let e = read_depth_png(&path, 0.5, Some((3, 4)))
+        assert_eq!(read_depth_image(&path, 0.5, Some((4, 3))).unwrap()[11], 5.5);
+        let e = read_depth_image(&path, 0.5, Some((3, 4)))
             .unwrap_err()
             .to_string();
         assert!(e.contains("image is 4 x 3 but the camera is 3 x 4"), "{e}");

@@ -44,8 +44,10 @@ pub struct ProtocolRules {
 /// Which objects a protocol scores as symmetric.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SymmetricObjects {
-    /// The BOP toolkit's list of the dataset kind
-    /// ([`DatasetKind::bop_symmetric_object_ids`]).
+    /// The BOP toolkit's rule for the dataset
+    /// ([`Dataset::symmetric_object_ids`]: the catalogue's list, or the
+    /// objects with symmetries in the models info of a dataset of no known
+    /// name).
     BopListOfTheDataset,
     /// These ids, whatever the dataset.
     Ids(&'static [u32]),
@@ -468,23 +470,40 @@ impl Protocol {
 
     /// The target set this protocol's reference scores on a dataset of `kind`.
     pub fn reference_targets(self, kind: DatasetKind) -> TargetSet {
-        match (self.0.targets, kind) {
-            (ReferenceTargets::Bop19, _) => TargetSet::Bop19,
-            (ReferenceTargets::ClassicOrEveryFrame, DatasetKind::Lm) => TargetSet::Classic,
-            (ReferenceTargets::ClassicOrEveryFrame, DatasetKind::Lmo) => TargetSet::All,
+        match self.0.targets {
+            ReferenceTargets::Bop19 => TargetSet::Bop19,
+            ReferenceTargets::ClassicOrEveryFrame if kind == DatasetKind::LM => TargetSet::Classic,
+            ReferenceTargets::ClassicOrEveryFrame => TargetSet::All,
         }
     }
 
-    /// The settings of this protocol on a dataset of `kind`.
-    pub fn settings(self, kind: DatasetKind, seed: u64) -> ProtocolSettings {
+    /// Refuses a dataset this protocol is not defined on (the classic
+    /// protocols are LINEMOD's and Occlusion LINEMOD's).
+    pub fn check_dataset(self, kind: DatasetKind) -> Result<()> {
+        if self.0.targets == ReferenceTargets::ClassicOrEveryFrame && !kind.is_linemod() {
+            return Err(Error::setting(
+                "protocol",
+                self.name(),
+                format!(
+                    "is defined on LINEMOD and Occlusion LINEMOD (lm, lmo), not on {}; use bop",
+                    kind.name()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The settings of this protocol on `dataset`.
+    pub fn settings(self, dataset: &Dataset, seed: u64) -> ProtocolSettings {
         let rules = self.0;
+        let kind = dataset.kind;
         ProtocolSettings {
             protocol: self,
             model_set: rules.model_set,
             points: rules.points,
             adds_direction: rules.adds_direction,
             symmetric_object_ids: match rules.symmetric {
-                SymmetricObjects::BopListOfTheDataset => kind.bop_symmetric_object_ids(),
+                SymmetricObjects::BopListOfTheDataset => dataset.symmetric_object_ids(),
                 SymmetricObjects::Ids(ids) => ids.iter().copied().collect(),
             },
             far_estimates_infinite: rules.far_estimates_infinite,

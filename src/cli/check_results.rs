@@ -32,7 +32,7 @@ pub struct Args {
     #[arg(long, value_name = "SET", value_parser = parse_with(TargetSet::parse))]
     pub targets: Option<TargetSet>,
     /// Dataset kind (default: from the folder's name).
-    #[arg(long, value_name = "lm|lmo", value_parser = parse_with(DatasetKind::parse))]
+    #[arg(long, value_name = "KIND", value_parser = parse_with(DatasetKind::parse))]
     pub dataset_kind: Option<DatasetKind>,
     /// Only these scenes, comma-separated ids (default: all).
     #[arg(long, value_delimiter = ',', value_name = "IDS")]

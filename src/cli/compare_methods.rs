@@ -40,9 +40,10 @@ pub struct Args {
     dataset: Option<PathBuf>,
     /// Dataset kind of --dataset (default: from its name).
     ///
-    /// `lm` or `lmo`. Without it, the kind comes from the folder's name or its
-    /// posebench.json.
-    #[arg(long, value_name = "lm|lmo", value_parser = parse_with(DatasetKind::parse))]
+    /// A dataset of the BOP toolkit's catalogue (lm, lmo, tless, ycbv, ...,
+    /// or custom). Without it, the kind comes from the folder's name, its
+    /// posebench.json, or a models_eval/models_info.json (custom).
+    #[arg(long, value_name = "KIND", value_parser = parse_with(DatasetKind::parse))]
     dataset_kind: Option<DatasetKind>,
     /// Protocol of results files and --rescore.
     ///

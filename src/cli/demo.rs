@@ -89,8 +89,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let backend = args.method.backend(&spec)?;
     for (scene, kind, name) in [
-        (1, DatasetKind::Lm, "lm-style scene 000001"),
-        (2, DatasetKind::Lmo, "lmo-style scene 000002"),
+        (1, DatasetKind::LM, "lm-style scene 000001"),
+        (2, DatasetKind::LMO, "lmo-style scene 000002"),
     ] {
         let out = args.out.join(kind.name());
         let config = RunConfig {

@@ -49,9 +49,10 @@ struct DatasetArgs {
     dataset: PathBuf,
     /// Dataset kind (default: from the folder's name).
     ///
-    /// `lm` or `lmo`. Without it, the kind comes from the folder's name or its
-    /// posebench.json.
-    #[arg(long, value_name = "lm|lmo", value_parser = super::run_eval::parse_with(posebench::dataset::DatasetKind::parse))]
+    /// A dataset of the BOP toolkit's catalogue (lm, lmo, tless, ycbv, ...,
+    /// or custom). Without it, the kind comes from the folder's name, its
+    /// posebench.json, or a models_eval/models_info.json (custom).
+    #[arg(long, value_name = "KIND", value_parser = super::run_eval::parse_with(posebench::dataset::DatasetKind::parse))]
     dataset_kind: Option<DatasetKind>,
 }
 

@@ -91,8 +91,11 @@ pub struct Args {
     pub models: Option<PathBuf>,
     /// Dataset kind (default: from the folder's name).
     ///
-    /// `lm` or `lmo`; it decides the symmetric objects.
-    #[arg(long, value_name = "lm|lmo", value_parser = parse_with(DatasetKind::parse))]
+    /// A dataset of the BOP toolkit's catalogue (lm, lmo, tless, tudl,
+    /// icbin, itodd, hb, ycbv, hope, ...; `custom`: symmetric objects from
+    /// models_eval/models_info.json); it decides the symmetric objects and
+    /// the split folders.
+    #[arg(long, value_name = "KIND", value_parser = parse_with(DatasetKind::parse))]
     pub dataset_kind: Option<DatasetKind>,
     /// Seed of every random draw.
     ///

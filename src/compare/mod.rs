@@ -289,12 +289,32 @@ impl Table {
     }
 }
 
-/// The benchmark table a dataset kind goes into.
-pub fn benchmark_of(kind: DatasetKind) -> Benchmark {
-    match kind {
-        DatasetKind::Lm => Benchmark::Linemod,
-        DatasetKind::Lmo => Benchmark::Occlusion,
+/// The benchmark table a dataset kind goes into, where there is one.
+pub fn benchmark_of(kind: DatasetKind) -> Option<Benchmark> {
+    if kind == DatasetKind::LM {
+        Some(Benchmark::Linemod)
+    } else if kind == DatasetKind::LMO {
+        Some(Benchmark::Occlusion)
+    } else {
+        None
     }
+}
+
+/// Refuses runs on a dataset that has no benchmark table, naming them.
+fn check_benchmarks(runs: &[RunDirectory]) -> Result<()> {
+    let lacking: Vec<String> = runs
+        .iter()
+        .filter(|r| benchmark_of(r.kind).is_none())
+        .map(|r| format!("{} ({})", r.dir.display(), r.kind))
+        .collect();
+    if lacking.is_empty() {
+        return Ok(());
+    }
+    Err(Error::Config(format!(
+        "compare-methods has per-object tables for LINEMOD (lm) and Occlusion LINEMOD (lmo) only; \
+         these runs are on other datasets: {}",
+        lacking.join(", ")
+    )))
 }
 
 /// The ablation tables of `runs` (each labelled by what it leaves out, as
@@ -304,12 +324,13 @@ pub fn benchmark_of(kind: DatasetKind) -> Benchmark {
 /// published columns. The runs of a table must be scored under the same
 /// rules, as in [`compare`].
 pub fn ablation(runs: &[RunDirectory], settings: &CompareSettings) -> Result<Vec<Table>> {
+    check_benchmarks(runs)?;
     [Benchmark::Linemod, Benchmark::Occlusion]
         .into_iter()
         .filter_map(|benchmark| {
             let runs: Vec<&RunDirectory> = runs
                 .iter()
-                .filter(|r| benchmark_of(r.kind) == benchmark)
+                .filter(|r| benchmark_of(r.kind) == Some(benchmark))
                 .collect();
             (!runs.is_empty())
                 .then(|| build_table(TableKind::Ablation, benchmark, &[], &[], &runs, settings))
@@ -323,13 +344,14 @@ pub fn compare(
     runs: &[RunDirectory],
     settings: &CompareSettings,
 ) -> Result<Vec<Table>> {
+    check_benchmarks(runs)?;
     let findings = check(published);
     [Benchmark::Linemod, Benchmark::Occlusion]
         .into_iter()
         .map(|benchmark| {
             let runs: Vec<&RunDirectory> = runs
                 .iter()
-                .filter(|r| benchmark_of(r.kind) == benchmark)
+                .filter(|r| benchmark_of(r.kind) == Some(benchmark))
                 .collect();
             build_table(
                 TableKind::Comparison,

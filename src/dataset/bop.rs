@@ -1,10 +1,15 @@
-//! The BOP dataset layout (`lm`, `lmo`, and the project's synthetic data).
+//! The BOP dataset layout (every dataset of the catalogue, a BOP folder of
+//! another name, and the project's synthetic data).
 //!
-//! Files read: `models/models_info.json` and `models/obj_{id:06}.ply`,
-//! `models_eval/` (optional, same files), `camera.json` (optional image
-//! size), `test_targets_bop19.json`, and per target scene
-//! `test/{scene:06}/scene_gt.json`, `scene_gt_info.json` (optional: visible
-//! fractions) and `scene_camera.json`.
+//! Files read, with the names the dataset's [`DatasetParams`] give:
+//! `models/models_info.json` and `models/obj_{id:06}.ply`, `models_eval/`
+//! (optional, same files), the camera file (`camera.json`,
+//! `camera_primesense.json`; optional, the image size), the targets file,
+//! and per target scene of the split folder (`test`, `test_primesense`)
+//! `scene_gt.json`, `scene_gt_info.json` (optional: visible fractions) and
+//! `scene_camera.json` (per-image `cam_K` and `depth_scale`), or their
+//! `_{sensor}` names in a multi-sensor layout; the images of the evaluated
+//! modality (`rgb/`, `gray/`), `depth/` and `mask_visib/`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -15,8 +20,8 @@ use serde::de::DeserializeOwned;
 use super::records::{CameraRecord, ModelInfoRecord, PoseRecord, camera_matrix, gt_pose, parse_id};
 use super::targets::{TargetRecord, TargetSet, targets_from_records};
 use super::{
-    Dataset, DatasetKind, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId, ObjectInfo,
-    ObjectModel, Split, Target, existing, read_provenance,
+    Dataset, DatasetKind, DatasetParams, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId,
+    ImageLayout, ObjectInfo, ObjectModel, Split, Target, existing, read_provenance,
 };
 use crate::error::{Error, Result, read_file};
 use crate::math::Camera;
@@ -100,24 +105,18 @@ impl DatasetReader for BopReader {
                         label: provenance
                             .as_ref()
                             .and_then(|p| p.object_names.get(&id).cloned()),
+                        catalogue_name: kind.object_name(id),
                     },
                 )
             })
             .collect::<BTreeMap<_, _>>();
 
-        let size_path = root.join("camera.json");
-        let (width, height) = if size_path.is_file() {
-            let size: ImageSizeRecord = read_json(&size_path)?;
-            (size.width, size.height)
-        } else {
-            let lm = Camera::linemod();
-            (lm.width, lm.height)
-        };
-
+        let params = kind.params();
+        let size = image_size(root, params)?;
         let mut images = BTreeMap::new();
         let targets = match split {
-            Split::Test => read_test_targets(root, &objects, width, height, &mut images)?,
-            Split::Train => read_train_targets(root, width, height, &mut images)?,
+            Split::Test => read_test_targets(root, params, &objects, size, &mut images)?,
+            Split::Train => read_train_targets(root, params, size, &mut images)?,
         };
         Ok(Dataset {
             root: root.to_path_buf(),
@@ -136,12 +135,31 @@ impl DatasetReader for BopReader {
     }
 }
 
+/// The image size `(width, height)`: the dataset's camera file's, else the
+/// catalogue's.
+fn image_size(root: &Path, params: &DatasetParams) -> Result<(u32, u32)> {
+    let path = root.join(params.camera_file);
+    if path.is_file() {
+        let size: ImageSizeRecord = read_json(&path)?;
+        return Ok((size.width, size.height));
+    }
+    params.image_size.ok_or_else(|| {
+        Error::read(
+            &path,
+            std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                "a dataset of no known name needs its camera file for the image size",
+            ),
+        )
+    })
+}
+
 /// Reads the scenes that `test_targets_bop19.json` names, and its targets.
 fn read_test_targets(
     root: &Path,
+    params: &DatasetParams,
     objects: &BTreeMap<u32, ObjectInfo>,
-    width: u32,
-    height: u32,
+    size: (u32, u32),
     images: &mut BTreeMap<ImageId, ImageGt>,
 ) -> Result<Vec<Target>> {
     let targets_path = root.join(TARGETS_FILE);
@@ -149,12 +167,13 @@ fn read_test_targets(
     let mut scene_ids: Vec<u32> = target_records.iter().map(|t| t.scene_id).collect();
     scene_ids.sort_unstable();
     scene_ids.dedup();
+    let split_dir = root.join(params.test_split);
     for scene_id in scene_ids {
         read_scene(
-            &root.join("test").join(format!("{scene_id:06}")),
+            &split_dir.join(format!("{scene_id:06}")),
             scene_id,
-            width,
-            height,
+            &params.images,
+            size,
             images,
         )?;
     }
@@ -165,11 +184,12 @@ fn read_test_targets(
 /// visible (or of unknown visibility) is a target.
 fn read_train_targets(
     root: &Path,
-    width: u32,
-    height: u32,
+    params: &DatasetParams,
+    size: (u32, u32),
     images: &mut BTreeMap<ImageId, ImageGt>,
 ) -> Result<Vec<Target>> {
-    let dir = root.join(Split::Train.name());
+    let dir = root.join(params.train_split);
+    let gt_file = params.images.scene_file("scene_gt");
     let entries = std::fs::read_dir(&dir).map_err(|e| Error::read(&dir, e))?;
     let mut scene_ids = Vec::new();
     for entry in entries {
@@ -178,7 +198,7 @@ fn read_train_targets(
             .file_name()
             .to_str()
             .and_then(|n| n.parse::<u32>().ok())
-            && entry.path().join("scene_gt.json").is_file()
+            && entry.path().join(&gt_file).is_file()
         {
             scene_ids.push(id);
         }
@@ -187,15 +207,15 @@ fn read_train_targets(
     if scene_ids.is_empty() {
         return Err(Error::data(
             &dir,
-            "has no scene folder with a scene_gt.json",
+            format!("has no scene folder with a {gt_file}"),
         ));
     }
     for &scene_id in &scene_ids {
         read_scene(
             &dir.join(format!("{scene_id:06}")),
             scene_id,
-            width,
-            height,
+            &params.images,
+            size,
             images,
         )?;
     }
@@ -221,19 +241,19 @@ fn read_train_targets(
 fn read_scene(
     dir: &Path,
     scene_id: u32,
-    width: u32,
-    height: u32,
+    layout: &ImageLayout,
+    (width, height): (u32, u32),
     images: &mut BTreeMap<ImageId, ImageGt>,
 ) -> Result<()> {
-    let gt_path = dir.join("scene_gt.json");
+    let gt_path = dir.join(layout.scene_file("scene_gt"));
     let gt: BTreeMap<String, Vec<PoseRecord>> = read_json(&gt_path)?;
-    let info_path: PathBuf = dir.join("scene_gt_info.json");
+    let info_path: PathBuf = dir.join(layout.scene_file("scene_gt_info"));
     let info: Option<BTreeMap<String, Vec<GtInfoRecord>>> = if info_path.is_file() {
         Some(read_json(&info_path)?)
     } else {
         None
     };
-    let camera_path = dir.join("scene_camera.json");
+    let camera_path = dir.join(layout.scene_file("scene_camera"));
     let cameras: BTreeMap<String, CameraRecord> = read_json(&camera_path)?;
     for (key, records) in gt {
         let im_id = parse_id(&gt_path, &key)?;
@@ -286,17 +306,18 @@ fn read_scene(
             });
         }
         let name = format!("{im_id:06}");
+        let image_dir = dir.join(layout.folder(layout.modality));
+        let masks_dir = dir.join(layout.folder("mask_visib"));
         let files = ImageFiles {
-            rgb: existing(dir.join("rgb").join(format!("{name}.png")))
-                .or_else(|| existing(dir.join("rgb").join(format!("{name}.jpg")))),
-            depth: existing(dir.join("depth").join(format!("{name}.png"))),
+            rgb: existing(image_dir.join(format!("{name}.{}", layout.image_ext)))
+                .or_else(|| existing(image_dir.join(format!("{name}.png"))))
+                .or_else(|| existing(image_dir.join(format!("{name}.jpg")))),
+            depth: existing(
+                dir.join(layout.folder("depth"))
+                    .join(format!("{name}.{}", layout.depth_ext)),
+            ),
             visible_masks: (0..instances.len())
-                .map(|gt_id| {
-                    existing(
-                        dir.join("mask_visib")
-                            .join(format!("{name}_{gt_id:06}.png")),
-                    )
-                })
+                .map(|gt_id| existing(masks_dir.join(format!("{name}_{gt_id:06}.png"))))
                 .collect(),
         };
         images.insert(

@@ -66,6 +66,7 @@ impl DatasetReader for LinemodPreprocessedReader {
                     full: ObjectModel { path, info },
                     eval: None,
                     label: None,
+                    catalogue_name: kind.object_name(id),
                 },
             );
         }

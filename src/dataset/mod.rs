@@ -2,12 +2,14 @@
 //! targets, read from a folder by one [`DatasetReader`] per layout.
 //!
 //! Readers:
-//! - [`BopReader`]: BOP datasets (`lm`, `lmo`, and the project's own
-//!   synthetic data), `models/`, `models_eval/`, `test/<scene>/`.
+//! - [`BopReader`]: BOP datasets (every dataset of the catalogue, a BOP
+//!   folder of another name, and the project's own synthetic data),
+//!   `models/`, `models_eval/`, `<split>/<scene>/`.
 //! - [`LinemodPreprocessedReader`]: DenseFusion's `Linemod_preprocessed`.
 //!
-//! [`open_dataset`] detects the layout. The LINEMOD catalogue (kinds,
-//! symmetric objects, names) is in `catalogue`, the records both layouts
+//! [`open_dataset`] detects the layout. The catalogue of datasets (their
+//! parameters as the BOP toolkit gives them, symmetric objects, names) is
+//! in `catalogue`, the records both layouts
 //! write in `records`, `posebench.json` in `provenance`.
 
 mod bop;
@@ -19,7 +21,10 @@ mod records;
 mod targets;
 
 pub use bop::{BopReader, TARGETS_FILE};
-pub use catalogue::{DatasetKind, linemod_object_name};
+pub use catalogue::{
+    CUSTOM, DATASETS, DatasetKind, DatasetParams, IdRanges, ImageLayout, SymmetricObjectsSource,
+    linemod_object_name,
+};
 pub use linemod_preprocessed::LinemodPreprocessedReader;
 pub use provenance::{PROVENANCE_FILE, Provenance, read_provenance};
 pub use targets::{TargetSet, parse_split_list, parse_targets_file, select_targets};
@@ -30,7 +35,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::image_io::{RgbImage, read_depth_png, read_mask_png, read_rgb};
+use crate::image_io::{RgbImage, read_depth_image, read_mask_png, read_rgb};
 use crate::math::{Camera, Pose, Vector3};
 
 /// A continuous rotational symmetry of a model (BOP `symmetries_continuous`).
@@ -93,6 +98,8 @@ pub struct ObjectInfo {
     pub eval: Option<ObjectModel>,
     /// The dataset's own name for the object, where it gives one.
     pub label: Option<String>,
+    /// The name papers give the object, where the catalogue has it.
+    pub catalogue_name: Option<&'static str>,
 }
 
 impl ObjectInfo {
@@ -105,13 +112,14 @@ impl ObjectInfo {
         }
     }
 
-    /// A display name: the dataset's own name, else the LINEMOD name where
-    /// the id has one, else `obj_ID`.
+    /// A display name: the dataset's own name, else the catalogue's name
+    /// where it has one, else `obj_ID`.
     pub fn name(&self) -> String {
         if let Some(label) = &self.label {
             return label.clone();
         }
-        linemod_object_name(self.id).map_or_else(|| format!("obj_{:06}", self.id), str::to_string)
+        self.catalogue_name
+            .map_or_else(|| format!("obj_{:06}", self.id), str::to_string)
     }
 }
 
@@ -138,7 +146,7 @@ pub struct GtInstance {
 /// The image files of one image that exist in the dataset.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ImageFiles {
-    /// The colour image.
+    /// The colour image (the grey one of a grey dataset, such as ITODD).
     pub rgb: Option<PathBuf>,
     /// The depth image (16-bit PNG, units of the camera's `depth_scale`).
     pub depth: Option<PathBuf>,
@@ -195,7 +203,7 @@ impl ImageGt {
                 id.scene_id, id.im_id
             ))
         })?;
-        read_depth_png(path, self.camera.depth_scale, Some(self.size()))
+        read_depth_image(path, self.camera.depth_scale, Some(self.size()))
     }
 
     /// Decodes the visible mask of instance `gt_id`.
@@ -255,7 +263,7 @@ pub struct Dataset {
     pub root: PathBuf,
     /// The reader that read it (`bop`, `linemod_preprocessed`).
     pub format: &'static str,
-    /// The LINEMOD variant.
+    /// Which dataset of the catalogue it is.
     pub kind: DatasetKind,
     /// Objects by id.
     pub objects: BTreeMap<u32, ObjectInfo>,
@@ -305,6 +313,39 @@ impl Dataset {
         out
     }
 
+    /// The objects ADD(-S) scores with ADD-S under the BOP toolkit's rule:
+    /// the catalogue's list for the dataset, or, for a dataset of no known
+    /// name, the objects whose evaluation model (the full one where there is
+    /// none) has symmetries in its models-info file.
+    pub fn symmetric_object_ids(&self) -> BTreeSet<u32> {
+        match self.kind.listed_symmetric_object_ids() {
+            Some(ids) => ids,
+            None => self
+                .objects
+                .values()
+                .filter(|o| {
+                    let info = &o.model(ModelSet::Eval).0.info;
+                    !(info.symmetries_discrete.is_empty() && info.symmetries_continuous.is_empty())
+                })
+                .map(|o| o.id)
+                .collect(),
+        }
+    }
+
+    /// Where [`Dataset::symmetric_object_ids`] comes from, in words.
+    pub fn symmetric_objects_source(&self) -> String {
+        match self.kind.params().symmetric {
+            SymmetricObjectsSource::Listed(_) => format!(
+                "the BOP toolkit's list for {} (dataset_params.py)",
+                self.kind.name()
+            ),
+            SymmetricObjectsSource::ModelsInfo => {
+                "the objects with symmetries in models_eval/models_info.json (a dataset of no known name)"
+                    .to_string()
+            }
+        }
+    }
+
     /// Keeps only the images and targets of the given scenes.
     pub fn retain_scenes(&mut self, scenes: &BTreeSet<u32>) {
         self.images.retain(|id, _| scenes.contains(&id.scene_id));
@@ -326,8 +367,9 @@ pub trait DatasetReader: Sync {
 pub const DATASET_READERS: &[&dyn DatasetReader] = &[&LinemodPreprocessedReader, &BopReader];
 
 /// Opens the test split of a dataset folder: detects its layout and its
-/// kind (from the folder name, else its `posebench.json`, unless `kind` is
-/// given).
+/// kind (unless `kind` is given: from the folder name, else its
+/// `posebench.json`, else [`DatasetKind::CUSTOM`] for a BOP folder with
+/// `models_eval/models_info.json`).
 pub fn open_dataset(root: &Path, kind: Option<DatasetKind>) -> Result<Dataset> {
     open_dataset_split(root, kind, Split::Test)
 }
@@ -352,20 +394,35 @@ pub fn open_dataset_split(root: &Path, kind: Option<DatasetKind>, split: Split) 
         None => read_provenance(root)?
             .and_then(|p| p.kind.as_deref().and_then(|k| DatasetKind::parse(k).ok())),
     };
+    let custom = reader.name() == BopReader.name()
+        && root.join("models_eval").join("models_info.json").is_file();
     let kind = match kind {
         Some(kind) => kind,
+        None if custom => DatasetKind::CUSTOM,
         None => {
+            let names: Vec<&str> = DATASETS.iter().map(|p| p.name).collect();
             return Err(Error::NeedsSetting {
                 message: format!(
-                    "cannot tell the dataset kind from the folder name '{}'",
+                    "cannot tell the dataset kind from the folder name '{}', and it has no \
+                     models_eval/models_info.json to read the symmetric objects from",
                     root.file_name()
                         .map(|n| n.to_string_lossy().into_owned())
                         .unwrap_or_default()
                 ),
                 setting: "dataset kind",
-                remedy: "lm or lmo".to_string(),
+                remedy: names.join(", "),
             });
         }
     };
+    if let Some(why) = kind.params().unreadable {
+        return Err(Error::data(
+            root,
+            format!(
+                "posebench cannot read {} ({}): {why}",
+                kind.name(),
+                kind.params().title
+            ),
+        ));
+    }
     reader.read(root, kind, split)
 }

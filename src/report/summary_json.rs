@@ -57,6 +57,7 @@ pub(super) fn dataset_summary(dataset: &Dataset) -> DatasetSummary {
         path: Some(dataset.root.display().to_string()),
         format: dataset.format.to_string(),
         kind: dataset.kind.name().to_string(),
+        bop_symmetric_objects: Some(dataset.symmetric_objects_source()),
         split: dataset.split.name().to_string(),
         depth: dataset.provenance.as_ref().map(|p| p.depth.clone()),
         provenance: dataset.provenance.as_ref().map(|p| p.generator.clone()),

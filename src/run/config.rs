@@ -333,7 +333,7 @@ mod tests {
         }));
         method.refiners.push(Refiner::Icp(Default::default()));
         RunConfig {
-            dataset_kind: Some(DatasetKind::Lmo),
+            dataset_kind: Some(DatasetKind::LMO),
             scenes: vec![2],
             ..RunConfig::new("data/synth", Backend::Method(Box::new(method)))
         }

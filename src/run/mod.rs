@@ -434,7 +434,8 @@ impl Prepared {
 /// read), so that one config scores alike wherever it is scored.
 pub fn scoring_setup(config: &RunConfig) -> Result<(Dataset, ProtocolSettings)> {
     let mut dataset = open_dataset(&config.dataset, config.dataset_kind)?;
-    let mut protocol = config.protocol.settings(dataset.kind, config.seed);
+    config.protocol.check_dataset(dataset.kind)?;
+    let mut protocol = config.protocol.settings(&dataset, config.seed);
     if let Some(rule) = config.misses {
         protocol.misses = rule;
     }

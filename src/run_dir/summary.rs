@@ -105,8 +105,13 @@ pub struct DatasetSummary {
     /// The layout (`bop`, `linemod_preprocessed`).
     #[serde(default)]
     pub format: String,
-    /// The kind (`lm`, `lmo`).
+    /// The kind: a dataset of the catalogue (`lm`, `lmo`, `tless`, ...) or
+    /// `custom`.
     pub kind: String,
+    /// Where the symmetric objects of the BOP rule come from: the BOP
+    /// toolkit's list for the kind, or a custom dataset's models info.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bop_symmetric_objects: Option<String>,
     /// The split (`test`, `train`).
     #[serde(default)]
     pub split: String,

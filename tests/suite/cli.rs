@@ -308,7 +308,9 @@ fn bad_input_gives_a_one_line_error_naming_the_file_and_no_output() {
     assert_bad_input(&tmp.path().join("nowhere"), &csv, &out, &["nowhere"]);
     let unnamed = broken("kind", &|_| {}).parent().unwrap().join("unnamed");
     std::fs::rename(tmp.path().join("kind/lmo"), &unnamed).unwrap();
-    assert_bad_input(&unnamed, &csv, &out, &["--dataset-kind"]);
+    // Without models_eval/ nothing says which objects are symmetric.
+    std::fs::remove_dir_all(unnamed.join("models_eval")).unwrap();
+    assert_bad_input(&unnamed, &csv, &out, &["--dataset-kind", "models_eval"]);
 }
 
 #[test]

@@ -511,7 +511,7 @@ fn areas_under_the_accuracy_curves_are_compared_and_older_runs_lack_them() {
     };
     let csv = common::megapose_csv(&shared);
     let dataset = open_dataset(&shared.join("lmo"), None).unwrap();
-    let settings = Protocol::BOP.settings(dataset.kind, 0);
+    let settings = Protocol::BOP.settings(&dataset, 0);
     let estimates = read_bop_results(&csv).unwrap();
     let ev = evaluate(
         &dataset,

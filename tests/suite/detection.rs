@@ -30,7 +30,7 @@ fn score_estimates(
     images: &BTreeSet<ImageId>,
     estimates: Vec<Estimate>,
 ) -> DetectionEvaluation {
-    let settings = Protocol::BOP.settings(dataset.kind, 0);
+    let settings = Protocol::BOP.settings(dataset, 0);
     evaluate_detection(
         dataset,
         &settings,
@@ -43,7 +43,7 @@ fn score_estimates(
 }
 
 fn score(dataset: &Dataset, csv: &Path) -> DetectionEvaluation {
-    let settings = Protocol::BOP.settings(dataset.kind, 0);
+    let settings = Protocol::BOP.settings(dataset, 0);
     evaluate_detection(
         dataset,
         &settings,

@@ -125,24 +125,10 @@ fn both_readers_give_identical_scores_for_the_same_poses() {
         let tmp = tempfile::tempdir().unwrap();
         let lp = open_dataset(&write_tree(&shared, tmp.path(), model_folder), None).unwrap();
         assert_eq!(lp.format, "linemod_preprocessed");
-        assert_eq!(lp.kind, DatasetKind::Lm);
+        assert_eq!(lp.kind, DatasetKind::LM);
         assert_eq!(lp.targets.len(), bop.targets.len());
-        let a = evaluate(
-            &bop,
-            &estimates,
-            &csv,
-            &protocol.settings(bop.kind, 3),
-            &Silent,
-        )
-        .unwrap();
-        let b = evaluate(
-            &lp,
-            &remapped,
-            &csv,
-            &protocol.settings(lp.kind, 3),
-            &Silent,
-        )
-        .unwrap();
+        let a = evaluate(&bop, &estimates, &csv, &protocol.settings(&bop, 3), &Silent).unwrap();
+        let b = evaluate(&lp, &remapped, &csv, &protocol.settings(&lp, 3), &Silent).unwrap();
         assert!(a.evaluated.len() > 1000);
         assert_same_scores(&a, &b);
     }

@@ -8,6 +8,7 @@ mod bop_layout;
 mod check_results;
 mod cli;
 mod compare;
+mod datasets;
 mod detection;
 mod fuzz_corpus;
 mod layering;

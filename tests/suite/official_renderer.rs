@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use posebench::dataset::open_dataset;
 use posebench::estimates::read_bop_results;
 use posebench::evaluation::evaluate;
-use posebench::image_io::read_depth_png;
+use posebench::image_io::read_depth_image;
 use posebench::prepare::render_gt::render_ground_truth;
 use posebench::progress::Silent;
 use posebench::protocol::Protocol;
@@ -67,7 +67,7 @@ fn vsd_on_the_official_depth_equals_the_official_errors_and_ar_vsd() {
         &dataset,
         &read_bop_results(&csv).unwrap(),
         &csv,
-        &Protocol::BOP.settings(dataset.kind, 0),
+        &Protocol::BOP.settings(&dataset, 0),
         &Silent,
     )
     .unwrap();
@@ -130,11 +130,11 @@ fn render_gt_reproduces_the_official_renderers_depth() {
     let mut images = 0;
     for entry in std::fs::read_dir(&official_dir).unwrap() {
         let path = entry.unwrap().path();
-        let official = read_depth_png(&path, 1.0, None).unwrap();
+        let official = read_depth_image(&path, 1.0, None).unwrap();
         let ours_path = out
             .join("test/000002/depth")
             .join(path.file_name().unwrap());
-        let ours = read_depth_png(&ours_path, 1.0, None).unwrap();
+        let ours = read_depth_image(&ours_path, 1.0, None).unwrap();
         assert_eq!(official.len(), ours.len(), "{}", path.display());
         for (&theirs, &mine) in official.iter().zip(&ours) {
             if theirs > 0.0 || mine > 0.0 {

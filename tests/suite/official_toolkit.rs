@@ -15,13 +15,13 @@ use posebench::protocol::Protocol;
 
 fn run(shared: &Path, csv: &Path, protocol: Protocol) -> Evaluation {
     let dataset = open_dataset(&shared.join("lmo"), None).unwrap();
-    assert_eq!(dataset.kind, DatasetKind::Lmo);
+    assert_eq!(dataset.kind, DatasetKind::LMO);
     let estimates = read_bop_results(csv).unwrap();
     evaluate(
         &dataset,
         &estimates,
         csv,
-        &protocol.settings(dataset.kind, 0),
+        &protocol.settings(&dataset, 0),
         &Silent,
     )
     .unwrap()

@@ -177,7 +177,7 @@ fn synthetic_dataset_is_read_back_and_its_ground_truth_scores_one_everywhere() {
         assert!(image.files.visible_masks.iter().all(Option::is_some));
     }
     for protocol in Protocol::all() {
-        let settings = protocol.settings(dataset.kind, 0);
+        let settings = protocol.settings(&dataset, 0);
         let ev = evaluate(
             &dataset,
             &ground_truth_estimates(&dataset),
@@ -403,7 +403,7 @@ fn oracle_vsd(
 fn vsd_agrees_with_a_direct_per_pixel_implementation() {
     let root = synth();
     let dataset = open_dataset(root, None).unwrap();
-    let settings = Protocol::BOP.settings(dataset.kind, 0);
+    let settings = Protocol::BOP.settings(&dataset, 0);
     // Three estimates of the lm-style scene, each off by a few degrees and mm.
     let mut estimates = Vec::new();
     for (i, (&image, gt)) in dataset
@@ -435,7 +435,7 @@ fn vsd_agrees_with_a_direct_per_pixel_implementation() {
         let camera = &image.camera;
         let model = &ev.models[&e.obj_id];
         let test: Vec<f64> =
-            posebench::image_io::read_depth_png(image.files.depth.as_ref().unwrap(), 1.0, None)
+            posebench::image_io::read_depth_image(image.files.depth.as_ref().unwrap(), 1.0, None)
                 .unwrap()
                 .into_iter()
                 .map(f64::from)
@@ -679,7 +679,7 @@ fn empty_masks_and_missing_depth_are_recorded_failures_and_faceless_models_are_r
         posebench::image_io::read_mask_png(&scene.join("mask_visib/000001_000000.png"), None)
             .unwrap();
     let mut depth =
-        posebench::image_io::read_depth_png(&scene.join("depth/000001.png"), 1.0, None).unwrap();
+        posebench::image_io::read_depth_image(&scene.join("depth/000001.png"), 1.0, None).unwrap();
     for (d, m) in depth.iter_mut().zip(&mask) {
         if *m {
             *d = 0.0;

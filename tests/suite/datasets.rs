@@ -1,0 +1,119 @@
+//! Datasets beyond LINEMOD: the catalogue's kinds and a BOP folder of no
+//! known name, read with the symmetric objects its models info records.
+
+use std::path::Path;
+
+use posebench::dataset::{DatasetKind, open_dataset};
+use posebench::protocol::Protocol;
+
+use crate::common;
+
+/// A copy of the shared LM-O data under another folder name.
+fn renamed_lmo(shared: &Path, tmp: &Path, name: &str) -> std::path::PathBuf {
+    let root = tmp.join(name);
+    common::copy_tree(&shared.join("lmo"), &root);
+    root
+}
+
+#[test]
+fn a_folder_of_no_known_name_takes_its_symmetric_objects_from_models_info() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let root = renamed_lmo(&shared, tmp.path(), "scans");
+    let dataset = open_dataset(&root, None).unwrap();
+    assert_eq!(dataset.kind, DatasetKind::CUSTOM);
+    // LM-O's models_eval records discrete symmetries for eggbox and glue
+    // only: the toolkit's own list for lmo.
+    assert_eq!(dataset.symmetric_object_ids(), [10, 11].into());
+    assert!(dataset.symmetric_objects_source().contains("models_info"));
+
+    // Scored alike to the lmo folder: the same errors and scores.
+    let csv = common::megapose_csv(&shared);
+    let (custom_out, lmo_out) = (tmp.path().join("custom"), tmp.path().join("lmo-run"));
+    common::run_eval_poses(&root, &csv, &custom_out, &[]);
+    common::run_eval_poses(&shared.join("lmo"), &csv, &lmo_out, &[]);
+    assert_eq!(
+        std::fs::read(custom_out.join("errors.csv")).unwrap(),
+        std::fs::read(lmo_out.join("errors.csv")).unwrap()
+    );
+    let (custom, lmo) = (
+        common::json(&custom_out.join("summary.json")),
+        common::json(&lmo_out.join("summary.json")),
+    );
+    assert_eq!(custom["dataset"]["kind"], "custom");
+    assert!(
+        custom["dataset"]["bop_symmetric_objects"]
+            .as_str()
+            .unwrap()
+            .contains("models_eval/models_info.json")
+    );
+    assert!(
+        lmo["dataset"]["bop_symmetric_objects"]
+            .as_str()
+            .unwrap()
+            .contains("list for lmo")
+    );
+    assert_eq!(custom["bop19"], lmo["bop19"]);
+    assert_eq!(custom["criteria"], lmo["criteria"]);
+
+    // Without symmetries recorded, no object is symmetric: eggbox and glue
+    // are scored with ADD, and MSSD has no symmetry to use.
+    let info_path = root.join("models_eval/models_info.json");
+    let mut info = common::json(&info_path);
+    for record in info.as_object_mut().unwrap().values_mut() {
+        record
+            .as_object_mut()
+            .unwrap()
+            .remove("symmetries_discrete");
+    }
+    std::fs::write(&info_path, serde_json::to_vec(&info).unwrap()).unwrap();
+    let plain = open_dataset(&root, None).unwrap();
+    assert!(plain.symmetric_object_ids().is_empty());
+    let settings = Protocol::BOP.settings(&plain, 0);
+    assert!(settings.symmetric_object_ids.is_empty());
+    let plain_out = tmp.path().join("plain");
+    common::run_eval_poses(&root, &csv, &plain_out, &[]);
+    let plain = common::json(&plain_out.join("summary.json"));
+    assert_eq!(
+        plain["protocol_settings"]["symmetric_object_ids"],
+        serde_json::json!([])
+    );
+    let ar = |s: &serde_json::Value| s["bop19"]["ar_mssd"].as_f64().unwrap();
+    assert!(ar(&plain) < ar(&lmo), "{} vs {}", ar(&plain), ar(&lmo));
+}
+
+#[test]
+fn a_named_kind_overrides_the_folder_name_and_classic_protocols_stay_on_linemod() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let root = renamed_lmo(&shared, tmp.path(), "scans");
+    let dataset = open_dataset(&root, Some(DatasetKind::LMO)).unwrap();
+    assert_eq!(dataset.kind, DatasetKind::LMO);
+    assert_eq!(
+        dataset.symmetric_objects_source(),
+        "the BOP toolkit's list for lmo (dataset_params.py)"
+    );
+    assert!(
+        Protocol::parse("densefusion")
+            .unwrap()
+            .check_dataset(DatasetKind::CUSTOM)
+            .is_err()
+    );
+    assert!(Protocol::BOP.check_dataset(DatasetKind::CUSTOM).is_ok());
+    // A tless folder is read from test_primesense/ with camera_primesense.json.
+    let tless = tmp.path().join("tless");
+    common::copy_tree(&shared.join("lmo"), &tless);
+    let err = open_dataset(&tless, None).unwrap_err().to_string();
+    assert!(err.contains("test_primesense"), "{err}");
+    std::fs::rename(tless.join("test"), tless.join("test_primesense")).unwrap();
+    let read = open_dataset(&tless, None).unwrap();
+    assert_eq!(read.kind.name(), "tless");
+    assert_eq!(read.symmetric_object_ids(), (1..=30).collect());
+    // The LM-O camera.json is not T-LESS's camera file: the catalogue's size.
+    let image = read.images.values().next().unwrap();
+    assert_eq!(image.size(), (720, 540));
+}
