@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use posebench::synth::{DEFAULT_IMAGES_PER_SCENE, SynthConfig, generate};
+use posebench::synth::{DEFAULT_IMAGES_PER_SCENE, SynthConfig, SynthStyle, generate};
 
 use super::progress::progress_bar;
 
@@ -37,6 +37,15 @@ pub struct Args {
     /// leaves them out, `--scenes 3,4` takes them alone.
     #[arg(long, value_name = "N", default_value_t = 0)]
     fused_images: usize,
+    /// The dataset the files imitate: lm, tless or ycbv.
+    ///
+    /// Each style has that dataset's object ids, split folder
+    /// (test_primesense/ for tless), camera file, image size, test scene ids
+    /// (48 and 49 for ycbv) and depth units, so that the official BOP toolkit
+    /// reads it under that name (name the folder after it). The shapes and
+    /// their symmetries are the same in every style.
+    #[arg(long, value_name = "STYLE", default_value = "lm", value_parser = super::run_eval::parse_with(SynthStyle::parse))]
+    style: SynthStyle,
 }
 
 /// Runs `synth`.
@@ -46,6 +55,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         test_images: args.images,
         train_images: args.train_images,
         fused_images: args.fused_images,
+        style: args.style,
     };
     let summary = generate(&args.out, &config, &progress_bar())?;
     println!(

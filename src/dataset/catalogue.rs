@@ -475,6 +475,10 @@ impl DatasetKind {
     pub const LM: DatasetKind = DatasetKind(&DATASETS[0]);
     /// Occlusion LINEMOD (BOP `lmo`).
     pub const LMO: DatasetKind = DatasetKind(&DATASETS[1]);
+    /// T-LESS (BOP `tless`).
+    pub const TLESS: DatasetKind = DatasetKind(&DATASETS[2]);
+    /// YCB-Video (BOP `ycbv`).
+    pub const YCBV: DatasetKind = DatasetKind(&DATASETS[11]);
 
     /// A dataset of no known name ([`CUSTOM`]).
     pub const CUSTOM: DatasetKind = DatasetKind(&CUSTOM);
@@ -619,6 +623,14 @@ mod tests {
             60
         );
         assert!(DatasetKind::parse("nope").is_err());
+        let named = [
+            DatasetKind::LM,
+            DatasetKind::LMO,
+            DatasetKind::TLESS,
+            DatasetKind::YCBV,
+        ];
+        assert_eq!(named.map(DatasetKind::name), ["lm", "lmo", "tless", "ycbv"]);
+        assert_eq!(DatasetKind::CUSTOM.name(), "custom");
     }
 
     #[test]

@@ -29,6 +29,11 @@ pub struct Provenance {
     /// What each scene is.
     #[serde(default)]
     pub scenes: BTreeMap<String, String>,
+    /// Objects that have a model but appear in no image (a synthetic
+    /// dataset in another dataset's style has a model for each of that
+    /// dataset's object ids, as the toolkit loads them all).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub unseen_objects: Vec<u32>,
 }
 
 /// Reads a dataset folder's `posebench.json`, if it has one.

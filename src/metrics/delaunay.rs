@@ -47,9 +47,14 @@ pub struct DelaunayGraph {
     reach_sq: Vec<f32>,
     /// The coordinates of each internal id, far vertices last.
     coordinates: Vec<[f64; 3]>,
-    /// The internal id of each point (a duplicate has that of the first
-    /// point with its coordinates: it is no vertex of its own).
+    /// The internal id of each point's vertex: a point within
+    /// [`COINCIDENT`] of one inserted before it has that point's vertex and
+    /// is no vertex of its own.
     internal: Vec<u32>,
+    /// For each internal id, the next point (internal id) of the same
+    /// vertex, `NONE` after the last: the vertex's group of near-coincident
+    /// points.
+    group_next: Vec<u32>,
     /// The point of each internal id.
     original: Vec<u32>,
 }
@@ -61,6 +66,16 @@ pub struct DelaunayGraph {
 /// every neighbour skipped is farther in floating point too: the walk ends
 /// where a scan of every neighbour ends.
 const REACH_MARGIN: f64 = 1.0 + 1e-9;
+
+/// Points nearer than this share one vertex of the graph, as a fraction of
+/// the set's extent. Near-coincident points (the seam and pole vertices of
+/// a revolved surface, 1e-15 mm apart where sin(pi) is not 0) have Voronoi
+/// cells too thin for rounded distances: a walk would stop at one of them,
+/// millimetres from the nearest point. Between vertices this far apart,
+/// rounding decides only between points equally near to within 1e-15 of
+/// the distance; within a vertex's group, [`DelaunayGraph::nearest_member`]
+/// measures each point.
+const COINCIDENT: f64 = 1e-9;
 
 /// Where a walk ended.
 pub enum WalkEnd {
@@ -96,9 +111,17 @@ impl DelaunayGraph {
         }
         let mut triangulation = Triangulation::around(&laid_out);
         let mut internal = rank.clone();
+        let mut group_next = vec![NONE; n];
+        let mut coincident = CoincidenceGrid::new(&laid_out);
         for &i in insertion {
-            if let Some(same) = triangulation.insert(rank[i]) {
-                internal[i] = same;
+            let k = rank[i];
+            match coincident.vertex_near(&laid_out, k) {
+                Some(vertex) => {
+                    internal[i] = vertex;
+                    group_next[k as usize] = group_next[vertex as usize];
+                    group_next[vertex as usize] = k;
+                }
+                None => triangulation.insert(k),
             }
         }
         // Each tetrahedron's six edges, both ways, bucketed by their first
@@ -175,6 +198,7 @@ impl DelaunayGraph {
             neighbours,
             reach_sq,
             internal,
+            group_next,
             original: layout.iter().map(|&i| i as u32).collect(),
         }
     }
@@ -193,14 +217,29 @@ impl DelaunayGraph {
             .map(|v| self.original.get(v as usize).map(|&i| i as usize))
     }
 
-    /// The graph's vertex of point `point` (that of the first point with its
-    /// coordinates, for a duplicate).
+    /// The point of `vertex`'s group nearest to `q` (internal id; the vertex
+    /// itself where it stands alone, or where its points coincide exactly).
+    pub fn nearest_member(&self, vertex: u32, q: &Point3) -> u32 {
+        let (mut best, mut best_sq) = (vertex, self.distance_sq(vertex, q));
+        let mut next = self.group_next[vertex as usize];
+        while next != NONE {
+            let d = self.distance_sq(next, q);
+            if d < best_sq {
+                (best, best_sq) = (next, d);
+            }
+            next = self.group_next[next as usize];
+        }
+        best
+    }
+
+    /// The graph's vertex of point `point` (that of the first point
+    /// inserted near it, for a near-coincident point).
     #[inline]
     pub fn vertex_of(&self, point: usize) -> u32 {
         self.internal[point]
     }
 
-    /// The point of vertex `vertex` (the first, where points coincide).
+    /// The point of internal id `vertex`.
     #[inline]
     pub fn point_of(&self, vertex: u32) -> usize {
         self.original[vertex as usize] as usize
@@ -278,6 +317,81 @@ fn rounded_down(x: f64) -> f32 {
 fn squared_distance(c: &[f64; 3], q: &Point3) -> f64 {
     let (dx, dy, dz) = (c[0] - q.x, c[1] - q.y, c[2] - q.z);
     dx * dx + dy * dy + dz * dz
+}
+
+/// The points inserted so far, hashed by cells of 64 times the
+/// [`COINCIDENT`] radius, to find a near-coincident one (a query reads the
+/// neighbouring cells only within the radius of its own cell's border).
+struct CoincidenceGrid {
+    cell: f64,
+    radius: f64,
+    /// The last vertex inserted in each cell; `previous` chains the others.
+    last: std::collections::HashMap<[i64; 3], u32>,
+    previous: Vec<u32>,
+}
+
+impl CoincidenceGrid {
+    fn new(points: &[Point3]) -> Self {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for p in points {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
+        let radius = (COINCIDENT * extent).max(f64::MIN_POSITIVE);
+        CoincidenceGrid {
+            cell: 64.0 * radius,
+            radius,
+            last: std::collections::HashMap::with_capacity(points.len()),
+            previous: vec![NONE; points.len()],
+        }
+    }
+
+    /// The vertex within the radius of point `k`, if one was inserted;
+    /// otherwise `k` becomes a vertex.
+    fn vertex_near(&mut self, points: &[Point3], k: u32) -> Option<u32> {
+        let p = &points[k as usize];
+        let scaled = [p.x, p.y, p.z].map(|c| c / self.cell);
+        let key = scaled.map(|c| c.floor() as i64);
+        // Per axis, the cells the radius reaches: its own, and the one
+        // beyond a border nearer than the radius.
+        let reach = self.radius / self.cell;
+        let sides = |a: usize| {
+            let f = scaled[a] - scaled[a].floor();
+            [
+                0,
+                if f < reach { -1 } else { 0 },
+                if f > 1.0 - reach { 1 } else { 0 },
+            ]
+        };
+        let (sx, sy, sz) = (sides(0), sides(1), sides(2));
+        let radius_sq = self.radius * self.radius;
+        for (ix, &dx) in sx.iter().enumerate() {
+            for (iy, &dy) in sy.iter().enumerate() {
+                for (iz, &dz) in sz.iter().enumerate() {
+                    // (Each cell once: an axis's offset 0 is read at index 0 only.)
+                    if (ix > 0 && dx == 0) || (iy > 0 && dy == 0) || (iz > 0 && dz == 0) {
+                        continue;
+                    }
+                    let cell = [key[0] + dx, key[1] + dy, key[2] + dz];
+                    let mut v = self.last.get(&cell).copied().unwrap_or(NONE);
+                    while v != NONE {
+                        if (points[v as usize] - p).norm_squared() <= radius_sq {
+                            return Some(v);
+                        }
+                        v = self.previous[v as usize];
+                    }
+                }
+            }
+        }
+        if let Some(before) = self.last.insert(key, k) {
+            self.previous[k as usize] = before;
+        }
+        None
+    }
 }
 
 /// A Delaunay tetrahedralisation under construction. Every tetrahedron is
@@ -458,17 +572,11 @@ impl Triangulation {
         })
     }
 
-    /// Inserts point `p`; returns the point it coincides with, if any (then
-    /// nothing is inserted).
-    fn insert(&mut self, p: u32) -> Option<u32> {
+    /// Inserts point `p`, which coincides with no point inserted before it
+    /// (the graph's builder keeps such points out: see [`COINCIDENT`]).
+    fn insert(&mut self, p: u32) {
         let start = self.locate(p);
         let q = self.at(p);
-        if let Some(&same) = self.tets[start].corners.iter().find(|&&v| {
-            let c = self.at(v);
-            (c.x, c.y, c.z) == (q.x, q.y, q.z)
-        }) {
-            return Some(same);
-        }
         self.insertion += 1;
         let inside = 2 * self.insertion;
         // The cavity: the connected tetrahedra whose circumsphere holds p
@@ -551,7 +659,6 @@ impl Triangulation {
             self.tets[old as usize].corners[0] = NONE;
         }
         self.free.extend_from_slice(&self.cavity);
-        None
     }
 }
 
@@ -561,13 +668,19 @@ mod tests {
     use rand::{RngExt, SeedableRng};
 
     /// Every point's neighbours, and the brute-force test of the Delaunay
-    /// property: no point lies strictly inside a tetrahedron's circumsphere.
+    /// property: no inserted point (near-coincident ones share a vertex)
+    /// lies strictly inside a tetrahedron's circumsphere.
     fn check_delaunay(points: &[Point3]) {
         let order: Vec<usize> = (0..points.len()).collect();
         let graph = DelaunayGraph::new(points, &order, &order);
         let mut triangulation = Triangulation::around(points);
+        let mut grid = CoincidenceGrid::new(points);
+        let mut inserted = Vec::new();
         for &i in &order {
-            triangulation.insert(i as u32);
+            if grid.vertex_near(points, i as u32).is_none() {
+                triangulation.insert(i as u32);
+                inserted.push(points[i]);
+            }
         }
         let coord = |p: &Point3| Coord3D {
             x: p.x,
@@ -582,7 +695,7 @@ mod tests {
         {
             let [a, b, c, d] = tet.corners.map(|v| triangulation.at(v));
             assert!(orient3d(a, b, c, d) > 0.0);
-            for p in points {
+            for p in &inserted {
                 assert!(insphere(a, b, c, d, coord(p)) <= 0.0);
             }
             // Each neighbour is live, links back through the same face, and
@@ -638,5 +751,26 @@ mod tests {
         let reversed: Vec<usize> = order.iter().rev().copied().collect();
         let graph = DelaunayGraph::new(&points, &order, &reversed);
         assert!(graph.neighbours(75 + 3).eq(graph.neighbours(3)));
+    }
+
+    #[test]
+    fn near_coincident_points_share_a_vertex_and_the_nearest_is_measured() {
+        let mut points = Vec::new();
+        for x in 0..4 {
+            for y in 0..4 {
+                points.push(Point3::new(x as f64, y as f64, (x * y) as f64 * 0.1));
+            }
+        }
+        // A seam point 2e-15 from point 5, and one a hair nearer the query.
+        points.push(Point3::new(1.0, 1.0 + 2e-15, 0.1));
+        points.push(Point3::new(1.0 - 1e-15, 1.0, 0.1));
+        let order: Vec<usize> = (0..points.len()).collect();
+        let graph = DelaunayGraph::new(&points, &order, &order);
+        assert_eq!(graph.vertex_of(16), graph.vertex_of(5));
+        assert_eq!(graph.vertex_of(17), graph.vertex_of(5));
+        let q = Point3::new(0.5, 1.0, 0.1);
+        let member = graph.nearest_member(graph.vertex_of(5), &q);
+        assert_eq!(graph.point_of(member), 17);
+        check_delaunay(&points);
     }
 }

@@ -120,9 +120,10 @@ impl NearestVertexIndex {
             }
         }
         let nearest = self.nearest_from(graph, query, start, start_sq);
+        let member = graph.nearest_member(nearest, query);
         (
-            graph.distance_sq(nearest, query).sqrt(),
-            graph.point_of(nearest),
+            graph.distance_sq(member, query).sqrt(),
+            graph.point_of(member),
         )
     }
 
@@ -159,7 +160,7 @@ impl NearestVertexIndex {
                 (own, own_sq)
             };
             let nearest = self.nearest_from(graph, &q, start, start_sq);
-            found(i, graph.point_of(nearest));
+            found(i, graph.point_of(graph.nearest_member(nearest, &q)));
             previous = nearest;
         }
     }

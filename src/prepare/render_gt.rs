@@ -183,6 +183,11 @@ pub fn render_ground_truth(
             .filter_map(|(&id, o)| o.label.clone().map(|l| (id, l)))
             .collect(),
         scenes: BTreeMap::new(),
+        unseen_objects: dataset
+            .provenance
+            .as_ref()
+            .map(|p| p.unseen_objects.clone())
+            .unwrap_or_default(),
     };
     crate::dataset::bop_write::write_json(&root.join(PROVENANCE_FILE), &provenance)?;
     crate::output::publish_folder(staging, out)?;

@@ -16,12 +16,18 @@
 //! (`000003`, `000004`): the same two styles in the paper's "cut and paste"
 //! manner (`fused`).
 //!
+//! With `--style tless` or `ycbv` ([`SynthStyle`]) the dataset takes that
+//! dataset's layout: its object ids, split folders, camera file, image
+//! size, per-image camera, test scene ids (48 and 49 for YCB-Video) and
+//! depth units, and a model for each of its object ids.
+//!
 //! The output is byte-identical for the same seed and image count, at any
 //! thread count: every random draw comes from a generator seeded by the
 //! seed and the image's scene and id.
 
 pub(crate) mod fused;
 pub(crate) mod shapes;
+mod style;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -44,6 +50,7 @@ use crate::render::{
 };
 
 pub use shapes::{SynthObject, synthetic_objects};
+pub use style::SynthStyle;
 
 /// Pixels seen at more than this angle from their surface normal get no depth.
 pub const GRAZING_LIMIT_DEG: f64 = 80.0;
@@ -72,6 +79,8 @@ pub struct SynthConfig {
     /// Fused ("cut and paste") images per fused training scene
     /// (`train/000003` lm-style, `train/000004` lmo-style; `fused`).
     pub fused_images: usize,
+    /// The dataset it imitates.
+    pub style: SynthStyle,
 }
 
 impl Default for SynthConfig {
@@ -81,6 +90,7 @@ impl Default for SynthConfig {
             test_images: DEFAULT_IMAGES_PER_SCENE,
             train_images: 0,
             fused_images: 0,
+            style: SynthStyle::default(),
         }
     }
 }
@@ -89,8 +99,12 @@ impl SynthConfig {
     /// The `synth` command line of this configuration, as `posebench.json`
     /// records it after the version (without `--out`).
     pub fn command_line(&self) -> String {
+        let style = match self.style {
+            SynthStyle::Linemod => String::new(),
+            other => format!(" --style {}", other.name()),
+        };
         format!(
-            "synth --seed {} --images {} --train-images {} --fused-images {}",
+            "synth{style} --seed {} --images {} --train-images {} --fused-images {}",
             self.seed, self.test_images, self.train_images, self.fused_images
         )
     }
@@ -452,14 +466,13 @@ fn write_scene(
     root: &Path,
     split: &str,
     scene_id: u32,
-    style: SceneStyle,
+    (dataset, style): (SynthStyle, SceneStyle),
     fused: bool,
     images: usize,
     objects: &[SynthObject],
     rng: &mut ChaCha8Rng,
     progress: &dyn Progress,
 ) -> Result<(Vec<TargetEntry>, usize)> {
-    let camera = Camera::linemod();
     let dir = root.join(split).join(format!("{scene_id:06}"));
     for sub in ["rgb", "depth", "mask", "mask_visib"] {
         let d = dir.join(sub);
@@ -475,6 +488,7 @@ fn write_scene(
     let outputs: Vec<ImageOutput> = plans
         .par_iter()
         .map(|plan| {
+            let camera = dataset.camera(plan.im_id);
             let out = write_image(&dir, &camera, objects, backdrop, plan);
             progress.advance(1);
             out
@@ -499,7 +513,10 @@ fn write_scene(
         instances += out.gt.len();
         scene_gt.insert(plan.im_id, out.gt);
         scene_info.insert(plan.im_id, out.info);
-        scene_camera.insert(plan.im_id, SceneCameraEntry::new(&camera));
+        scene_camera.insert(
+            plan.im_id,
+            SceneCameraEntry::new(&dataset.camera(plan.im_id)),
+        );
     }
     write_json(&dir.join("scene_gt.json"), &scene_gt)?;
     write_json(&dir.join("scene_gt_info.json"), &scene_info)?;
@@ -517,8 +534,15 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
     let staging = crate::output::stage_folder(out)?;
     let root: PathBuf = staging.path().to_path_buf();
 
-    let objects = synthetic_objects();
-    let models: Vec<ModelToWrite> = objects
+    let style = config.style;
+    let mut objects = synthetic_objects();
+    for (object, id) in objects.iter_mut().zip(style.object_ids()) {
+        object.id = id;
+    }
+    let unseen = style.unseen_objects(&objects);
+    let mut all: Vec<&SynthObject> = objects.iter().chain(&unseen).collect();
+    all.sort_by_key(|o| o.id);
+    let models: Vec<ModelToWrite> = all
         .iter()
         .map(|o| ModelToWrite {
             id: o.id,
@@ -529,9 +553,10 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
         .collect();
     write_models(&root.join("models"), &models)?;
     write_models(&root.join("models_eval"), &models)?;
+    let params = style.kind().params();
     write_json(
-        &root.join("camera.json"),
-        &CameraFile::new(&Camera::linemod()),
+        &root.join(params.camera_file),
+        &CameraFile::new(&style.camera(0)),
     )?;
 
     let total = 2 * (config.test_images + config.train_images + config.fused_images);
@@ -539,29 +564,39 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut targets = Vec::new();
     let mut instances = 0;
+    let (test, train) = (params.test_split, params.train_split);
+    let [single, cluttered] = style.test_scene_ids();
     let scenes = [
-        ("test", 1, SceneStyle::Single, false, config.test_images),
-        ("test", 2, SceneStyle::Cluttered, false, config.test_images),
-        ("train", 1, SceneStyle::Single, false, config.train_images),
+        (test, single, SceneStyle::Single, false, config.test_images),
         (
-            "train",
-            2,
+            test,
+            cluttered,
             SceneStyle::Cluttered,
             false,
-            config.train_images,
+            config.test_images,
         ),
-        ("train", 3, SceneStyle::Single, true, config.fused_images),
-        ("train", 4, SceneStyle::Cluttered, true, config.fused_images),
+        (train, 1, SceneStyle::Single, false, config.train_images),
+        (train, 2, SceneStyle::Cluttered, false, config.train_images),
+        (train, 3, SceneStyle::Single, true, config.fused_images),
+        (train, 4, SceneStyle::Cluttered, true, config.fused_images),
     ];
-    for (split, scene_id, style, fused, images) in scenes {
+    for (split, scene_id, scene_style, fused, images) in scenes {
         if images == 0 {
             continue;
         }
         let (t, n) = write_scene(
-            &root, split, scene_id, style, fused, images, &objects, &mut rng, progress,
+            &root,
+            split,
+            scene_id,
+            (style, scene_style),
+            fused,
+            images,
+            &objects,
+            &mut rng,
+            progress,
         )?;
         instances += n;
-        if split == "test" {
+        if split == test {
             targets.extend(t);
         }
     }
@@ -574,18 +609,18 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
             env!("CARGO_PKG_VERSION"),
             config.command_line()
         ),
-        kind: Some("lm".to_string()),
+        kind: Some(style.name().to_string()),
         depth: "synthetic: rendered from the ground truth with a seeded sensor-noise model"
             .to_string(),
         object_names: objects.iter().map(|o| (o.id, o.name.to_string())).collect(),
         scenes: BTreeMap::from([
             (
-                "000001".to_string(),
+                format!("{single:06}"),
                 "lm-style: one annotated object per image and an unannotated distractor"
                     .to_string(),
             ),
             (
-                "000002".to_string(),
+                format!("{cluttered:06}"),
                 "lmo-style: all six objects in every image, occluding each other".to_string(),
             ),
         ])
@@ -601,6 +636,7 @@ pub fn generate(out: &Path, config: &SynthConfig, progress: &dyn Progress) -> Re
             ),
         ]).into_iter().flatten())
         .collect(),
+        unseen_objects: unseen.iter().map(|o| o.id).collect(),
     };
     write_json(&root.join(PROVENANCE_FILE), &provenance)?;
 

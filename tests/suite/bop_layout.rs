@@ -50,8 +50,15 @@ fn error_value(v: &Value) -> f64 {
 
 /// Compares two error files entry by entry: the same entries, the same
 /// scores and visible fractions, and errors whose share within `tolerance`
-/// (relative, infinite equal to infinite) is at least `share`.
-fn compare_error_files(ours: &Path, official: &Path, tolerance: f64, share: f64) {
+/// (relative, infinite equal to infinite) is at least `share`; returns how
+/// many errors it compared.
+pub(crate) fn compare_error_files(
+    ours: &Path,
+    official: &Path,
+    tolerance: f64,
+    share: f64,
+) -> usize {
+    let name = ours.display().to_string();
     let (ours, official) = (by_id(json_list(ours)), by_id(json_list(official)));
     assert!(ours.keys().eq(official.keys()), "the same entries");
     let (mut compared, mut close) = (0, 0);
@@ -71,11 +78,11 @@ fn compare_error_files(ours: &Path, official: &Path, tolerance: f64, share: f64)
             }
         }
     }
-    assert!(compared > 1000, "{compared} errors");
     assert!(
         close as f64 >= share * compared as f64,
-        "{close} of {compared} errors within {tolerance}"
+        "{name}: {close} of {compared} errors within {tolerance}"
     );
+    compared
 }
 
 #[test]
@@ -93,13 +100,14 @@ fn the_bop_layout_error_files_equal_the_official_ones() {
     );
     let official = shared.join("peer/bop_toolkit_lmo/official_errors");
     for error in ["ad", "add", "adi", "mssd", "mspd"] {
-        compare_error_files(
+        let compared = compare_error_files(
             &run.join(RESULT)
                 .join(format!("error={error}_ntop=-1/errors_000002.json")),
             &official.join(format!("errors_{error}.json")),
             1e-9,
             1.0,
         );
+        assert!(compared > 1000, "{compared} errors");
     }
     for other in ["proj", "re", "te", "rete"] {
         assert!(

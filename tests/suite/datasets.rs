@@ -117,3 +117,120 @@ fn a_named_kind_overrides_the_folder_name_and_classic_protocols_stay_on_linemod(
     let image = read.images.values().next().unwrap();
     assert_eq!(image.size(), (720, 540));
 }
+
+/// The hash of a dataset folder's files as `scripts/style_fixtures.sh`
+/// writes it: every file but `posebench.json`, by relative path.
+fn dataset_hash(root: &Path) -> String {
+    use sha2::Digest;
+    fn files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                files(&path, out);
+            } else {
+                out.push(path);
+            }
+        }
+    }
+    let mut all = Vec::new();
+    files(root, &mut all);
+    let mut relative: Vec<String> = all
+        .iter()
+        .map(|p| p.strip_prefix(root).unwrap().to_str().unwrap().to_string())
+        .filter(|r| r != "posebench.json")
+        .collect();
+    relative.sort();
+    let mut hash = sha2::Sha256::new();
+    for r in relative {
+        hash.update(r.as_bytes());
+        hash.update([0]);
+        hash.update(std::fs::read(root.join(&r)).unwrap());
+    }
+    hash.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[test]
+fn synthetic_tless_and_ycbv_styles_score_as_the_official_toolkit() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/styles");
+    for style in ["tless", "ycbv"] {
+        let fixture = fixtures.join(style);
+        let tmp = tempfile::tempdir().unwrap();
+        let root = tmp.path().join(style);
+        assert_cmd::Command::cargo_bin("posebench")
+            .unwrap()
+            .args([
+                "synth", "--style", style, "--seed", "3", "--images", "6", "--out",
+            ])
+            .arg(&root)
+            .assert()
+            .success();
+        let expected = std::fs::read_to_string(fixture.join("dataset.sha256")).unwrap();
+        assert_eq!(
+            dataset_hash(&root),
+            expected.trim(),
+            "{style}: the synthetic dataset's files changed; if on purpose, run \
+             bash scripts/style_fixtures.sh to score the new files with the official toolkit"
+        );
+        let csv = fixture.join(format!("synth_{style}-test.csv"));
+        let run = tmp.path().join("run");
+        common::run_eval_poses(&root, &csv, &run, &["--bop-layout"]);
+        let result = run.join(format!("synth_{style}-test"));
+        let mut compared = 0;
+        for dir in std::fs::read_dir(fixture.join("errors")).unwrap() {
+            let dir = dir.unwrap().path();
+            let name = dir.file_name().unwrap().to_str().unwrap().to_string();
+            for file in std::fs::read_dir(&dir).unwrap() {
+                let file = file.unwrap().path();
+                let ours = result.join(&name).join(file.file_name().unwrap());
+                // VSD within a pixel's share: the toolkit's OpenGL renderer
+                // and posebench's differ on a pixel here and there (one of
+                // the 290 VSD errors of the tless file, 1.1e-4).
+                let tolerance = if name.starts_with("error=vsd") {
+                    1e-3
+                } else {
+                    1e-9
+                };
+                compared += crate::bop_layout::compare_error_files(&ours, &file, tolerance, 1.0);
+            }
+        }
+        // 5 errors and 10 VSD taus over 34 estimates.
+        assert!(compared >= 15 * 34, "{style}: {compared} errors");
+
+        // The scores to the digit; the 100 AR_VSD recalls each to the digit,
+        // their mean to the last bits (the toolkit's script averages them in
+        // the file system's order).
+        let official = common::json(&fixture.join("scores.json"));
+        let summary = common::json(&run.join("summary.json"));
+        let bop19 = &summary["bop19"];
+        assert_eq!(
+            bop19["ar_mssd"], official["bop19_average_recall_mssd"],
+            "{style}"
+        );
+        assert_eq!(
+            bop19["ar_mspd"], official["bop19_average_recall_mspd"],
+            "{style}"
+        );
+        let taus = bop19["vsd_taus"].as_array().unwrap();
+        for (i, tau) in taus.iter().enumerate() {
+            for (j, th) in bop19["vsd_thresholds"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .enumerate()
+            {
+                let key = |v: &serde_json::Value| format!("{:.3}", v.as_f64().unwrap());
+                assert_eq!(
+                    bop19["vsd_recalls"][i][j],
+                    official["vsd_recalls"][key(tau)][key(th)],
+                    "{style}: tau {tau}, threshold {th}"
+                );
+            }
+        }
+        let ar_vsd = bop19["ar_vsd"].as_f64().unwrap();
+        let theirs = official["ar_vsd"].as_f64().unwrap();
+        assert!(
+            (ar_vsd - theirs).abs() < 1e-15,
+            "{style}: {ar_vsd} vs {theirs}"
+        );
+    }
+}

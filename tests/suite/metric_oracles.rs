@@ -140,3 +140,95 @@ proptest! {
         }
     }
 }
+
+/// An object of the synthetic dataset, by name.
+fn synthetic(name: &str) -> posebench::synth::SynthObject {
+    posebench::synth::synthetic_objects()
+        .into_iter()
+        .find(|o| o.name == name)
+        .unwrap()
+}
+
+/// The distance from `q` to the nearest of `vertices`, by brute force.
+fn brute_force_nearest(vertices: &[Point3], q: &Point3) -> f64 {
+    vertices
+        .iter()
+        .map(|v| (v - q).norm_squared())
+        .fold(f64::INFINITY, f64::min)
+        .sqrt()
+}
+
+#[test]
+fn near_coincident_vertices_do_not_stop_a_nearest_walk() {
+    // The synthetic duck's revolved surfaces have seam and pole vertices
+    // 1e-15 mm apart (sin(pi) is not 0): their Voronoi cells are too thin
+    // for rounded distances, and a walk once stopped there, up to 4.7 mm
+    // from the nearest vertex (236 of 20,000 queries), which made ADD-S on
+    // the duck differ from the toolkit's.
+    let duck = synthetic("duck");
+    let vertices = &duck.mesh.vertices;
+    let index = NearestVertexIndex::new(vertices);
+    let mut state: u64 = 12;
+    let mut uniform = move || {
+        state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for _ in 0..20_000 {
+        let i = (uniform() * vertices.len() as f64) as usize % vertices.len();
+        let offset = Vector3::new(uniform() - 0.5, uniform() - 0.5, uniform() - 0.5) * 20.0;
+        let q = vertices[i] + offset;
+        let (d, _) = index.nearest(&q, &[i]);
+        let exact = brute_force_nearest(vertices, &q);
+        assert!(
+            (d - exact).abs() <= 1e-12 * exact,
+            "query {q:?}: {d} vs {exact}"
+        );
+    }
+}
+
+#[test]
+fn a_cylinder_turned_about_its_axis_has_mssd_zero() {
+    let can = synthetic("can");
+    let info = ModelInfo {
+        diameter: 1.0,
+        symmetries_discrete: can
+            .symmetries_discrete
+            .iter()
+            .map(Pose::from_row_major_4x4)
+            .collect(),
+        symmetries_continuous: can
+            .symmetries_continuous
+            .iter()
+            .map(|&(axis, offset)| ContinuousSymmetry {
+                axis: Vector3::from(axis),
+                offset: Vector3::from(offset),
+            })
+            .collect(),
+    };
+    let syms = symmetry_transformations(&info, BOP_MAX_SYM_DISC_STEP);
+    // The half turn about x, times 315 turns about the axis.
+    assert_eq!(syms.len(), 2 * 315);
+    let points = &can.mesh.vertices;
+    let turn = |axis: Vector3, angle: f64| Pose {
+        rotation: Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle).into_inner(),
+        translation: Vector3::zeros(),
+    };
+    let gt = Pose {
+        translation: Vector3::new(20.0, -10.0, 800.0),
+        ..turn(Vector3::new(0.3, -1.0, 0.2), 0.7)
+    };
+    let step = std::f64::consts::TAU / 315.0;
+    let turned = |angle: f64| gt.compose(&turn(Vector3::z(), angle));
+    for k in [1, 17, 158, 314] {
+        let e = mssd(points, &syms, &turned(k as f64 * step), &gt);
+        assert!(e < 1e-9, "turned by {k} steps: MSSD {e}");
+    }
+    // Between two steps, at most the arc of half a step at the can's
+    // radius (32 mm); about another axis, large.
+    let e = mssd(points, &syms, &turned(0.5 * step), &gt);
+    assert!(e > 0.0 && e <= 32.0 * 0.5 * step + 1e-9, "{e}");
+    let tilted = gt.compose(&turn(Vector3::x(), 0.3));
+    assert!(mssd(points, &syms, &tilted, &gt) > 10.0);
+}
