@@ -39,6 +39,37 @@ pub struct ProtocolRules {
     pub targets: ReferenceTargets,
     /// Where the diameters come from.
     pub diameters: Diameters,
+    /// How the AUC accuracy curves are computed.
+    pub auc_accuracy: AucAccuracy,
+    /// The datasets the protocol is defined on (`None`: any).
+    pub datasets: Option<&'static [&'static str]>,
+}
+
+/// How the accuracy of the AUC curves is computed: `k / n` in float32, as
+/// PVN3D's copy of the rule does, or in float64, as PoseCNN's toolbox.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum AucAccuracy {
+    /// PVN3D's `cal_auc` (the accuracies a float32 array).
+    Float32,
+    /// PoseCNN's `YCB_Video_toolbox` (MATLAB doubles).
+    Float64,
+}
+
+impl AucAccuracy {
+    /// The rule in words, as `summary.json` states it.
+    pub fn describe(self) -> &'static str {
+        match self {
+            AucAccuracy::Float32 => "accuracy k/n in float32 (PVN3D's cal_auc)",
+            AucAccuracy::Float64 => "accuracy k/n in float64 (PoseCNN's YCB_Video_toolbox)",
+        }
+    }
+
+    /// The rule `summary.json` states.
+    pub fn from_description(text: &str) -> Option<Self> {
+        [AucAccuracy::Float32, AucAccuracy::Float64]
+            .into_iter()
+            .find(|a| a.describe() == text)
+    }
 }
 
 /// Which objects a protocol scores as symmetric.
@@ -139,6 +170,8 @@ pub static BOP: ProtocolRules = ProtocolRules {
     misses: MissRule::Count,
     targets: ReferenceTargets::Bop19,
     diameters: Diameters::ModelsInfo,
+    auc_accuracy: AucAccuracy::Float32,
+    datasets: None,
 };
 
 /// DenseFusion's `eval_linemod.py`: 500 vertices of the full `models/`
@@ -156,6 +189,8 @@ pub static DENSEFUSION: ProtocolRules = ProtocolRules {
     misses: MissRule::LeftOut,
     targets: ReferenceTargets::ClassicOrEveryFrame,
     diameters: Diameters::ModelsInfo,
+    auc_accuracy: AucAccuracy::Float32,
+    datasets: Some(&["lm", "lmo"]),
 };
 
 /// PVN3D's LINEMOD evaluation: 2000 vertices of the full `models/` drawn
@@ -174,6 +209,8 @@ pub static PVN3D: ProtocolRules = ProtocolRules {
     misses: MissRule::Identity,
     targets: ReferenceTargets::ClassicOrEveryFrame,
     diameters: Diameters::ModelsInfo,
+    auc_accuracy: AucAccuracy::Float32,
+    datasets: Some(&["lm", "lmo"]),
 };
 
 /// PVNet's evaluator (clean-pvnet): every vertex, nearest-neighbour ADD-S
@@ -191,6 +228,31 @@ pub static PVNET: ProtocolRules = ProtocolRules {
     misses: MissRule::Count,
     targets: ReferenceTargets::ClassicOrEveryFrame,
     diameters: Diameters::Pvnet,
+    auc_accuracy: AucAccuracy::Float32,
+    datasets: Some(&["lm", "lmo"]),
+};
+
+/// PoseCNN's YCB-Video evaluation (YCB_Video_toolbox), as PVN3D, FFB6D and
+/// their successors report YCB-Video: every vertex of the dataset's
+/// evaluation models, ADD-S from ground truth to estimate, PoseCNN's five
+/// symmetric objects (024_bowl, 036_wood_block, 051_large_clamp,
+/// 052_extra_large_clamp, 061_foam_brick; BOP's list has eight), the areas
+/// under the ADD-S and ADD(-S) accuracy curves up to 0.1 m in double
+/// precision, a miss an error beyond the curve.
+pub static POSECNN: ProtocolRules = ProtocolRules {
+    name: "posecnn",
+    reference: "PoseCNN's YCB_Video_toolbox (yuxng/YCB_Video_toolbox: evaluate_poses_keyframe.m, plot_accuracy_keyframe.m)",
+    model_set: ModelSet::Eval,
+    points: PointSelection::AllVertices,
+    adds_direction: AddsDirection::GroundTruthToEstimate,
+    symmetric: SymmetricObjects::Ids(&[13, 16, 19, 20, 21]),
+    far_estimates_infinite: false,
+    add_threshold: 0.1,
+    misses: MissRule::Count,
+    targets: ReferenceTargets::Bop19,
+    diameters: Diameters::ModelsInfo,
+    auc_accuracy: AucAccuracy::Float64,
+    datasets: Some(&["ycbv"]),
 };
 
 /// PVNet's diameters as data: `data/protocols/pvnet_diameters.csv`, from
@@ -209,7 +271,7 @@ pub fn pvnet_diameter_mm(obj_id: u32) -> Option<f64> {
 }
 
 /// Every protocol.
-pub static PROTOCOLS: &[&ProtocolRules] = &[&BOP, &DENSEFUSION, &PVN3D, &PVNET];
+pub static PROTOCOLS: &[&ProtocolRules] = &[&BOP, &DENSEFUSION, &PVN3D, &PVNET, &POSECNN];
 
 /// A named evaluation protocol: a handle to its [`ProtocolRules`].
 #[derive(Clone, Copy)]
@@ -294,6 +356,8 @@ pub struct ProtocolSettings {
     pub targets_note: Option<String>,
     /// Where the diameters come from.
     pub diameters: Diameters,
+    /// How the AUC accuracy curves are computed.
+    pub auc_accuracy: AucAccuracy,
     /// Meshes in PVNet's layout (`DIR/NAME/NAME.ply`, metres) that replace
     /// the protocol's model set, when a user has them.
     pub models_dir: Option<PathBuf>,
@@ -338,6 +402,9 @@ pub struct ProtocolSummary {
     pub targets_note: Option<String>,
     /// Seed of the vertex draw, when vertices are drawn.
     pub seed: Option<u64>,
+    /// How the AUC accuracy curves are computed (empty for a run of an
+    /// older posebench, whose AUCs are PVN3D's float32 ones).
+    pub auc_accuracy: String,
 }
 
 impl ProtocolSettings {
@@ -382,6 +449,7 @@ impl ProtocolSettings {
             targets_description: self.targets.describe(),
             targets_note: self.targets_note.clone(),
             seed: self.points.is_drawn().then_some(self.seed),
+            auc_accuracy: self.auc_accuracy.describe().to_string(),
         }
     }
 
@@ -478,19 +546,21 @@ impl Protocol {
     }
 
     /// Refuses a dataset this protocol is not defined on (the classic
-    /// protocols are LINEMOD's and Occlusion LINEMOD's).
+    /// protocols are LINEMOD's and Occlusion LINEMOD's, PoseCNN's is
+    /// YCB-Video's).
     pub fn check_dataset(self, kind: DatasetKind) -> Result<()> {
-        if self.0.targets == ReferenceTargets::ClassicOrEveryFrame && !kind.is_linemod() {
-            return Err(Error::setting(
+        match self.0.datasets {
+            Some(names) if !names.contains(&kind.name()) => Err(Error::setting(
                 "protocol",
                 self.name(),
                 format!(
-                    "is defined on LINEMOD and Occlusion LINEMOD (lm, lmo), not on {}; use bop",
+                    "is defined on {}, not on {}; use bop",
+                    names.join(", "),
                     kind.name()
                 ),
-            ));
+            )),
+            _ => Ok(()),
         }
-        Ok(())
     }
 
     /// The settings of this protocol on `dataset`.
@@ -513,6 +583,7 @@ impl Protocol {
             targets: self.reference_targets(kind),
             targets_note: None,
             diameters: rules.diameters,
+            auc_accuracy: rules.auc_accuracy,
             models_dir: None,
         }
     }

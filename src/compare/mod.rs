@@ -601,7 +601,8 @@ fn run_column(
 ) -> Result<Column> {
     let mut values = BTreeMap::new();
     let mut intervals = BTreeMap::new();
-    let aggregate = settings.metric.0.aggregate();
+    let auc = r.auc_accuracy()?;
+    let aggregate = settings.metric.0.aggregate(auc);
     let mut per_object = Vec::new();
     for (&id, outcomes) in &r.outcomes {
         let scores = r.scores(id, outcomes, settings.metric.0)?;

@@ -14,7 +14,7 @@ use super::errors::ErrorSet;
 use super::scores::Scorer;
 use crate::metrics::matching::{bop19_mspd_thresholds, bop19_mssd_thresholds};
 use crate::metrics::numpy_sum;
-use crate::protocol::ProtocolSettings;
+use crate::protocol::{AucAccuracy, ProtocolSettings};
 
 /// Threshold of the 2D projection error (px).
 pub const PROJ_THRESHOLD: f64 = 5.0;
@@ -47,9 +47,10 @@ pub enum Aggregate {
     /// Their mean.
     Mean,
     /// The area under the accuracy curve of their errors (mm) from 0 to
-    /// [`AUC_MAX_ERROR_M`], VOC-style, as PVN3D's `cal_auc` computes it
+    /// [`AUC_MAX_ERROR_M`], VOC-style, as PoseCNN's toolbox and PVN3D's
+    /// `cal_auc` compute it, with the accuracy in the given precision
     /// ([`voc_auc`]).
-    VocAuc,
+    VocAuc(AucAccuracy),
 }
 
 impl Aggregate {
@@ -57,7 +58,7 @@ impl Aggregate {
     pub fn score(self, values: &[f64]) -> f64 {
         match self {
             Aggregate::Mean => values.iter().sum::<f64>() / values.len().max(1) as f64,
-            Aggregate::VocAuc => voc_auc(values),
+            Aggregate::VocAuc(accuracy) => voc_auc(values, accuracy),
         }
     }
 
@@ -70,7 +71,7 @@ impl Aggregate {
                 let n: usize = parts.iter().map(Vec::len).sum();
                 100.0 * sum / n.max(1) as f64
             }
-            Aggregate::VocAuc => self.percent(&parts.concat()),
+            Aggregate::VocAuc(_) => self.percent(&parts.concat()),
         }
     }
 
@@ -78,7 +79,7 @@ impl Aggregate {
     pub fn percent(self, values: &[f64]) -> f64 {
         match self {
             Aggregate::Mean => 100.0 * values.iter().sum::<f64>() / values.len().max(1) as f64,
-            Aggregate::VocAuc => 100.0 * voc_auc(values),
+            Aggregate::VocAuc(accuracy) => 100.0 * voc_auc(values, accuracy),
         }
     }
 }
@@ -94,8 +95,9 @@ pub trait Criterion: Sync {
     fn description(&self, protocol: &ProtocolSettings) -> String;
     /// What a target's value is.
     fn target_value(&self) -> TargetValue;
-    /// How the values of a set of targets make its score.
-    fn aggregate(&self) -> Aggregate {
+    /// How the values of a set of targets make its score, under AUC rule
+    /// `auc`.
+    fn aggregate(&self, _auc: AucAccuracy) -> Aggregate {
         Aggregate::Mean
     }
     /// Whether it scores the protocol's symmetric objects differently
@@ -114,6 +116,13 @@ pub trait Criterion: Sync {
     fn is_binary(&self) -> bool {
         self.target_value() == TargetValue::Outcome
     }
+    /// Whether a run directory of an older posebench may lack its column
+    /// of `targets.csv` (the criteria added after the first run-directory
+    /// format, and those that are no outcome); a run that lacks it cannot
+    /// be compared by it.
+    fn may_be_missing_from_older_runs(&self) -> bool {
+        !self.is_binary()
+    }
 }
 
 /// Every criterion, in output order.
@@ -127,6 +136,7 @@ pub static CRITERIA: &[&dyn Criterion] = &[
     &AR_MSPD,
     &AUC_ADDS,
     &AUC_ADD_OR_ADDS,
+    &ADDS_2CM,
 ];
 
 /// The criterion named `name`.
@@ -225,6 +235,25 @@ pub static AUC_ADD_OR_ADDS: AreaUnderCurve = AreaUnderCurve {
     of: &ADD_OR_ADDS,
 };
 
+/// A point distance below a fixed distance, whatever the object's size.
+pub struct DistanceBelow {
+    name: &'static str,
+    label: &'static str,
+    /// The point distance.
+    of: &'static PointDistance,
+    /// The threshold (mm; strictly below it is correct).
+    threshold_mm: f64,
+}
+
+/// ADD-S < 2 cm, which PoseCNN's YCB-Video evaluation reports beside the
+/// AUCs.
+pub static ADDS_2CM: DistanceBelow = DistanceBelow {
+    name: "adi_2cm",
+    label: "ADD-S < 2 cm",
+    of: &ADDS,
+    threshold_mm: 20.0,
+};
+
 /// A 0/1 outcome per target from a normalised error below a threshold.
 fn outcomes(
     scorer: &Scorer,
@@ -259,6 +288,28 @@ impl Criterion for PointDistance {
         outcomes(scorer, &[scorer.protocol().add_threshold], |e, diameter| {
             [error(e) / diameter, 0.0]
         })
+    }
+}
+
+impl Criterion for DistanceBelow {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+    fn label(&self) -> &'static str {
+        self.label
+    }
+    fn description(&self, _: &ProtocolSettings) -> String {
+        format!("{} < {} mm", self.of.label, self.threshold_mm)
+    }
+    fn target_value(&self) -> TargetValue {
+        TargetValue::Outcome
+    }
+    fn target_values(&self, scorer: &Scorer) -> Vec<f64> {
+        let error = self.of.error;
+        outcomes(scorer, &[self.threshold_mm], |e, _| [error(e), 0.0])
+    }
+    fn may_be_missing_from_older_runs(&self) -> bool {
+        true
     }
 }
 
@@ -350,17 +401,18 @@ impl Criterion for AreaUnderCurve {
     fn label(&self) -> &'static str {
         self.label
     }
-    fn description(&self, _: &ProtocolSettings) -> String {
+    fn description(&self, protocol: &ProtocolSettings) -> String {
         format!(
-            "area under the {} accuracy curve, errors 0 to {AUC_MAX_ERROR_M} m (VOC-style, as PoseCNN and PVN3D)",
-            self.of.label
+            "area under the {} accuracy curve, errors 0 to {AUC_MAX_ERROR_M} m (VOC-style, {})",
+            self.of.label,
+            protocol.auc_accuracy.describe()
         )
     }
     fn target_value(&self) -> TargetValue {
         TargetValue::ErrorMm
     }
-    fn aggregate(&self) -> Aggregate {
-        Aggregate::VocAuc
+    fn aggregate(&self, auc: AucAccuracy) -> Aggregate {
+        Aggregate::VocAuc(auc)
     }
     fn uses_symmetric_objects(&self) -> bool {
         self.of.symmetric
@@ -374,12 +426,13 @@ impl Criterion for AreaUnderCurve {
 }
 
 /// The area (0 to 1) under the accuracy curve of `errors_mm` from 0 to
-/// [`AUC_MAX_ERROR_M`], as PVN3D's `cal_auc` and `VOCap` compute it: errors
-/// above the maximum (and infinite ones) never count; the finite ones,
-/// sorted, are the curve's steps, at each of which the accuracy (a float32
-/// `k / n`, as there) holds up to the next; the area is summed from those
-/// steps to the maximum, and scaled by 1 / 0.1 m.
-pub fn voc_auc(errors_mm: &[f64]) -> f64 {
+/// [`AUC_MAX_ERROR_M`], as PoseCNN's `VOCap` and PVN3D's `cal_auc` compute
+/// it: errors above the maximum (and infinite ones) never count; the
+/// finite ones, sorted, are the curve's steps, at each of which the
+/// accuracy `k / n` (in float32 as PVN3D, or float64 as PoseCNN, by
+/// `accuracy`) holds up to the next; the area is summed from those steps
+/// to the maximum, and scaled by 1 / 0.1 m.
+pub fn voc_auc(errors_mm: &[f64], precision: AucAccuracy) -> f64 {
     let n = errors_mm.len();
     let mut within: Vec<f64> = errors_mm
         .iter()
@@ -391,7 +444,10 @@ pub fn voc_auc(errors_mm: &[f64]) -> f64 {
     }
     within.sort_by(f64::total_cmp);
     // mrec = [0, d_1 .. d_k, max]; mpre = [0, acc_1 .. acc_k, acc_k].
-    let accuracy = |k: usize| f64::from(k as f32 / n as f32);
+    let accuracy = |k: usize| match precision {
+        AucAccuracy::Float32 => f64::from(k as f32 / n as f32),
+        AucAccuracy::Float64 => k as f64 / n as f64,
+    };
     let mut recall = vec![0.0];
     recall.extend(&within);
     recall.push(AUC_MAX_ERROR_M);
@@ -424,15 +480,23 @@ mod tests {
     #[test]
     fn the_voc_auc_has_known_answers() {
         // No error within 0.1 m, none at all, every error zero.
-        assert_eq!(voc_auc(&[f64::INFINITY, 150.0]), 0.0);
-        assert_eq!(voc_auc(&[]), 0.0);
-        assert_eq!(voc_auc(&[0.0; 7]), 1.0);
+        assert_eq!(voc_auc(&[f64::INFINITY, 150.0], AucAccuracy::Float32), 0.0);
+        assert_eq!(voc_auc(&[], AucAccuracy::Float32), 0.0);
+        assert_eq!(voc_auc(&[0.0; 7], AucAccuracy::Float32), 1.0);
         // One target: the step at its error holds the accuracy 1 from 0 on.
-        assert_eq!(voc_auc(&[50.0]), 1.0);
+        assert_eq!(voc_auc(&[50.0], AucAccuracy::Float32), 1.0);
         // [0, .02, .06, .1] x [0, .5, 1, 1]: .02 x .5 + .04 + .04 = .09.
-        assert!((voc_auc(&[60.0, 20.0]) - 0.9).abs() < 1e-12);
+        assert!((voc_auc(&[60.0, 20.0], AucAccuracy::Float32) - 0.9).abs() < 1e-12);
         // An error at exactly 0.1 m still counts; one just above does not.
-        assert!((voc_auc(&[20.0, 100.0]) - voc_auc(&[100.0, 20.0])).abs() < 1e-15);
-        assert!(voc_auc(&[20.0, 100.0]) > voc_auc(&[20.0, 100.000001]));
+        assert!(
+            (voc_auc(&[20.0, 100.0], AucAccuracy::Float32)
+                - voc_auc(&[100.0, 20.0], AucAccuracy::Float32))
+            .abs()
+                < 1e-15
+        );
+        assert!(
+            voc_auc(&[20.0, 100.0], AucAccuracy::Float32)
+                > voc_auc(&[20.0, 100.000001], AucAccuracy::Float32)
+        );
     }
 }

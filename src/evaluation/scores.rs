@@ -221,7 +221,7 @@ pub(super) fn score_groups(
         if criterion.is_binary() {
             recall.insert(criterion.name(), recall_of_outcomes(&target_list, &values));
         } else {
-            let aggregate = criterion.aggregate();
+            let aggregate = criterion.aggregate(scorer.protocol().auc_accuracy);
             scores.insert(
                 criterion.name(),
                 score_per_object(&target_list, &values, |v| aggregate.score(v)),

@@ -11,6 +11,7 @@ use crate::dataset::{Dataset, DatasetKind, linemod_object_name};
 use crate::error::{Error, Result, read_file};
 use crate::evaluation::criteria::{CRITERIA, Criterion};
 use crate::evaluation::{Evaluation, ad_curve_thresholds};
+use crate::protocol::AucAccuracy;
 use crate::protocol::{Protocol, ProtocolSummary};
 
 /// An accuracy curve: thresholds (fractions of the diameter) and the
@@ -74,6 +75,17 @@ pub struct RunDirectory {
 }
 
 impl RunDirectory {
+    /// How the run's AUCs were computed.
+    pub fn auc_accuracy(&self) -> Result<AucAccuracy> {
+        let text = &self.protocol_settings.auc_accuracy;
+        AucAccuracy::from_description(text).ok_or_else(|| {
+            Error::data(
+                self.dir.join("summary.json"),
+                format!("protocol_settings.auc_accuracy: unknown rule '{text}'"),
+            )
+        })
+    }
+
     /// The target set the run scored (`bop19`, `classic`, `all`, `file
     /// NAME`), `None` for a run of a posebench that did not record it.
     pub fn target_set(&self) -> Option<&str> {
@@ -303,7 +315,15 @@ pub fn parse_run(name: &str, dir: &Path, summary: &[u8], targets: &[u8]) -> Resu
             per_object: summary.ad_curve.per_object,
         },
         protocol: summary.protocol,
-        protocol_settings: summary.protocol_settings,
+        protocol_settings: ProtocolSummary {
+            // A run of an older posebench has PVN3D's AUCs: said so, it
+            // compares like for like with a newer run of the same rule.
+            auc_accuracy: match summary.protocol_settings.auc_accuracy.as_str() {
+                "" => AucAccuracy::Float32.describe().to_string(),
+                _ => summary.protocol_settings.auc_accuracy.clone(),
+            },
+            ..summary.protocol_settings
+        },
         scenes: summary.dataset.scenes,
         missed: summary.per_object_missed,
         targets,

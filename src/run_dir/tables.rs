@@ -129,8 +129,8 @@ fn parse_visib_fract(cell: &str) -> std::result::Result<Option<f64>, String> {
 }
 
 /// Parses the bytes of a `targets.csv` (`path` names it in errors). The
-/// columns of the binary criteria must be there; the others may be missing
-/// (a run of an older posebench).
+/// columns of the criteria a run has always had must be there; the others
+/// may be missing (a run of an older posebench).
 pub fn parse_targets(path: &Path, bytes: &[u8]) -> Result<Vec<TargetRow>> {
     let mut reader = csv::Reader::from_reader(bytes);
     let header = header_of(path, &mut reader)?;
@@ -141,7 +141,7 @@ pub fn parse_targets(path: &Path, bytes: &[u8]) -> Result<Vec<TargetRow>> {
     if let Some((missing, _)) = CRITERIA
         .iter()
         .zip(&columns)
-        .find(|(c, column)| column.is_none() && c.is_binary())
+        .find(|(c, column)| column.is_none() && !c.may_be_missing_from_older_runs())
     {
         return Err(Error::data(
             path,

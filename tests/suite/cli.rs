@@ -324,7 +324,7 @@ fn usage_errors_exit_with_code_two() {
         (
             "poses:a.csv",
             "pvnet3d",
-            "protocol 'pvnet3d' is unknown: the protocols are bop, densefusion, pvn3d, pvnet",
+            "protocol 'pvnet3d' is unknown: the protocols are bop, densefusion, pvn3d, pvnet, posecnn",
         ),
         ("est.csv", "bop", "a results file is poses:est.csv"),
     ] {

@@ -234,3 +234,179 @@ fn synthetic_tless_and_ycbv_styles_score_as_the_official_toolkit() {
         );
     }
 }
+
+/// PoseCNN's `VOCap` (YCB_Video_toolbox, plot_accuracy_keyframe.m),
+/// transcribed: errors in metres above 0.1 set to infinity, sorted, the
+/// accuracy `cumsum(ones) / n` in doubles, the finite ones kept,
+/// `mrec = [0; rec; 0.1]`, `mpre = [0; prec; prec(end)]` made monotonic,
+/// the area over the steps where `mrec` changes, times 10.
+fn toolbox_vocap(errors_mm: &[f64]) -> f64 {
+    let mut d: Vec<f64> = errors_mm
+        .iter()
+        .map(|e| e / 1000.0)
+        .map(|e| if e > 0.1 { f64::INFINITY } else { e })
+        .collect();
+    d.sort_by(f64::total_cmp);
+    let n = d.len() as f64;
+    let accuracy: Vec<f64> = (1..=d.len()).map(|k| k as f64 / n).collect();
+    let kept: Vec<usize> = (0..d.len()).filter(|&i| d[i].is_finite()).collect();
+    if kept.is_empty() {
+        return 0.0;
+    }
+    let mut mrec = vec![0.0];
+    mrec.extend(kept.iter().map(|&i| d[i]));
+    mrec.push(0.1);
+    let mut mpre = vec![0.0];
+    mpre.extend(kept.iter().map(|&i| accuracy[i]));
+    mpre.push(*mpre.last().unwrap());
+    for i in 1..mpre.len() {
+        mpre[i] = mpre[i].max(mpre[i - 1]);
+    }
+    let mut ap = 0.0;
+    for i in 1..mrec.len() {
+        if mrec[i] != mrec[i - 1] {
+            ap += (mrec[i] - mrec[i - 1]) * mpre[i];
+        }
+    }
+    ap * 10.0
+}
+
+#[test]
+fn the_posecnn_protocol_scores_ycb_video_by_the_toolbox_rule() {
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/styles/ycbv");
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ycbv");
+    assert_cmd::Command::cargo_bin("posebench")
+        .unwrap()
+        .args([
+            "synth", "--style", "ycbv", "--seed", "3", "--images", "6", "--out",
+        ])
+        .arg(&root)
+        .assert()
+        .success();
+    let csv = fixture.join("synth_ycbv-test.csv");
+    let (posecnn, bop) = (tmp.path().join("posecnn"), tmp.path().join("bop"));
+    common::run_eval_poses(&root, &csv, &posecnn, &["--protocol", "posecnn"]);
+    common::run_eval_poses(&root, &csv, &bop, &[]);
+    let summary = common::json(&posecnn.join("summary.json"));
+    let settings = &summary["protocol_settings"];
+    // PoseCNN's five symmetric objects, not BOP's eight.
+    assert_eq!(
+        settings["symmetric_object_ids"],
+        serde_json::json!([13, 16, 19, 20, 21])
+    );
+    assert!(
+        settings["auc_accuracy"]
+            .as_str()
+            .unwrap()
+            .contains("float64")
+    );
+    let bop_summary = common::json(&bop.join("summary.json"));
+    assert_eq!(
+        bop_summary["protocol_settings"]["symmetric_object_ids"],
+        serde_json::json!([1, 13, 14, 16, 18, 19, 20, 21])
+    );
+    assert!(
+        bop_summary["protocol_settings"]["auc_accuracy"]
+            .as_str()
+            .unwrap()
+            .contains("float32")
+    );
+
+    // The AUCs and ADD-S < 2 cm, per object and over all targets, against
+    // the transcription, from each target's matched error (a miss is
+    // infinite: beyond the curve).
+    let targets = std::fs::read_to_string(posecnn.join("targets.csv")).unwrap();
+    let mut lines = targets.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (obj, adi, ad, two_cm) = (
+        column("obj_id"),
+        column("auc_adi"),
+        column("auc_ad"),
+        column("adi_2cm"),
+    );
+    let mut per_object: std::collections::BTreeMap<u32, Vec<(f64, f64, f64)>> = Default::default();
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        let number = |i: usize| cells[i].parse::<f64>().unwrap();
+        per_object
+            .entry(cells[obj].parse().unwrap())
+            .or_default()
+            .push((number(adi), number(ad), number(two_cm)));
+    }
+    let all: Vec<(f64, f64, f64)> = per_object.values().flatten().copied().collect();
+    assert!(
+        all.iter().any(|t| t.0.is_infinite()),
+        "a miss among the targets"
+    );
+    for (criterion, pick) in [("auc_adi", 0), ("auc_ad", 1)] {
+        let errors = |rows: &[(f64, f64, f64)]| -> Vec<f64> {
+            rows.iter()
+                .map(|t| if pick == 0 { t.0 } else { t.1 })
+                .collect()
+        };
+        let score = &summary[criterion];
+        let overall = score["overall"].as_f64().unwrap();
+        assert!(
+            (overall - toolbox_vocap(&errors(&all))).abs() < 1e-12,
+            "{criterion}"
+        );
+        for (id, rows) in &per_object {
+            let ours = score["per_object"][id.to_string()].as_f64().unwrap();
+            assert!(
+                (ours - toolbox_vocap(&errors(rows))).abs() < 1e-12,
+                "{criterion} {id}"
+            );
+        }
+    }
+    // ADD-S < 2 cm is the share of targets whose matched ADD-S is under 20 mm.
+    let below = all.iter().filter(|t| t.0 < 20.0).count() as f64 / all.len() as f64;
+    assert!((summary["adi_2cm"]["overall"].as_f64().unwrap() - below).abs() < 1e-12);
+    assert!(all.iter().all(|t| t.2 == f64::from(u8::from(t.0 < 20.0))));
+
+    // The master chef can (1) is symmetric for BOP, not for PoseCNN: its
+    // ADD(-S) is ADD-S under bop and ADD under posecnn; the wood block (16)
+    // is symmetric for both.
+    let columns = |run: &Path, id: &str| -> Vec<(String, String)> {
+        std::fs::read_to_string(run.join("targets.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .filter(|l| l.split(',').nth(obj) == Some(id))
+            .map(|l| {
+                let cells: Vec<&str> = l.split(',').collect();
+                (cells[ad].to_string(), cells[adi].to_string())
+            })
+            .collect()
+    };
+    let same = |rows: &[(String, String)]| rows.iter().all(|(a, b)| a == b);
+    assert!(!same(&columns(&posecnn, "1")));
+    assert!(same(&columns(&bop, "1")));
+    assert!(same(&columns(&posecnn, "16")) && same(&columns(&bop, "16")));
+
+    // PoseCNN's protocol is YCB-Video's.
+    let tless = tmp.path().join("tless");
+    assert_cmd::Command::cargo_bin("posebench")
+        .unwrap()
+        .args(["synth", "--style", "tless", "--images", "1", "--out"])
+        .arg(&tless)
+        .assert()
+        .success();
+    let output = assert_cmd::Command::cargo_bin("posebench")
+        .unwrap()
+        .arg("run-eval")
+        .arg("--dataset")
+        .arg(&tless)
+        .arg(format!("--backend=poses:{}", csv.display()))
+        .args(["--protocol", "posecnn", "--out"])
+        .arg(tmp.path().join("refused"))
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    let stderr = String::from_utf8(output.stderr).unwrap();
+    assert!(
+        stderr.contains("is defined on ycbv, not on tless"),
+        "{stderr}"
+    );
+}
