@@ -186,11 +186,15 @@ impl FuzzTarget {
             }
             FuzzTarget::Targets => {
                 let (file, content) = choose(TARGET_FILES, data);
-                let dataset = if file == "targets.json" {
+                let dataset = if file == "targets.json" || file == "keyframe.txt" {
                     let mut dataset =
                         open_dataset(&write_fixture(dir, BOP_FIXTURE)?, FIXTURE_KIND)?;
                     let path = put(dir, file, content)?;
-                    select_targets(&mut dataset, &TargetSet::File(path))?;
+                    let set = match file {
+                        "keyframe.txt" => TargetSet::Keyframes(path),
+                        _ => TargetSet::File(path),
+                    };
+                    select_targets(&mut dataset, &set)?;
                     dataset
                 } else {
                     let root = write_fixture(dir, LINEMOD_FIXTURE)?;
@@ -328,9 +332,10 @@ const LINEMOD_FILES: &[&str] = &[
     "data/01/test.txt",
 ];
 
-/// The files of the targets target: a BOP targets file, or the split list
-/// of [`LINEMOD_FIXTURE`].
-const TARGET_FILES: &[&str] = &["targets.json", "data/01/test.txt"];
+/// The files of the targets target: a BOP targets file, the split list of
+/// [`LINEMOD_FIXTURE`], or a YCB-Video keyframe list of [`BOP_FIXTURE`]'s
+/// frames.
+const TARGET_FILES: &[&str] = &["targets.json", "data/01/test.txt", "keyframe.txt"];
 
 /// The files the run-files target replaces (the last is read alone).
 const RUN_FILES: &[&str] = &["summary.json", "targets.csv", "published.csv", "errors.csv"];

@@ -28,7 +28,8 @@ pub struct Args {
     /// (or the BOP'19 targets) and counts images over 100 estimates.
     #[arg(long, value_name = "TASK", default_value = "localization", value_parser = parse_with(Task::parse))]
     pub task: Task,
-    /// Targets: bop19, classic, all or a BOP targets FILE (as run-eval).
+    /// Targets: bop19, classic, all, keyframes:FILE or a BOP targets FILE
+    /// (as run-eval).
     #[arg(long, value_name = "SET", value_parser = parse_with(TargetSet::parse))]
     pub targets: Option<TargetSet>,
     /// Dataset kind (default: from the folder's name).

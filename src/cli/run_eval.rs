@@ -67,10 +67,11 @@ pub struct Args {
     /// (every vertex, PVNet's diameters).
     #[arg(long, value_name = "NAME", default_value = "bop", value_parser = parse_with(Protocol::parse))]
     pub protocol: Protocol,
-    /// Targets: bop19, classic, all or a BOP targets FILE.
+    /// Targets: bop19, classic, all, keyframes:FILE or a BOP targets FILE.
     ///
     /// `bop19` is test_targets_bop19.json, `classic` the LINEMOD test split
-    /// of Linemod_preprocessed's test.txt, `all` every annotated frame.
+    /// of Linemod_preprocessed's test.txt, `all` every annotated frame,
+    /// `keyframes:FILE` the YCB-Video keyframes of a keyframe.txt.
     /// Default: the protocol's reference set (bop: bop19; the others:
     /// classic on lm, all on lmo).
     #[arg(long, value_name = "SET", value_parser = parse_with(TargetSet::parse))]

@@ -12,6 +12,9 @@
 //!   Occlusion LINEMOD set that the Occlusion papers score).
 //! - a file: targets in BOP's format (`[{scene_id, im_id, obj_id,
 //!   inst_count}]`).
+//! - `keyframes:FILE`: YCB-Video's keyframes (`image_sets/keyframe.txt` of
+//!   a YCB-Video copy, `VVVV/FFFFFF` per line: video `VVVV` is the BOP
+//!   scene, frame `FFFFFF` the image), every annotated object of each.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -33,13 +36,15 @@ pub enum TargetSet {
     All,
     /// Targets in BOP's format, from this file.
     File(PathBuf),
+    /// YCB-Video's keyframes listed in this `keyframe.txt`.
+    Keyframes(PathBuf),
     /// The training split's instances that are at least 10 % visible.
     Training,
 }
 
 impl TargetSet {
-    /// Parses `bop19`, `classic`, `all`, or a path to a targets file; an
-    /// empty text is an error that lists them.
+    /// Parses `bop19`, `classic`, `all`, `keyframes:FILE`, or a path to a
+    /// targets file; an empty text is an error that lists them.
     pub fn parse(text: &str) -> Result<TargetSet> {
         Ok(match text {
             "" => {
@@ -47,13 +52,22 @@ impl TargetSet {
                     "targets",
                     text,
                     "target sets",
-                    &["bop19", "classic", "all", "a BOP targets FILE"],
+                    &[
+                        "bop19",
+                        "classic",
+                        "all",
+                        "keyframes:FILE",
+                        "a BOP targets FILE",
+                    ],
                 ));
             }
             "bop19" => TargetSet::Bop19,
             "classic" => TargetSet::Classic,
             "all" => TargetSet::All,
-            path => TargetSet::File(PathBuf::from(path)),
+            text => match text.strip_prefix("keyframes:") {
+                Some(path) => TargetSet::Keyframes(PathBuf::from(path)),
+                None => TargetSet::File(PathBuf::from(text)),
+            },
         })
     }
 
@@ -71,6 +85,7 @@ impl TargetSet {
                     |n| n.to_string_lossy().into_owned()
                 )
             ),
+            TargetSet::Keyframes(_) => "keyframes".to_string(),
             TargetSet::Training => "training".to_string(),
         }
     }
@@ -82,6 +97,9 @@ impl TargetSet {
             TargetSet::Classic => "classic LINEMOD test split".to_string(),
             TargetSet::All => "every annotated frame".to_string(),
             TargetSet::File(path) => format!("targets of {}", path.display()),
+            TargetSet::Keyframes(path) => {
+                format!("YCB-Video keyframes of {}", path.display())
+            }
             TargetSet::Training => "training instances at least 10 % visible".to_string(),
         }
     }
@@ -184,11 +202,67 @@ pub fn parse_targets_file(path: &Path, bytes: &[u8], dataset: &Dataset) -> Resul
     targets_from_records(path, &records, &dataset.images, &dataset.objects, true)
 }
 
+/// The targets of YCB-Video's keyframes (`keyframe.txt`'s bytes; `path`
+/// names it in errors): every annotated object of each frame. Every frame
+/// must be in the dataset: a part of the set scored under its name would
+/// not be the keyframes' score.
+fn keyframe_targets(path: &Path, bytes: &[u8], dataset: &Dataset) -> Result<Vec<Target>> {
+    let text = std::str::from_utf8(bytes).map_err(|_| Error::data(path, "is not UTF-8 text"))?;
+    let mut frames = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() {
+            continue;
+        }
+        let frame = line.split_once('/').and_then(|(video, frame)| {
+            Some(ImageId {
+                scene_id: video.parse().ok()?,
+                im_id: frame.parse().ok()?,
+            })
+        });
+        frames.push(frame.ok_or_else(|| {
+            Error::data(
+                path,
+                format!("line {}: '{line}' is not VIDEO/FRAME (0048/000001)", n + 1),
+            )
+        })?);
+    }
+    let missing: Vec<&ImageId> = frames
+        .iter()
+        .filter(|f| !dataset.images.contains_key(f))
+        .collect();
+    if let Some(first) = missing.first() {
+        return Err(Error::data(
+            path,
+            format!(
+                "lists {} frames and the dataset has {} of them (the first missing: scene {} \
+                 image {}); the keyframe set is scored whole, on YCB-Video's own test images",
+                frames.len(),
+                frames.len() - missing.len(),
+                first.scene_id,
+                first.im_id
+            ),
+        ));
+    }
+    frames.sort();
+    frames.dedup();
+    Ok(annotated_instances(dataset, frames.iter()))
+}
+
 /// Every annotated instance of the dataset's images whose object has a
 /// model: one target per image and object, counting its instances.
 fn every_annotated_instance(dataset: &Dataset) -> Vec<Target> {
+    annotated_instances(dataset, dataset.images.keys())
+}
+
+/// The annotated instances of `images` whose object has a model: one
+/// target per image and object, counting its instances.
+fn annotated_instances<'a>(
+    dataset: &Dataset,
+    images: impl Iterator<Item = &'a ImageId>,
+) -> Vec<Target> {
     let mut counts: BTreeMap<(ImageId, u32), u32> = BTreeMap::new();
-    for (&image, gt) in &dataset.images {
+    for (&image, gt) in images.map(|id| (id, &dataset.images[id])) {
         for g in gt
             .instances
             .iter()
@@ -246,6 +320,7 @@ pub fn select_targets(dataset: &mut Dataset, set: &TargetSet) -> Result<()> {
         }
         TargetSet::All => every_annotated_instance(dataset),
         TargetSet::File(path) => parse_targets_file(path, &read_file(path)?, dataset)?,
+        TargetSet::Keyframes(path) => keyframe_targets(path, &read_file(path)?, dataset)?,
     };
     if targets.is_empty() {
         return Err(unavailable("holds no targets".to_string()));

@@ -410,3 +410,86 @@ fn the_posecnn_protocol_scores_ycb_video_by_the_toolbox_rule() {
         "{stderr}"
     );
 }
+
+#[test]
+fn the_keyframe_set_is_read_from_keyframe_txt_and_scored_whole() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ycbv");
+    assert_cmd::Command::cargo_bin("posebench")
+        .unwrap()
+        .args([
+            "synth", "--style", "ycbv", "--seed", "3", "--images", "4", "--out",
+        ])
+        .arg(&root)
+        .assert()
+        .success();
+    let keyframes = tmp.path().join("keyframe.txt");
+    let frames: Vec<String> = [48, 49]
+        .iter()
+        .flat_map(|v| (0..4).map(move |f| format!("{v:04}/{f:06}")))
+        .collect();
+    std::fs::write(&keyframes, frames.join("\n") + "\n").unwrap();
+    let csv = tmp.path().join("gt_ycbv-test.csv");
+    let mut rows = vec!["scene_id,im_id,obj_id,score,R,t,time".to_string()];
+    let mut instances = 0;
+    for scene in [48, 49] {
+        let gt = common::json(&root.join(format!("test/{scene:06}/scene_gt.json")));
+        for (im, list) in gt.as_object().unwrap() {
+            for g in list.as_array().unwrap() {
+                let join = |k: &str| {
+                    g[k].as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|v| v.to_string())
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                };
+                rows.push(format!(
+                    "{scene},{im},{},1,{},{},0.1",
+                    g["obj_id"],
+                    join("cam_R_m2c"),
+                    join("cam_t_m2c")
+                ));
+                instances += 1;
+            }
+        }
+    }
+    std::fs::write(&csv, rows.join("\n") + "\n").unwrap();
+    let run = tmp.path().join("run");
+    let targets = format!("--targets=keyframes:{}", keyframes.display());
+    common::run_eval_poses(&root, &csv, &run, &["--protocol", "posecnn", &targets]);
+    let summary = common::json(&run.join("summary.json"));
+    assert_eq!(summary["protocol_settings"]["targets"], "keyframes");
+    // Every annotated instance of the 8 frames, even those under 10 %
+    // visible (the BOP'19 set leaves them out); the ground truth scores 1.
+    assert_eq!(summary["targets"].as_u64().unwrap(), instances);
+    assert_eq!(summary["auc_adi"]["overall"], 1.0);
+    assert_eq!(summary["adi_2cm"]["overall"], 1.0);
+
+    // A frame the dataset lacks, and a line that is no frame.
+    for (text, needle) in [
+        (
+            "0048/000000\n0050/000001\n",
+            "the dataset has 1 of them (the first missing: scene 50",
+        ),
+        ("0048/000000\n48-1\n", "line 2: '48-1' is not VIDEO/FRAME"),
+    ] {
+        std::fs::write(&keyframes, text).unwrap();
+        let output = assert_cmd::Command::cargo_bin("posebench")
+            .unwrap()
+            .arg("run-eval")
+            .arg("--dataset")
+            .arg(&root)
+            .arg(format!("--backend=poses:{}", csv.display()))
+            .args(["--protocol", "posecnn", &targets, "--out"])
+            .arg(tmp.path().join("refused"))
+            .output()
+            .unwrap();
+        assert_eq!(output.status.code(), Some(2));
+        let stderr = String::from_utf8(output.stderr).unwrap();
+        assert!(
+            stderr.contains("keyframe.txt") && stderr.contains(needle),
+            "{stderr}"
+        );
+    }
+}
