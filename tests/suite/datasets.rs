@@ -493,3 +493,50 @@ fn the_keyframe_set_is_read_from_keyframe_txt_and_scored_whole() {
         );
     }
 }
+
+#[test]
+fn the_method_runs_on_the_tless_and_ycbv_styles() {
+    for style in ["tless", "ycbv"] {
+        let tmp = tempfile::tempdir().unwrap();
+        let root = tmp.path().join(style);
+        assert_cmd::Command::cargo_bin("posebench")
+            .unwrap()
+            .args([
+                "synth", "--style", style, "--seed", "5", "--images", "3", "--out",
+            ])
+            .arg(&root)
+            .assert()
+            .success();
+        let run = tmp.path().join("run");
+        assert_cmd::Command::cargo_bin("posebench")
+            .unwrap()
+            .arg("run-eval")
+            .arg("--dataset")
+            .arg(&root)
+            .args(["--backend", "oracle", "--out"])
+            .arg(&run)
+            .assert()
+            .success();
+        let summary = common::json(&run.join("summary.json"));
+        assert_eq!(summary["dataset"]["kind"], style);
+        // Noise-free ground-truth directions: every pose right.
+        assert_eq!(summary["ad"]["overall"], 1.0, "{style}");
+        assert_eq!(summary["bop19"]["ar_mssd"], 1.0, "{style}");
+        // Keypoints on every model of the dataset (a model per object id).
+        let keypoints = tmp.path().join("keypoints.json");
+        assert_cmd::Command::cargo_bin("posebench")
+            .unwrap()
+            .args(["prepare-data", "keypoints", "--dataset"])
+            .arg(&root)
+            .arg("--out")
+            .arg(&keypoints)
+            .assert()
+            .success();
+        let expected = if style == "tless" { 30 } else { 21 };
+        let count = common::json(&keypoints)["objects"]
+            .as_object()
+            .unwrap()
+            .len();
+        assert_eq!(count, expected, "{style}");
+    }
+}
