@@ -16,6 +16,12 @@
 #           --task detection, on the 20,000 estimates of
 #           scripts/detection_files.py scale; the scores_bop24.json of both
 #           compared byte for byte each round
+#   tless   the toolkit's five error types and VSD with its 100 AR_VSD
+#           scoring runs (official.sh errors, then vsd) against posebench's
+#           whole run-eval, on a T-LESS-style synthetic test set of 1,000
+#           images (synth --style tless --seed 7 --images 500, 720 x 540)
+#           and scripts/perturbed_estimates.py --seed 2 on it (not a
+#           default task: the toolkit takes minutes a round)
 # It prints every time, the best and the median of each side and the ratios
 # of the medians and of the bests. The toolkit's Python is set up once in
 # BOP_VENV (default: a folder under the temporary directory).
@@ -82,13 +88,27 @@ for task in "${tasks[@]}"; do
             csv=$work/scale_lmo-test.csv datasets=$shared
             python3 scripts/detection_files.py scale "$shared/lmo" "$csv" --base "$megapose" >&2
             run_posebench() { "$posebench" run-eval --task detection --bop-layout --dataset "$shared/lmo" --backend "poses:$csv" --out "$work/pb-$task"; } ;;
-        *) echo "bench_toolkit: unknown task $task (errors, vsd, bop24)" >&2; exit 2 ;;
+        tless)
+            csv=$work/synth_tless-test.csv datasets=$work/styles
+            "$posebench" synth --style tless --seed 7 --images 500 --out "$datasets/tless" >&2
+            python3 scripts/perturbed_estimates.py "$datasets/tless" test_primesense "$csv" --seed 2 >&2
+            run_posebench() { "$posebench" run-eval --dataset "$datasets/tless" --backend "poses:$csv" --out "$work/pb-$task"; } ;;
+        *) echo "bench_toolkit: unknown task $task (errors, vsd, bop24, tless)" >&2; exit 2 ;;
     esac
+    # The toolkit's seconds for the task (tless: its errors and its VSD).
+    run_toolkit() {
+        local parts=("$task") total=0
+        [ "$task" = tless ] && parts=(errors vsd)
+        for part in "${parts[@]}"; do
+            BOP_VENV=$venv bash "$toolkit/bin/official.sh" "$part" "$csv" "$datasets" "$work/tk-$task" > "$work/tk.log" 2>&1 \
+                || { echo "bench_toolkit: the toolkit failed on $task: $(tail -3 "$work/tk.log")" >&2; exit 1; }
+            total=$(echo "$total + $(cat "$work/tk-$task/seconds")" | bc)
+        done
+        echo "$total"
+    }
     toolkit_times=() posebench_times=()
     for round in $(seq "$rounds"); do
-        BOP_VENV=$venv bash "$toolkit/bin/official.sh" "$task" "$csv" "$datasets" "$work/tk-$task" > "$work/tk.log" 2>&1 \
-            || { echo "bench_toolkit: the toolkit failed on $task: $(tail -3 "$work/tk.log")" >&2; exit 1; }
-        toolkit_times+=("$(cat "$work/tk-$task/seconds")")
+        toolkit_times+=("$(run_toolkit)")
         posebench_times+=("$(seconds "$work/pb.log" run_posebench)")
         if [ "$task" = bop24 ]; then
             name=$(basename "$csv" .csv)
