@@ -319,6 +319,22 @@ fn squared_distance(c: &[f64; 3], q: &Point3) -> f64 {
     dx * dx + dy * dy + dz * dz
 }
 
+/// The corners of the bounding box of `points` (the origin for none).
+fn bounds(points: &[Point3]) -> ([f64; 3], [f64; 3]) {
+    if points.is_empty() {
+        return ([0.0; 3], [0.0; 3]);
+    }
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
+}
+
 /// The points inserted so far, hashed by cells of 64 times the
 /// [`COINCIDENT`] radius, to find a near-coincident one (a query reads the
 /// neighbouring cells only within the radius of its own cell's border).
@@ -332,14 +348,7 @@ struct CoincidenceGrid {
 
 impl CoincidenceGrid {
     fn new(points: &[Point3]) -> Self {
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for p in points {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
+        let (lo, hi) = bounds(points);
         let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
         let radius = (COINCIDENT * extent).max(f64::MIN_POSITIVE);
         CoincidenceGrid {
@@ -444,17 +453,7 @@ fn split(link: u32) -> (usize, usize) {
 impl Triangulation {
     /// One far tetrahedron around `points`.
     fn around(points: &[Point3]) -> Self {
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for p in points {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
-        if points.is_empty() {
-            (lo, hi) = ([0.0; 3], [0.0; 3]);
-        }
+        let (lo, hi) = bounds(points);
         let extent = (0..3).map(|k| hi[k] - lo[k]).fold(1.0, f64::max);
         let c: Vec<f64> = (0..3).map(|k| 0.5 * (lo[k] + hi[k])).collect();
         let r = 1000.0 * extent;

@@ -8,6 +8,18 @@ use posebench::protocol::Protocol;
 
 use crate::common;
 
+/// Writes `posebench synth --style STYLE --seed SEED --images IMAGES` into
+/// `out`.
+fn synth(out: &Path, style: &str, seed: u64, images: usize) {
+    assert_cmd::Command::cargo_bin("posebench")
+        .unwrap()
+        .args(["synth", "--style", style, "--seed", &seed.to_string()])
+        .args(["--images", &images.to_string(), "--out"])
+        .arg(out)
+        .assert()
+        .success();
+}
+
 /// A copy of the shared LM-O data under another folder name.
 fn renamed_lmo(shared: &Path, tmp: &Path, name: &str) -> std::path::PathBuf {
     let root = tmp.join(name);
@@ -156,14 +168,7 @@ fn synthetic_tless_and_ycbv_styles_score_as_the_official_toolkit() {
         let fixture = fixtures.join(style);
         let tmp = tempfile::tempdir().unwrap();
         let root = tmp.path().join(style);
-        assert_cmd::Command::cargo_bin("posebench")
-            .unwrap()
-            .args([
-                "synth", "--style", style, "--seed", "3", "--images", "6", "--out",
-            ])
-            .arg(&root)
-            .assert()
-            .success();
+        synth(&root, style, 3, 6);
         let expected = std::fs::read_to_string(fixture.join("dataset.sha256")).unwrap();
         assert_eq!(
             dataset_hash(&root),
@@ -276,14 +281,7 @@ fn the_posecnn_protocol_scores_ycb_video_by_the_toolbox_rule() {
     let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/styles/ycbv");
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path().join("ycbv");
-    assert_cmd::Command::cargo_bin("posebench")
-        .unwrap()
-        .args([
-            "synth", "--style", "ycbv", "--seed", "3", "--images", "6", "--out",
-        ])
-        .arg(&root)
-        .assert()
-        .success();
+    synth(&root, "ycbv", 3, 6);
     let csv = fixture.join("synth_ycbv-test.csv");
     let (posecnn, bop) = (tmp.path().join("posecnn"), tmp.path().join("bop"));
     common::run_eval_poses(&root, &csv, &posecnn, &["--protocol", "posecnn"]);
@@ -387,12 +385,7 @@ fn the_posecnn_protocol_scores_ycb_video_by_the_toolbox_rule() {
 
     // PoseCNN's protocol is YCB-Video's.
     let tless = tmp.path().join("tless");
-    assert_cmd::Command::cargo_bin("posebench")
-        .unwrap()
-        .args(["synth", "--style", "tless", "--images", "1", "--out"])
-        .arg(&tless)
-        .assert()
-        .success();
+    synth(&tless, "tless", 0, 1);
     let output = assert_cmd::Command::cargo_bin("posebench")
         .unwrap()
         .arg("run-eval")
@@ -415,14 +408,7 @@ fn the_posecnn_protocol_scores_ycb_video_by_the_toolbox_rule() {
 fn the_keyframe_set_is_read_from_keyframe_txt_and_scored_whole() {
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path().join("ycbv");
-    assert_cmd::Command::cargo_bin("posebench")
-        .unwrap()
-        .args([
-            "synth", "--style", "ycbv", "--seed", "3", "--images", "4", "--out",
-        ])
-        .arg(&root)
-        .assert()
-        .success();
+    synth(&root, "ycbv", 3, 4);
     let keyframes = tmp.path().join("keyframe.txt");
     let frames: Vec<String> = [48, 49]
         .iter()
@@ -499,14 +485,7 @@ fn the_method_runs_on_the_tless_and_ycbv_styles() {
     for style in ["tless", "ycbv"] {
         let tmp = tempfile::tempdir().unwrap();
         let root = tmp.path().join(style);
-        assert_cmd::Command::cargo_bin("posebench")
-            .unwrap()
-            .args([
-                "synth", "--style", style, "--seed", "5", "--images", "3", "--out",
-            ])
-            .arg(&root)
-            .assert()
-            .success();
+        synth(&root, style, 5, 3);
         let run = tmp.path().join("run");
         assert_cmd::Command::cargo_bin("posebench")
             .unwrap()
