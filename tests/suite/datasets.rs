@@ -519,3 +519,105 @@ fn the_method_runs_on_the_tless_and_ycbv_styles() {
         assert_eq!(count, expected, "{style}");
     }
 }
+
+/// Moves `from` to `to` inside `dir`.
+fn rename(dir: &Path, from: &str, to: &str) {
+    std::fs::rename(dir.join(from), dir.join(to)).unwrap();
+}
+
+#[test]
+fn the_multi_sensor_and_grey_tiff_layouts_read_as_the_classic_one() {
+    // A tless-style dataset laid out as XYZ-IBD's evaluated sensor
+    // (scene_gt_xyz.json, gray_xyz/, depth_xyz/, mask_visib_xyz/) and as
+    // ITODD (gray/*.tif, depth/*.tif): the same errors, VSD included.
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("tless");
+    synth(&root, "tless", 4, 2);
+    let csv = tmp.path().join("synth_tless-test.csv");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/perturbed_estimates.py");
+    let made = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&root)
+        .arg("test_primesense")
+        .arg(&csv)
+        .status()
+        .unwrap();
+    assert!(made.success());
+    let reference = tmp.path().join("reference");
+    common::run_eval_poses(&root, &csv, &reference, &[]);
+
+    let xyz = tmp.path().join("xyzibd");
+    common::copy_tree(&root, &xyz);
+    std::fs::copy(xyz.join("camera_primesense.json"), xyz.join("camera.json")).unwrap();
+    rename(&xyz, "test_primesense", "test");
+    for scene in ["000001", "000002"] {
+        let dir = xyz.join("test").join(scene);
+        for stem in ["scene_gt", "scene_gt_info", "scene_camera"] {
+            rename(&dir, &format!("{stem}.json"), &format!("{stem}_xyz.json"));
+        }
+        for (from, to) in [
+            ("rgb", "gray_xyz"),
+            ("depth", "depth_xyz"),
+            ("mask_visib", "mask_visib_xyz"),
+        ] {
+            rename(&dir, from, to);
+        }
+    }
+    let xyz_run = tmp.path().join("xyz-run");
+    common::run_eval_poses(&xyz, &csv, &xyz_run, &["--dataset-kind", "xyzibd"]);
+
+    let itodd = tmp.path().join("itodd");
+    common::copy_tree(&root, &itodd);
+    std::fs::copy(
+        itodd.join("camera_primesense.json"),
+        itodd.join("camera.json"),
+    )
+    .unwrap();
+    rename(&itodd, "test_primesense", "test");
+    for scene in ["000001", "000002"] {
+        let dir = itodd.join("test").join(scene);
+        std::fs::create_dir_all(dir.join("gray")).unwrap();
+        for (folder, grey) in [("rgb", true), ("depth", false)] {
+            for entry in std::fs::read_dir(dir.join(folder)).unwrap() {
+                let path = entry.unwrap().path();
+                let image = image::open(&path).unwrap();
+                let name = path.with_extension("tif");
+                let name = name.file_name().unwrap();
+                if grey {
+                    image.to_luma8().save(dir.join("gray").join(name)).unwrap();
+                } else {
+                    image
+                        .to_luma16()
+                        .save(dir.join("depth").join(name))
+                        .unwrap();
+                    std::fs::remove_file(&path).unwrap();
+                }
+            }
+        }
+        std::fs::remove_dir_all(dir.join("rgb")).unwrap();
+    }
+    let itodd_run = tmp.path().join("itodd-run");
+    common::run_eval_poses(&itodd, &csv, &itodd_run, &["--dataset-kind", "itodd"]);
+
+    // Every column but ADD(-S), whose symmetric objects are each
+    // dataset's own.
+    let errors = |run: &Path| -> Vec<String> {
+        let text = std::fs::read_to_string(run.join("errors.csv")).unwrap();
+        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        let ad = header.iter().position(|h| *h == "ad_mm").unwrap();
+        text.lines()
+            .map(|l| {
+                let mut cells: Vec<&str> = l.split(',').collect();
+                cells.remove(ad);
+                cells.join(",")
+            })
+            .collect()
+    };
+    assert!(errors(&reference).len() > 10);
+    assert_eq!(errors(&xyz_run), errors(&reference));
+    assert_eq!(errors(&itodd_run), errors(&reference));
+    let ar_vsd = |run: &Path| common::json(&run.join("summary.json"))["bop19"]["ar_vsd"].clone();
+    assert!(ar_vsd(&reference).is_number());
+    assert_eq!(ar_vsd(&xyz_run), ar_vsd(&reference));
+    assert_eq!(ar_vsd(&itodd_run), ar_vsd(&reference));
+}
