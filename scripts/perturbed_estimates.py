@@ -57,13 +57,13 @@ def perturbed(rng, gt, info, kind):
             axis, offset = cont[0]["axis"], cont[0]["offset"]
             turn = axis_angle(axis, rng.uniform(0.0, 2.0 * math.pi))
             # x -> R (T (x - o) + o) + t: the model turned about its axis through o.
-            shift = [o - d for o, d in zip(offset, apply(turn, offset))]
-            return matmul(r, turn), [a + b for a, b in zip(apply(r, shift), t)]
+            shift = [o - d for o, d in zip(offset, apply(turn, offset), strict=True)]
+            return matmul(r, turn), [a + b for a, b in zip(apply(r, shift), t, strict=True)]
         disc = info.get("symmetries_discrete", [])
         if disc:
             m = disc[0]
             rs, ts = [m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]], [m[3], m[7], m[11]]
-            return matmul(r, rs), [a + b for a, b in zip(apply(r, ts), t)]
+            return matmul(r, rs), [a + b for a, b in zip(apply(r, ts), t, strict=True)]
         kind = 1
     degrees, mm = {1: (8.0, 15.0), 3: (40.0, 60.0)}.get(kind, (0.0, 0.0))
     if kind == 4:
@@ -71,12 +71,12 @@ def perturbed(rng, gt, info, kind):
         return matmul(rot, r), [a + rng.uniform(-10.0, 10.0) for a in t]
     if kind == 5:
         d = info["diameter"] * rng.uniform(1.0, 1.5)
-        return r, [a + d * u for a, u in zip(t, random_axis(rng))]
+        return r, [a + d * u for a, u in zip(t, random_axis(rng), strict=True)]
     low = 1.0 if kind == 1 else 10.0
     rot = axis_angle(random_axis(rng), math.radians(rng.uniform(low, degrees)))
     low_mm = 1.0 if kind == 1 else 20.0
     shift = [rng.uniform(low_mm, mm) * u for u in random_axis(rng)]
-    return matmul(rot, r), [a + b for a, b in zip(t, shift)]
+    return matmul(rot, r), [a + b for a, b in zip(t, shift, strict=True)]
 
 
 def main():
