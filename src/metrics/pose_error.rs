@@ -62,17 +62,19 @@ impl<'a> PosedPair<'a> {
     /// `symmetries` must hold the identity (see
     /// [`super::symmetry::symmetry_transformations`]).
     pub fn mssd(&self, symmetries: &[Pose]) -> f64 {
-        min_over_symmetries(symmetries, |sym| {
+        min_farthest(symmetries, |sym, bound| {
             if is_identity(sym) {
-                farthest(
+                largest_below(
                     (self.est_points.iter().zip(&self.gt_points))
                         .map(|(e, g)| (e - g).norm_squared()),
+                    bound,
                 )
             } else {
                 let gt_sym = self.gt.compose(sym);
-                farthest(
+                largest_below(
                     (self.points.iter().zip(&self.est_points))
                         .map(|(x, e)| (e - gt_sym.transform_point(x)).norm_squared()),
+                    bound,
                 )
             }
         })
@@ -112,18 +114,20 @@ impl ProjectedPair<'_> {
     /// MSPD (px): MSSD with projected pixel positions instead of 3D points;
     /// `symmetries` as for [`PosedPair::mssd`].
     pub fn mspd(&self, symmetries: &[Pose]) -> f64 {
-        min_over_symmetries(symmetries, |sym| {
+        min_farthest(symmetries, |sym, bound| {
             if is_identity(sym) {
-                farthest(
+                largest_below(
                     (self.est_pixels.iter().zip(&self.gt_pixels))
                         .map(|(&e, &g)| squared_pixel_distance(e, g)),
+                    bound,
                 )
             } else {
                 let gt_sym = self.pair.gt.compose(sym);
-                farthest(
+                largest_below(
                     (self.pair.points.iter().zip(&self.est_pixels)).map(|(x, &e)| {
                         squared_pixel_distance(e, self.camera.project(&gt_sym.transform_point(x)))
                     }),
+                    bound,
                 )
             }
         })
@@ -440,12 +444,35 @@ fn farthest(squared: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
-/// `min_S per_symmetry(S)`.
-fn min_over_symmetries(symmetries: &[Pose], per_symmetry: impl Fn(&Pose) -> f64) -> f64 {
-    symmetries
+/// `min_S sqrt(max_i d_i(S)²)`, each symmetry's squared distances given by
+/// `squared(S, bound)` through [`largest_below`]: a symmetry's scan stops
+/// once its largest square reaches the least one so far (it cannot be the
+/// minimum), which a model with a continuous symmetry (630 transformations)
+/// mostly does within its first points. The same bits as the full scans:
+/// the minimum of the squares is the same, and the square root is
+/// monotonic and correctly rounded.
+fn min_farthest(symmetries: &[Pose], squared: impl Fn(&Pose, f64) -> f64) -> f64 {
+    let least = symmetries
         .iter()
-        .map(per_symmetry)
-        .fold(f64::INFINITY, f64::min)
+        .fold(f64::INFINITY, |least, sym| least.min(squared(sym, least)));
+    if least == f64::NEG_INFINITY {
+        least
+    } else {
+        least.sqrt()
+    }
+}
+
+/// The largest of `squares`, or a value at least `bound` as soon as one
+/// reaches it (the caller then drops it); `-inf` for none.
+fn largest_below(squares: impl Iterator<Item = f64>, bound: f64) -> f64 {
+    let mut largest = f64::NEG_INFINITY;
+    for d in squares {
+        largest = largest.max(d);
+        if largest >= bound {
+            break;
+        }
+    }
+    largest
 }
 
 /// `|a - b|` as numpy's `linalg.norm(a - b, axis=1)` computes it:
