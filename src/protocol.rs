@@ -72,6 +72,12 @@ impl AucAccuracy {
     }
 }
 
+/// [`AucAccuracy::Float32`]'s description, the AUC rule of a run that
+/// does not state one.
+fn float32_auc_accuracy() -> String {
+    AucAccuracy::Float32.describe().to_string()
+}
+
 /// Which objects a protocol scores as symmetric.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SymmetricObjects {
@@ -402,8 +408,10 @@ pub struct ProtocolSummary {
     pub targets_note: Option<String>,
     /// Seed of the vertex draw, when vertices are drawn.
     pub seed: Option<u64>,
-    /// How the AUC accuracy curves are computed (empty for a run of an
-    /// older posebench, whose AUCs are PVN3D's float32 ones).
+    /// How the AUC accuracy curves are computed ([`AucAccuracy::describe`];
+    /// read from a run of an older posebench, which does not state it,
+    /// PVN3D's float32 rule, which its AUCs followed).
+    #[serde(default = "float32_auc_accuracy")]
     pub auc_accuracy: String,
 }
 

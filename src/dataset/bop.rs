@@ -309,9 +309,15 @@ fn read_scene(
         let image_dir = dir.join(layout.folder(layout.modality));
         let masks_dir = dir.join(layout.folder("mask_visib"));
         let files = ImageFiles {
-            rgb: existing(image_dir.join(format!("{name}.{}", layout.image_ext)))
-                .or_else(|| existing(image_dir.join(format!("{name}.png"))))
-                .or_else(|| existing(image_dir.join(format!("{name}.jpg")))),
+            // The layout's extension, else the other of PNG and JPEG (BOP's
+            // PBR images are JPEG), each looked up once.
+            rgb: std::iter::once(layout.image_ext)
+                .chain(
+                    ["png", "jpg"]
+                        .into_iter()
+                        .filter(|&e| e != layout.image_ext),
+                )
+                .find_map(|ext| existing(image_dir.join(format!("{name}.{ext}")))),
             depth: existing(
                 dir.join(layout.folder("depth"))
                     .join(format!("{name}.{}", layout.depth_ext)),

@@ -315,15 +315,7 @@ pub fn parse_run(name: &str, dir: &Path, summary: &[u8], targets: &[u8]) -> Resu
             per_object: summary.ad_curve.per_object,
         },
         protocol: summary.protocol,
-        protocol_settings: ProtocolSummary {
-            // A run of an older posebench has PVN3D's AUCs: said so, it
-            // compares like for like with a newer run of the same rule.
-            auc_accuracy: match summary.protocol_settings.auc_accuracy.as_str() {
-                "" => AucAccuracy::Float32.describe().to_string(),
-                _ => summary.protocol_settings.auc_accuracy.clone(),
-            },
-            ..summary.protocol_settings
-        },
+        protocol_settings: summary.protocol_settings,
         scenes: summary.dataset.scenes,
         missed: summary.per_object_missed,
         targets,

@@ -20,6 +20,26 @@ fn synth(out: &Path, style: &str, seed: u64, images: usize) {
         .success();
 }
 
+/// Runs `run-eval` on the poses of `csv` with `extra`, which must refuse
+/// it as bad input (exit code 2, nothing written); its stderr.
+fn refused_run_eval(dataset: &Path, csv: &Path, extra: &[&str], tmp: &Path) -> String {
+    let out = tmp.join("refused");
+    let output = assert_cmd::Command::cargo_bin("posebench")
+        .unwrap()
+        .arg("run-eval")
+        .arg("--dataset")
+        .arg(dataset)
+        .arg(format!("--backend=poses:{}", csv.display()))
+        .args(extra)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(!out.exists(), "a refused run writes nothing");
+    String::from_utf8(output.stderr).unwrap()
+}
+
 /// A copy of the shared LM-O data under another folder name.
 fn renamed_lmo(shared: &Path, tmp: &Path, name: &str) -> std::path::PathBuf {
     let root = tmp.join(name);
@@ -386,18 +406,7 @@ fn the_posecnn_protocol_scores_ycb_video_by_the_toolbox_rule() {
     // PoseCNN's protocol is YCB-Video's.
     let tless = tmp.path().join("tless");
     synth(&tless, "tless", 0, 1);
-    let output = assert_cmd::Command::cargo_bin("posebench")
-        .unwrap()
-        .arg("run-eval")
-        .arg("--dataset")
-        .arg(&tless)
-        .arg(format!("--backend=poses:{}", csv.display()))
-        .args(["--protocol", "posecnn", "--out"])
-        .arg(tmp.path().join("refused"))
-        .output()
-        .unwrap();
-    assert_eq!(output.status.code(), Some(2));
-    let stderr = String::from_utf8(output.stderr).unwrap();
+    let stderr = refused_run_eval(&tless, &csv, &["--protocol", "posecnn"], tmp.path());
     assert!(
         stderr.contains("is defined on ycbv, not on tless"),
         "{stderr}"
@@ -461,18 +470,12 @@ fn the_keyframe_set_is_read_from_keyframe_txt_and_scored_whole() {
         ("0048/000000\n48-1\n", "line 2: '48-1' is not VIDEO/FRAME"),
     ] {
         std::fs::write(&keyframes, text).unwrap();
-        let output = assert_cmd::Command::cargo_bin("posebench")
-            .unwrap()
-            .arg("run-eval")
-            .arg("--dataset")
-            .arg(&root)
-            .arg(format!("--backend=poses:{}", csv.display()))
-            .args(["--protocol", "posecnn", &targets, "--out"])
-            .arg(tmp.path().join("refused"))
-            .output()
-            .unwrap();
-        assert_eq!(output.status.code(), Some(2));
-        let stderr = String::from_utf8(output.stderr).unwrap();
+        let stderr = refused_run_eval(
+            &root,
+            &csv,
+            &["--protocol", "posecnn", &targets],
+            tmp.path(),
+        );
         assert!(
             stderr.contains("keyframe.txt") && stderr.contains(needle),
             "{stderr}"
