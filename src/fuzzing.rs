@@ -15,7 +15,7 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use crate::compare::{CompareSettings, Metric, TABLE_FORMATS, compare, read_run};
+use crate::compare::{CompareSettings, TABLE_FORMATS, compare, read_run};
 use crate::dataset::{
     Dataset, DatasetKind, ImageId, TargetSet, open_dataset, parse_split_list, select_targets,
 };
@@ -220,7 +220,7 @@ impl FuzzTarget {
                 let published = parse_published(&path, &read_text(&path)?)?;
                 let run = read_run("fuzzed", &write_fixture_run(dir)?)?;
                 let settings = CompareSettings {
-                    metric: Metric::add_or_adds(),
+                    metric: None,
                     resamples: 10,
                     seed: 0,
                     allow_mixed: false,

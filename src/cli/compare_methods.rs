@@ -81,14 +81,17 @@ pub struct Args {
     /// occlusion_visibility.csv (accuracy against the visible fraction).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// The criterion compared (a column of targets.csv).
+    /// The criterion compared (a column of targets.csv); without it, each
+    /// benchmark's own: ad for LINEMOD and Occlusion, auc_adi and auc_ad
+    /// (a table each) for YCB-Video.
     ///
     /// ad (ADD(-S)), add, adi (ADD-S), proj (2D projection), rete (5 cm 5
     /// deg), ar_mssd, ar_mspd (BOP'19 average recalls), auc_adi, auc_ad
-    /// (areas under the ADD-S and ADD(-S) accuracy curves up to 0.1 m). The
-    /// published columns exist for ad only.
-    #[arg(long, value_name = "NAME", default_value = "ad", value_parser = parse_with(parse_metric))]
-    metric: Metric,
+    /// (areas under the ADD-S and ADD(-S) accuracy curves up to 0.1 m),
+    /// adi_2cm (ADD-S under 2 cm). The published columns exist for ad
+    /// (LINEMOD, Occlusion), auc_adi, auc_ad and adi_2cm (YCB-Video).
+    #[arg(long, value_name = "NAME", value_parser = parse_with(parse_metric))]
+    metric: Option<Metric>,
     /// Allow runs of different settings or scenes in a table, marked.
     #[arg(long)]
     allow_mixed: bool,
@@ -106,9 +109,10 @@ pub struct Args {
     /// that open full size (files under gallery/).
     #[arg(long)]
     no_gallery: bool,
-    /// Published table instead of the built-in one.
+    /// Published table instead of the built-in ones.
     ///
-    /// A CSV in the format of the built-in data/published/adds.csv.
+    /// A CSV in the format of the built-in data/published/adds.csv or
+    /// data/published/ycbv.csv (a `metric` column; without it, ad).
     #[arg(long, value_name = "FILE.csv")]
     published: Option<PathBuf>,
 }

@@ -215,11 +215,13 @@ fn table_files(tables: &[Table]) -> FileSet {
             files.add(name, format.render(table));
         }
     }
+    // The tables of one benchmark share their runs and so their bins
+    // (YCB-Video's two AUC tables): one file each.
     for table in tables
         .iter()
         .filter(|t| !visibility::runs_with_bins(t).is_empty())
     {
-        let name = format!("{}_visibility.csv", table.file_stem());
+        let name = format!("{}_visibility.csv", table.benchmark_stem());
         files.add(name, visibility::csv(table));
     }
     files.add("report.json", JsonReport.render(tables));

@@ -28,10 +28,7 @@ pub const TABLE_FORMATS: &[&dyn ReportFormat] = &[&MarkdownTable, &CsvTable, &La
 
 /// The heading of a benchmark's table.
 fn title(table: &Table) -> String {
-    let bench = match table.benchmark.name() {
-        "linemod" => "LINEMOD",
-        _ => "Occlusion LINEMOD",
-    };
+    let bench = table.benchmark.title();
     let what = if table.metric.is_binary() {
         "accuracy"
     } else {
@@ -142,6 +139,26 @@ fn grid(table: &Table, mark_cells: bool) -> Vec<(String, Vec<String>, Vec<bool>)
             .collect()
     };
     let none = vec![false; table.columns.len()];
+    let over_all_targets: Vec<Option<f64>> = table
+        .columns
+        .iter()
+        .map(|c| match &c.kind {
+            ColumnKind::Run { frame_weighted, .. } => Some(*frame_weighted),
+            ColumnKind::Published { all_targets, .. } => *all_targets,
+        })
+        .collect();
+    if over_all_targets.iter().all(Option::is_none) {
+        return rows;
+    }
+    rows.push((
+        "Mean over frames (weighted)".to_string(),
+        over_all_targets
+            .iter()
+            .zip(&marks)
+            .map(|(&v, m)| marked(cell(v), m))
+            .collect(),
+        none.clone(),
+    ));
     if !table
         .columns
         .iter()
@@ -149,14 +166,6 @@ fn grid(table: &Table, mark_cells: bool) -> Vec<(String, Vec<String>, Vec<bool>)
     {
         return rows;
     }
-    rows.push((
-        "Mean over frames (weighted)".to_string(),
-        run_field(&|k| match k {
-            ColumnKind::Run { frame_weighted, .. } => Some(format!("{frame_weighted:.1}")),
-            ColumnKind::Published { .. } => None,
-        }),
-        none.clone(),
-    ));
     rows.push((
         "Missed / targets".to_string(),
         run_field(&|k| match k {
@@ -184,7 +193,22 @@ impl ReportFormat for MarkdownTable {
         if table.metric.0.uses_symmetric_objects() {
             out.push_str("Objects marked * are symmetric (ADD-S). ");
         }
-        out.push_str("Best per row in bold. Each run's miss rule is its protocol's (Sources).\n\n");
+        out.push_str("Best per row in bold. Each run's miss rule is its protocol's (Sources).");
+        if table.columns.iter().any(|c| {
+            matches!(
+                c.kind,
+                ColumnKind::Published {
+                    all_targets: Some(_),
+                    ..
+                }
+            )
+        }) {
+            out.push_str(
+                " A published column's value over frames is its source's over all targets \
+                 (the ALL row of the YCB-Video papers).",
+            );
+        }
+        out.push_str("\n\n");
         let heads: Vec<&str> = table.columns.iter().map(|c| c.label.as_str()).collect();
         let _ = writeln!(out, "| Object | {} |", heads.join(" | "));
         let _ = writeln!(out, "|:--|{}", "--:|".repeat(heads.len()));
@@ -418,11 +442,13 @@ impl JsonReport {
                             ColumnKind::Published {
                                 source,
                                 protocol,
+                                all_targets,
                                 unlike,
                             } => {
                                 v["kind"] = json!("published");
                                 v["source"] = json!(source);
                                 v["protocol"] = json!(protocol);
+                                v["all_targets"] = json!(all_targets);
                                 v["like_for_like"] = json!(unlike.is_none());
                                 v["unlike"] = json!(unlike);
                             }

@@ -6,11 +6,14 @@
 //! [`ablation`] builds the paper's table II the same way: runs of one
 //! method, each labelled by what it leaves out, without published columns.
 //!
-//! A run goes into the table of its dataset kind (`lm` to LINEMOD, `lmo` to
-//! Occlusion). Runs in one table must share the protocol, its settings and
-//! the scored scenes; otherwise they are refused, or with `allow_mixed`
-//! marked as mixed. Both tables are always built, with their published
-//! columns.
+//! A run goes into the tables of its dataset kind (`lm` to LINEMOD, `lmo` to
+//! Occlusion, `ycbv` to YCB-Video). Runs in one table must share the
+//! protocol, its settings and the scored scenes; otherwise they are
+//! refused, or with `allow_mixed` marked as mixed. The LINEMOD and
+//! Occlusion tables are always built, with their published columns; the
+//! YCB-Video ones when a run is on YCB-Video. Each benchmark has a table per
+//! metric its papers report ([`Benchmark::metrics`]) unless one metric is
+//! asked for.
 
 mod detection;
 mod execute;
@@ -30,7 +33,7 @@ pub use visualize_run::{VisualizeConfig, VisualizeReport, visualize_run};
 
 use std::collections::BTreeMap;
 
-use crate::dataset::{DatasetKind, TargetSet, linemod_object_name};
+use crate::dataset::TargetSet;
 use crate::error::{Error, Result};
 use crate::evaluation::criteria::{ADD_OR_ADDS, CRITERIA, Criterion, criterion};
 use crate::published::{Benchmark, Finding, PublishedColumn, check};
@@ -89,8 +92,9 @@ impl std::fmt::Debug for Metric {
 /// Settings of a comparison.
 #[derive(Clone, Debug)]
 pub struct CompareSettings {
-    /// What is compared.
-    pub metric: Metric,
+    /// What is compared; `None`: each benchmark's own metrics, a table each
+    /// ([`Benchmark::metrics`]).
+    pub metric: Option<Metric>,
     /// Bootstrap resamples per interval.
     pub resamples: usize,
     /// Seed of the bootstrap.
@@ -111,6 +115,8 @@ pub enum ColumnKind {
         source: String,
         /// The protocol and targets it was scored under, in words.
         protocol: String,
+        /// Its value over all targets, as the source states it.
+        all_targets: Option<f64>,
         /// Why its cells are not like for like with the table's first run,
         /// when they are not (cells marked ‡).
         unlike: Option<String>,
@@ -226,9 +232,19 @@ pub struct Table {
 }
 
 impl Table {
-    /// The name of its files (`linemod`, `ablation_occlusion`) and of its
-    /// section of the page.
+    /// The name of its files (`linemod`, `ablation_occlusion`,
+    /// `ycbv_auc_adi`: a benchmark with several metrics names the table's)
+    /// and of its section of the page.
     pub fn file_stem(&self) -> String {
+        match self.benchmark.metrics() {
+            [_] => self.benchmark_stem(),
+            _ => format!("{}_{}", self.benchmark_stem(), self.metric.name()),
+        }
+    }
+
+    /// The name of what its benchmark's tables of this kind share, whatever
+    /// their metric (`ycbv`, `ablation_linemod`): their visibility CSV.
+    pub fn benchmark_stem(&self) -> String {
         match self.kind {
             TableKind::Comparison => self.benchmark.name().to_string(),
             TableKind::Ablation => format!("ablation_{}", self.benchmark.name()),
@@ -246,7 +262,7 @@ impl Table {
         match self.kind {
             TableKind::Comparison => format!(
                 "{}: {} published columns, {runs} runs, {} checks of the published numbers",
-                self.benchmark.name(),
+                self.file_stem(),
                 self.columns.len() - runs,
                 self.findings.len()
             ),
@@ -278,7 +294,9 @@ impl Table {
     pub fn object_label(&self, obj_id: u32) -> String {
         let name = match self.object_names.get(&obj_id) {
             Some(name) => name.clone(),
-            None => linemod_object_name(obj_id)
+            None => self
+                .benchmark
+                .object_name(obj_id)
                 .map_or_else(|| format!("object {obj_id}"), str::to_string),
         };
         if self.symmetric.contains(&obj_id) {
@@ -289,56 +307,68 @@ impl Table {
     }
 }
 
-/// The benchmark table a dataset kind goes into, where there is one.
-pub fn benchmark_of(kind: DatasetKind) -> Option<Benchmark> {
-    if kind == DatasetKind::LM {
-        Some(Benchmark::Linemod)
-    } else if kind == DatasetKind::LMO {
-        Some(Benchmark::Occlusion)
-    } else {
-        None
-    }
-}
-
 /// Refuses runs on a dataset that has no benchmark table, naming them.
 fn check_benchmarks(runs: &[RunDirectory]) -> Result<()> {
     let lacking: Vec<String> = runs
         .iter()
-        .filter(|r| benchmark_of(r.kind).is_none())
+        .filter(|r| Benchmark::of_dataset(r.kind).is_none())
         .map(|r| format!("{} ({})", r.dir.display(), r.kind))
         .collect();
     if lacking.is_empty() {
         return Ok(());
     }
     Err(Error::Config(format!(
-        "compare-methods has per-object tables for LINEMOD (lm) and Occlusion LINEMOD (lmo) only; \
-         these runs are on other datasets: {}",
+        "compare-methods has per-object tables for LINEMOD (lm), Occlusion LINEMOD (lmo) and \
+         YCB-Video (ycbv) only; these runs are on other datasets: {}",
         lacking.join(", ")
     )))
 }
 
-/// The ablation tables of `runs` (each labelled by what it leaves out, as
-/// the paper's "w/o refine", "w/o fuse data", "with both"): one per
-/// benchmark that has such runs, the runs in the given order, with their
-/// intervals and the paired tests between every two of them, and no
-/// published columns. The runs of a table must be scored under the same
-/// rules, as in [`compare`].
-pub fn ablation(runs: &[RunDirectory], settings: &CompareSettings) -> Result<Vec<Table>> {
-    check_benchmarks(runs)?;
-    [Benchmark::Linemod, Benchmark::Occlusion]
-        .into_iter()
-        .filter_map(|benchmark| {
-            let runs: Vec<&RunDirectory> = runs
-                .iter()
-                .filter(|r| benchmark_of(r.kind) == Some(benchmark))
-                .collect();
-            (!runs.is_empty())
-                .then(|| build_table(TableKind::Ablation, benchmark, &[], &[], &runs, settings))
-        })
+/// The runs of `benchmark`, in the given order.
+fn runs_of(runs: &[RunDirectory], benchmark: Benchmark) -> Vec<&RunDirectory> {
+    runs.iter()
+        .filter(|r| Benchmark::of_dataset(r.kind) == Some(benchmark))
         .collect()
 }
 
-/// Builds both tables from the published columns and the runs.
+/// The metrics of `benchmark`'s tables: the one asked for, else its own.
+fn metrics_of(benchmark: Benchmark, settings: &CompareSettings) -> Vec<Metric> {
+    match settings.metric {
+        Some(metric) => vec![metric],
+        None => benchmark.metrics().iter().map(|&c| Metric(c)).collect(),
+    }
+}
+
+/// The ablation tables of `runs` (each labelled by what it leaves out, as
+/// the paper's "w/o refine", "w/o fuse data", "with both"): one per
+/// benchmark and metric that has such runs, the runs in the given order,
+/// with their intervals and the paired tests between every two of them, and
+/// no published columns. The runs of a table must be scored under the same
+/// rules, as in [`compare`].
+pub fn ablation(runs: &[RunDirectory], settings: &CompareSettings) -> Result<Vec<Table>> {
+    check_benchmarks(runs)?;
+    let mut tables = Vec::new();
+    for benchmark in Benchmark::ALL {
+        let runs = runs_of(runs, benchmark);
+        if runs.is_empty() {
+            continue;
+        }
+        for metric in metrics_of(benchmark, settings) {
+            let table = TableInputs {
+                kind: TableKind::Ablation,
+                benchmark,
+                metric,
+                published: &[],
+                findings: &[],
+            };
+            tables.push(table.build(&runs, settings)?);
+        }
+    }
+    Ok(tables)
+}
+
+/// Builds the tables from the published columns and the runs: LINEMOD's
+/// and Occlusion's always, YCB-Video's when a run is on it.
 pub fn compare(
     published: &[PublishedColumn],
     runs: &[RunDirectory],
@@ -346,59 +376,73 @@ pub fn compare(
 ) -> Result<Vec<Table>> {
     check_benchmarks(runs)?;
     let findings = check(published);
-    [Benchmark::Linemod, Benchmark::Occlusion]
-        .into_iter()
-        .map(|benchmark| {
-            let runs: Vec<&RunDirectory> = runs
-                .iter()
-                .filter(|r| benchmark_of(r.kind) == Some(benchmark))
-                .collect();
-            build_table(
-                TableKind::Comparison,
+    let mut tables = Vec::new();
+    for benchmark in Benchmark::ALL {
+        let runs = runs_of(runs, benchmark);
+        if benchmark == Benchmark::YcbVideo && runs.is_empty() {
+            continue;
+        }
+        for metric in metrics_of(benchmark, settings) {
+            let table = TableInputs {
+                kind: TableKind::Comparison,
                 benchmark,
+                metric,
                 published,
-                &findings,
-                &runs,
-                settings,
-            )
-        })
-        .collect()
+                findings: &findings,
+            };
+            tables.push(table.build(&runs, settings)?);
+        }
+    }
+    Ok(tables)
+}
+
+/// What one table is made of, besides its runs.
+struct TableInputs<'a> {
+    kind: TableKind,
+    benchmark: Benchmark,
+    metric: Metric,
+    published: &'a [PublishedColumn],
+    findings: &'a [Finding],
 }
 
 /// A table of `kind`: a comparison has a row for every object of the
 /// benchmark, an ablation only for its runs' objects.
-fn build_table(
-    kind: TableKind,
-    benchmark: Benchmark,
-    published: &[PublishedColumn],
-    findings: &[Finding],
-    runs: &[&RunDirectory],
-    settings: &CompareSettings,
-) -> Result<Table> {
-    let mut rows: Vec<u32> = match kind {
-        TableKind::Comparison => benchmark.object_ids().to_vec(),
-        TableKind::Ablation => Vec::new(),
-    };
-    for r in runs {
-        for id in r.outcomes.keys() {
-            if !rows.contains(id) {
-                rows.push(*id);
+impl TableInputs<'_> {
+    fn build(&self, runs: &[&RunDirectory], settings: &CompareSettings) -> Result<Table> {
+        let TableInputs {
+            kind,
+            benchmark,
+            metric,
+            published,
+            findings,
+        } = *self;
+        let mut rows: Vec<u32> = match kind {
+            TableKind::Comparison => benchmark.object_ids().to_vec(),
+            TableKind::Ablation => Vec::new(),
+        };
+        for r in runs {
+            for id in r.outcomes.keys() {
+                if !rows.contains(id) {
+                    rows.push(*id);
+                }
             }
         }
-    }
-    let mut columns = Vec::new();
-    let mut notes = Vec::new();
-    let reference = runs.first();
-    if let Some(r) = reference
-        && let Some(objects) = r.objects_not_linemods()
-    {
-        notes.push(format!(
-            "the rows are the objects of {}'s dataset ({objects}), not LINEMOD's, whatever their ids",
-            r.name
-        ));
-    }
-    if settings.metric.is_add_or_adds() {
-        for p in published.iter().filter(|p| p.benchmark == benchmark) {
+        let mut columns = Vec::new();
+        let mut notes = Vec::new();
+        let reference = runs.first();
+        if let Some(r) = reference
+            && let Some(objects) = r.objects_unlike_the_papers()
+        {
+            notes.push(format!(
+                "the rows are the objects of {}'s dataset ({objects}), not {}'s, whatever their ids",
+                r.name,
+                benchmark.title()
+            ));
+        }
+        for p in published
+            .iter()
+            .filter(|p| p.benchmark == benchmark && p.metric == metric.name())
+        {
             let unlike = reference.and_then(|r| unlike_published(r, p));
             if let Some(why) = &unlike {
                 if settings.strict_protocol {
@@ -421,120 +465,117 @@ fn build_table(
                 kind: ColumnKind::Published {
                     source: p.source.clone(),
                     protocol: published_rules(p),
+                    all_targets: p.stated_all,
                     unlike,
                 },
             });
         }
-    }
-    let reference_key = reference.map(|r| r.settings_key());
-    for r in runs {
-        let mixed = reference_key
-            .as_ref()
-            .is_some_and(|k| *k != r.settings_key());
-        if mixed && settings.strict_protocol {
-            return Err(Error::Config(format!(
-                "the {} table is not like for like, and strict protocol refuses it: runs {} and {} \
-                 differ in {}",
-                benchmark.name(),
-                runs[0].name,
-                r.name,
-                runs[0].difference(r)
-            )));
-        }
-        if mixed && !settings.allow_mixed {
-            return Err(Error::NeedsSetting {
-                message: format!(
-                    "runs {} and {} of the {} table differ in {}",
+        let reference_key = reference.map(|r| r.settings_key());
+        for r in runs {
+            let mixed = reference_key
+                .as_ref()
+                .is_some_and(|k| *k != r.settings_key());
+            if mixed && settings.strict_protocol {
+                return Err(Error::Config(format!(
+                    "the {} table is not like for like, and strict protocol refuses it: runs {} and {} \
+                     differ in {}",
+                    benchmark.name(),
                     runs[0].name,
                     r.name,
-                    benchmark.name(),
                     runs[0].difference(r)
-                ),
-                setting: "allow mixed",
-                remedy: "to put them side by side, marked".to_string(),
-            });
+                )));
+            }
+            if mixed && !settings.allow_mixed {
+                return Err(Error::NeedsSetting {
+                    message: format!(
+                        "runs {} and {} of the {} table differ in {}",
+                        runs[0].name,
+                        r.name,
+                        benchmark.name(),
+                        runs[0].difference(r)
+                    ),
+                    setting: "allow mixed",
+                    remedy: "to put them side by side, marked".to_string(),
+                });
+            }
+            if mixed {
+                notes.push(format!(
+                    "{} (marked †) differs from {} in {}",
+                    r.name,
+                    runs[0].name,
+                    runs[0].difference(r)
+                ));
+            }
+            let lacking = benchmark
+                .object_ids()
+                .iter()
+                .filter(|id| !r.outcomes.contains_key(id))
+                .count();
+            if lacking > 0 && kind == TableKind::Comparison {
+                notes.push(format!(
+                    "{} has no targets of {lacking} of the table's {} objects: its means are over its own objects",
+                    r.name,
+                    benchmark.object_ids().len()
+                ));
+            }
+            columns.push(run_column(r, &rows, metric, settings, mixed)?);
         }
-        if mixed {
+        let mut pairs = Vec::new();
+        if !metric.is_binary() && runs.len() > 1 {
             notes.push(format!(
-                "{} (marked †) differs from {} in {}",
-                r.name,
-                runs[0].name,
-                runs[0].difference(r)
+                "paired tests need right-or-wrong outcomes: none for {}",
+                metric.0.label()
             ));
         }
-        let lacking = benchmark
-            .object_ids()
-            .iter()
-            .filter(|id| !r.outcomes.contains_key(id))
-            .count();
-        if lacking > 0 && kind == TableKind::Comparison {
-            notes.push(format!(
-                "{} has no targets of {lacking} of the table's {} objects: its means are over its own objects",
-                r.name,
-                benchmark.object_ids().len()
-            ));
-        }
-        columns.push(run_column(r, &rows, settings, mixed)?);
-    }
-    let mut pairs = Vec::new();
-    if !settings.metric.is_binary() && runs.len() > 1 {
-        notes.push(format!(
-            "paired tests need right-or-wrong outcomes: none for {}",
-            settings.metric.0.label()
-        ));
-    }
-    for (i, a) in runs
-        .iter()
-        .enumerate()
-        .filter(|_| settings.metric.is_binary())
-    {
-        for b in &runs[i + 1..] {
-            match paired(a, b, settings.metric) {
-                Some(p) => pairs.push(p),
-                None => notes.push(format!(
-                    "{} and {} were scored on different targets: no paired test",
-                    a.name, b.name
-                )),
+        for (i, a) in runs.iter().enumerate().filter(|_| metric.is_binary()) {
+            for b in &runs[i + 1..] {
+                match paired(a, b, metric) {
+                    Some(p) => pairs.push(p),
+                    None => notes.push(format!(
+                        "{} and {} were scored on different targets: no paired test",
+                        a.name, b.name
+                    )),
+                }
             }
         }
-    }
-    let symmetric = runs
-        .first()
-        .map(|r| r.symmetric_for(settings.metric.0))
-        .unwrap_or_else(|| vec![10, 11]);
-    let unlike_published = columns.iter().any(|c| {
-        matches!(
-            &c.kind,
-            ColumnKind::Published {
-                unlike: Some(_),
-                ..
-            }
-        )
-    });
-    let mixed_runs = columns
-        .iter()
-        .any(|c| matches!(&c.kind, ColumnKind::Run { mixed: true, .. }));
-    Ok(Table {
-        kind,
-        benchmark,
-        metric: settings.metric,
-        rows,
-        symmetric,
-        object_names: reference
-            .map(|r| r.object_names.clone())
-            .unwrap_or_default(),
-        unlike_published,
-        mixed_runs,
-        reference: reference.map(|r| run_rules(r)),
-        columns,
-        findings: findings
+        let symmetric = runs
+            .first()
+            .map(|r| r.symmetric_for(metric.0))
+            .unwrap_or_else(|| benchmark.published_symmetric_ids().to_vec());
+        let unlike_published = columns.iter().any(|c| {
+            matches!(
+                &c.kind,
+                ColumnKind::Published {
+                    unlike: Some(_),
+                    ..
+                }
+            )
+        });
+        let mixed_runs = columns
             .iter()
-            .filter(|f| f.benchmark() == benchmark)
-            .cloned()
-            .collect(),
-        pairs,
-        notes,
-    })
+            .any(|c| matches!(&c.kind, ColumnKind::Run { mixed: true, .. }));
+        Ok(Table {
+            kind,
+            benchmark,
+            metric,
+            rows,
+            symmetric,
+            object_names: reference
+                .map(|r| r.object_names.clone())
+                .unwrap_or_default(),
+            unlike_published,
+            mixed_runs,
+            reference: reference.map(|r| run_rules(r)),
+            columns,
+            findings: findings
+                .iter()
+                .filter(|f| f.table() == (benchmark, metric.name()))
+                .cloned()
+                .collect(),
+            pairs,
+            notes,
+        })
+    }
 }
 
 /// A run's protocol and targets in words (`bop, BOP'19 targets`), and its
@@ -553,9 +594,10 @@ fn run_rules(r: &RunDirectory) -> String {
 /// A published column's protocol and targets in words, `unknown` where
 /// its source does not say.
 fn published_rules(p: &PublishedColumn) -> String {
-    let targets = match p.targets.as_deref().map(TargetSet::parse) {
-        Some(Ok(set)) => set.describe(),
-        Some(Err(_)) => "targets unknown".to_string(),
+    let targets = match p.targets.as_deref() {
+        Some("keyframes") => "YCB-Video's 2,949 test keyframes".to_string(),
+        Some(name) => TargetSet::parse(name)
+            .map_or_else(|_| "targets unknown".to_string(), |set| set.describe()),
         None => "targets unknown".to_string(),
     };
     format!(
@@ -567,10 +609,13 @@ fn published_rules(p: &PublishedColumn) -> String {
 /// Why published column `p` is not like for like with run `r`, or `None`
 /// when it was scored under the run's protocol on the run's target set.
 fn unlike_published(r: &RunDirectory, p: &PublishedColumn) -> Option<String> {
-    if let Some(objects) = r.objects_not_linemods() {
+    if let Some(objects) = r.objects_unlike_the_papers() {
         return Some(format!(
-            "run {}: its dataset's objects are not LINEMOD's ({objects}); {} column: LINEMOD's objects",
-            r.name, p.label
+            "run {}: its dataset's objects are not {}'s ({objects}); {} column: {}'s objects",
+            r.name,
+            p.benchmark.title(),
+            p.label,
+            p.benchmark.title()
         ));
     }
     let same_protocol =
@@ -596,16 +641,17 @@ fn unlike_published(r: &RunDirectory, p: &PublishedColumn) -> Option<String> {
 fn run_column(
     r: &RunDirectory,
     rows: &[u32],
+    metric: Metric,
     settings: &CompareSettings,
     mixed: bool,
 ) -> Result<Column> {
     let mut values = BTreeMap::new();
     let mut intervals = BTreeMap::new();
     let auc = r.auc_accuracy()?;
-    let aggregate = settings.metric.0.aggregate(auc);
+    let aggregate = metric.0.aggregate(auc);
     let mut per_object = Vec::new();
     for (&id, outcomes) in &r.outcomes {
-        let scores = r.scores(id, outcomes, settings.metric.0)?;
+        let scores = r.scores(id, outcomes, metric.0)?;
         values.insert(id, aggregate.percent(&scores));
         if let Some(i) = bootstrap_interval_of(
             &scores,
@@ -652,7 +698,7 @@ fn run_column(
             frame_weighted: aggregate.percent_of_parts(&per_object),
             intervals,
             mixed,
-            curve: settings.metric.is_add_or_adds().then(|| AccuracyCurve {
+            curve: metric.is_add_or_adds().then(|| AccuracyCurve {
                 thresholds: r.ad_curve.thresholds.clone(),
                 per_object: r
                     .ad_curve

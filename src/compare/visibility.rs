@@ -316,7 +316,7 @@ mod tests {
             let table = crate::compare::ablation(
                 &[run(TARGETS)],
                 &crate::compare::CompareSettings {
-                    metric: crate::compare::Metric::add_or_adds(),
+                    metric: Some(crate::compare::Metric::add_or_adds()),
                     resamples: 10,
                     seed: 0,
                     allow_mixed: false,

@@ -99,7 +99,7 @@ pub fn visualize_run(config: &VisualizeConfig, progress: &dyn Progress) -> Resul
 /// page does not show.
 fn run_table(run: &RunDirectory) -> Result<Table> {
     let settings = CompareSettings {
-        metric: Metric::add_or_adds(),
+        metric: Some(Metric::add_or_adds()),
         resamples: 0,
         seed: 0,
         allow_mixed: false,

@@ -7,7 +7,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use super::{SUMMARY_FILE, Summary, TARGETS_FILE, parse_summary, parse_targets};
-use crate::dataset::{Dataset, DatasetKind, linemod_object_name};
+use crate::dataset::{Dataset, DatasetKind};
 use crate::error::{Error, Result, read_file};
 use crate::evaluation::criteria::{CRITERIA, Criterion};
 use crate::evaluation::{Evaluation, ad_curve_thresholds};
@@ -106,14 +106,15 @@ impl RunDirectory {
         (rule != own).then_some(rule)
     }
 
-    /// The objects of the run's dataset that are not LINEMOD's, whatever
-    /// their ids (`"1 lblock, 5 mug"`: the dataset names them otherwise);
-    /// `None` when it names none so.
-    pub fn objects_not_linemods(&self) -> Option<String> {
+    /// The objects of the run's dataset that are not those the papers name
+    /// under its kind's ids (LINEMOD's for lm and lmo, YCB-Video's for
+    /// ycbv), whatever their ids (`"1 lblock, 5 mug"`: a synthetic dataset
+    /// names them otherwise); `None` when it names none so.
+    pub fn objects_unlike_the_papers(&self) -> Option<String> {
         let others: Vec<String> = self
             .object_names
             .iter()
-            .filter(|&(&id, name)| linemod_object_name(id) != Some(name.as_str()))
+            .filter(|&(&id, name)| self.kind.object_name(id) != Some(name.as_str()))
             .map(|(id, name)| format!("{id} {name}"))
             .collect();
         (!others.is_empty()).then(|| others.join(", "))
@@ -125,7 +126,7 @@ impl RunDirectory {
             self.protocol.clone(),
             serde_json::to_string(&self.protocol_settings).unwrap_or_default(),
             self.scenes.clone(),
-            self.objects_not_linemods(),
+            self.objects_unlike_the_papers(),
         )
     }
 
@@ -152,8 +153,15 @@ impl RunDirectory {
             parts.push(format!("scenes ({:?} vs {:?})", self.scenes, other.scenes));
         }
         let objects = |r: &RunDirectory| {
-            r.objects_not_linemods()
-                .unwrap_or_else(|| "LINEMOD's".to_string())
+            r.objects_unlike_the_papers().unwrap_or_else(|| {
+                // Occlusion LINEMOD's objects are LINEMOD's.
+                let owner = if r.kind.is_linemod() {
+                    DatasetKind::LM
+                } else {
+                    r.kind
+                };
+                format!("{}'s", owner.params().title)
+            })
         };
         if objects(self) != objects(other) {
             parts.push(format!("objects ({} vs {})", objects(self), objects(other)));

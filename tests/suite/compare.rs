@@ -869,3 +869,108 @@ fn a_run_of_a_newer_format_is_refused_naming_both_versions() {
     );
     assert!(!tmp.path().join("r").exists());
 }
+
+#[test]
+fn a_ycb_video_run_gets_both_auc_tables_with_the_papers_columns_in_every_format() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dataset = tmp.path().join("ycbv");
+    common::synth(&dataset, "ycbv", 3, 6);
+    let poses = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/styles/ycbv/synth_ycbv-test.csv");
+    let run = tmp.path().join("run");
+    common::run_eval_poses(&dataset, &poses, &run, &["--protocol", "posecnn"]);
+    let out = compare(tmp.path(), &[format!("--run=Y={}", run.display())]);
+    let summary = common::json(&run.join("summary.json"));
+
+    for (stem, metric, title, bowl, all) in [
+        (
+            "ycbv_auc_adi",
+            "auc_adi",
+            "ADD-S AUC",
+            "| 024_bowl | 78.3 ‡ | 81.0 ‡ | 81.0 ‡ |",
+            "93.0 ‡",
+        ),
+        (
+            "ycbv_auc_ad",
+            "auc_ad",
+            "ADD(-S) AUC",
+            "| 024_bowl* | 81.0 ‡ | 89.5 ‡ |",
+            "85.4 ‡",
+        ),
+    ] {
+        let md = std::fs::read_to_string(out.join(format!("{stem}.md"))).unwrap();
+        assert!(
+            md.starts_with(&format!("# YCB-Video: {title} score (%)")),
+            "{md}"
+        );
+        // Per object with its source's value; the run's cells are its
+        // summary's AUCs.
+        assert!(md.contains(bowl), "{md}");
+        let can = summary[metric]["per_object"]["1"].as_f64().unwrap() * 100.0;
+        assert!(md.contains(&format!("| {can:.1} |")), "{can} {md}");
+        // The papers' ALL rows sit in the frame-weighted row; FFB6D+ICP
+        // gives nothing else.
+        let weighted = md
+            .lines()
+            .find(|l| l.starts_with("| Mean over frames"))
+            .unwrap();
+        assert!(
+            weighted.starts_with(&format!("| Mean over frames (weighted) | {all} |")),
+            "{weighted}"
+        );
+        assert!(md.contains("the ALL row of the YCB-Video papers"), "{md}");
+        // Unlike: the run's synthetic objects and targets are not the papers'.
+        assert!(
+            md.contains("its dataset's objects are not YCB-Video's"),
+            "{md}"
+        );
+        assert!(
+            md.contains("PVN3D ‡: PVN3D paper table 1 (CVPR 2020; arXiv 1911.04231); posecnn, YCB-Video's 2,949 test keyframes"),
+            "{md}"
+        );
+        let csv = std::fs::read_to_string(out.join(format!("{stem}.csv"))).unwrap();
+        let rows = csv
+            .lines()
+            .skip(1)
+            .take_while(|l| !l.starts_with("Mean over objects"));
+        assert_eq!(rows.count(), 21, "{csv}");
+        assert!(
+            csv.lines()
+                .any(|l| l.starts_with("024_bowl") && l.contains(",81.0,")),
+            "{csv}"
+        );
+        let tex = std::fs::read_to_string(out.join(format!("{stem}.tex"))).unwrap();
+        assert!(tex.contains("024\\_bowl"), "{tex}");
+    }
+    // The ADD-S table carries the checks of the ADD-S columns.
+    let adi = std::fs::read_to_string(out.join("ycbv_auc_adi.md")).unwrap();
+    assert!(
+        adi.contains("- DenseFusion (iterative), all targets: 93.1 in DenseFusion paper"),
+        "{adi}"
+    );
+    let report = common::json(&out.join("report.json"));
+    let tables = report["tables"].as_array().unwrap();
+    let ycb: Vec<&Value> = tables.iter().filter(|t| t["benchmark"] == "ycbv").collect();
+    assert_eq!(ycb.len(), 2);
+    assert_eq!(
+        (ycb[0]["file"].as_str(), ycb[0]["metric"].as_str()),
+        (Some("ycbv_auc_adi"), Some("auc_adi"))
+    );
+    assert_eq!(ycb[0]["published_checks"].as_array().unwrap().len(), 47);
+    let ffb6d_icp = ycb[0]["columns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["label"] == "FFB6D+ICP ‡")
+        .unwrap();
+    assert_eq!(ffb6d_icp["all_targets"], 97.0);
+    assert_eq!(ffb6d_icp["values"], serde_json::json!({}));
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(
+        html.contains("YCB-Video: ADD-S AUC score (%)")
+            && html.contains("YCB-Video: ADD(-S) AUC score (%)")
+    );
+    // The two tables share their runs' visibility bins: one file.
+    assert!(out.join("ycbv_visibility.csv").is_file());
+    assert!(!out.join("ycbv_auc_adi_visibility.csv").exists());
+}

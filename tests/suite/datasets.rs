@@ -8,18 +8,6 @@ use posebench::protocol::Protocol;
 
 use crate::common;
 
-/// Writes `posebench synth --style STYLE --seed SEED --images IMAGES` into
-/// `out`.
-fn synth(out: &Path, style: &str, seed: u64, images: usize) {
-    assert_cmd::Command::cargo_bin("posebench")
-        .unwrap()
-        .args(["synth", "--style", style, "--seed", &seed.to_string()])
-        .args(["--images", &images.to_string(), "--out"])
-        .arg(out)
-        .assert()
-        .success();
-}
-
 /// Runs `run-eval` on the poses of `csv` with `extra`, which must refuse
 /// it as bad input (exit code 2, nothing written); its stderr.
 fn refused_run_eval(dataset: &Path, csv: &Path, extra: &[&str], tmp: &Path) -> String {
@@ -188,7 +176,7 @@ fn synthetic_tless_and_ycbv_styles_score_as_the_official_toolkit() {
         let fixture = fixtures.join(style);
         let tmp = tempfile::tempdir().unwrap();
         let root = tmp.path().join(style);
-        synth(&root, style, 3, 6);
+        common::synth(&root, style, 3, 6);
         let expected = std::fs::read_to_string(fixture.join("dataset.sha256")).unwrap();
         assert_eq!(
             dataset_hash(&root),
@@ -301,7 +289,7 @@ fn the_posecnn_protocol_scores_ycb_video_by_the_toolbox_rule() {
     let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/styles/ycbv");
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path().join("ycbv");
-    synth(&root, "ycbv", 3, 6);
+    common::synth(&root, "ycbv", 3, 6);
     let csv = fixture.join("synth_ycbv-test.csv");
     let (posecnn, bop) = (tmp.path().join("posecnn"), tmp.path().join("bop"));
     common::run_eval_poses(&root, &csv, &posecnn, &["--protocol", "posecnn"]);
@@ -405,7 +393,7 @@ fn the_posecnn_protocol_scores_ycb_video_by_the_toolbox_rule() {
 
     // PoseCNN's protocol is YCB-Video's.
     let tless = tmp.path().join("tless");
-    synth(&tless, "tless", 0, 1);
+    common::synth(&tless, "tless", 0, 1);
     let stderr = refused_run_eval(&tless, &csv, &["--protocol", "posecnn"], tmp.path());
     assert!(
         stderr.contains("is defined on ycbv, not on tless"),
@@ -417,7 +405,7 @@ fn the_posecnn_protocol_scores_ycb_video_by_the_toolbox_rule() {
 fn the_keyframe_set_is_read_from_keyframe_txt_and_scored_whole() {
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path().join("ycbv");
-    synth(&root, "ycbv", 3, 4);
+    common::synth(&root, "ycbv", 3, 4);
     let keyframes = tmp.path().join("keyframe.txt");
     let frames: Vec<String> = [48, 49]
         .iter()
@@ -488,7 +476,7 @@ fn the_method_runs_on_the_tless_and_ycbv_styles() {
     for style in ["tless", "ycbv"] {
         let tmp = tempfile::tempdir().unwrap();
         let root = tmp.path().join(style);
-        synth(&root, style, 5, 3);
+        common::synth(&root, style, 5, 3);
         let run = tmp.path().join("run");
         assert_cmd::Command::cargo_bin("posebench")
             .unwrap()
@@ -535,7 +523,7 @@ fn the_multi_sensor_and_grey_tiff_layouts_read_as_the_classic_one() {
     // ITODD (gray/*.tif, depth/*.tif): the same errors, VSD included.
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path().join("tless");
-    synth(&root, "tless", 4, 2);
+    common::synth(&root, "tless", 4, 2);
     let csv = tmp.path().join("synth_tless-test.csv");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/perturbed_estimates.py");
     let made = std::process::Command::new("python3")

@@ -259,3 +259,14 @@ pub fn run_eval_poses(dataset: &Path, csv: &Path, out: &Path, extra: &[&str]) {
         .assert()
         .success();
 }
+
+/// `posebench synth --style STYLE --seed SEED --images IMAGES --out OUT`, which must succeed.
+pub fn synth(out: &Path, style: &str, seed: u64, images: usize) {
+    assert_cmd::Command::cargo_bin("posebench")
+        .unwrap()
+        .args(["synth", "--style", style, "--seed", &seed.to_string()])
+        .args(["--images", &images.to_string(), "--out"])
+        .arg(out)
+        .assert()
+        .success();
+}
