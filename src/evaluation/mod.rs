@@ -42,8 +42,7 @@ use crate::error::{Error, Result};
 use crate::estimates::Estimate;
 use crate::math::Pose;
 use crate::metrics::vsd::{
-    DistanceWindow, VSD_DELTA_MM, bop19_vsd_taus, depth_to_distance, sphere_projections_overlap,
-    vsd,
+    DistanceWindow, TestDistance, VSD_DELTA_MM, bop19_vsd_taus, sphere_projections_overlap, vsd,
 };
 use crate::progress::Progress;
 use crate::protocol::{MissRule, PointSelection, ProtocolSettings};
@@ -230,7 +229,8 @@ impl<'a> Scoring<'a> {
     ) -> Result<()> {
         let camera = &image.camera;
         let taus = bop19_vsd_taus();
-        let dist_test = depth_to_distance(&image.read_depth(id)?, camera);
+        let depth = image.read_depth(id)?;
+        let test = TestDistance::new(&depth, camera);
         let mut gt_dist: BTreeMap<usize, DistanceWindow> = BTreeMap::new();
         for ev in evaluated {
             let model = &self.models[&ev.obj_id];
@@ -261,8 +261,7 @@ impl<'a> Scoring<'a> {
                         )
                     });
                     vsd_errors.copy_from_slice(&vsd(
-                        &dist_test,
-                        camera.width as usize,
+                        &test,
                         g,
                         e,
                         VSD_DELTA_MM,

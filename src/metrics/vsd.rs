@@ -29,6 +29,36 @@ pub fn bop19_vsd_taus() -> Vec<f64> {
     super::matching::bop19_mssd_thresholds()
 }
 
+/// The test scene's depth image (mm, 0 = missing) seen as a distance image:
+/// each pixel's distance is computed where VSD looks at it, not for the
+/// whole image, with the same arithmetic as a whole distance image's.
+#[derive(Clone, Copy, Debug)]
+pub struct TestDistance<'a> {
+    depth: &'a [f32],
+    camera: &'a Camera,
+    width: usize,
+    height: usize,
+}
+
+impl<'a> TestDistance<'a> {
+    /// The depth image `depth` (row-major, `camera.width` columns) of `camera`.
+    pub fn new(depth: &'a [f32], camera: &'a Camera) -> Self {
+        let width = camera.width as usize;
+        TestDistance {
+            depth,
+            camera,
+            width,
+            height: depth.len().checked_div(width).unwrap_or(0),
+        }
+    }
+
+    /// The distance (mm) at image pixel `(x, y)`, inside the image.
+    #[inline]
+    fn at(&self, x: usize, y: usize) -> f64 {
+        pixel_distance(self.depth[y * self.width + x], x, y, self.camera)
+    }
+}
+
 /// Converts a depth image (mm, 0 = missing) into a distance image (mm).
 pub fn depth_to_distance(depth: &[f32], camera: &Camera) -> Vec<f64> {
     window_distance(depth, camera, 0, 0, camera.width as usize)
@@ -87,20 +117,27 @@ impl DistanceWindow {
 /// image's pixel coordinates (integer, as the toolkit's
 /// `depth_im_to_dist_im_fast` has them).
 fn window_distance(depth: &[f32], camera: &Camera, x0: usize, y0: usize, width: usize) -> Vec<f64> {
-    let (fx, fy, cx, cy) = camera.intrinsics();
     if width == 0 {
         return Vec::new();
     }
     depth
         .iter()
         .enumerate()
-        .map(|(i, &z)| {
-            let z = f64::from(z);
-            let x = ((x0 + i % width) as f64 - cx) * z * (1.0 / fx);
-            let y = ((y0 + i / width) as f64 - cy) * z * (1.0 / fy);
-            (x * x + y * y + z * z).sqrt()
-        })
+        .map(|(i, &z)| pixel_distance(z, x0 + i % width, y0 + i / width, camera))
         .collect()
+}
+
+/// The distance of the point at depth `z` seen at image pixel `(u, v)`.
+#[inline]
+fn pixel_distance(z: f32, u: usize, v: usize, camera: &Camera) -> f64 {
+    if z == 0.0 {
+        return 0.0;
+    }
+    let (fx, fy, cx, cy) = camera.intrinsics();
+    let z = f64::from(z);
+    let x = (u as f64 - cx) * z * (1.0 / fx);
+    let y = (v as f64 - cy) * z * (1.0 / fy);
+    (x * x + y * y + z * z).sqrt()
 }
 
 /// The toolkit's shortcut: whether the image projections of the bounding
@@ -118,14 +155,13 @@ fn visible(d_model: f64, d_test: f64, delta: f32) -> bool {
     d_model > 0.0 && ((d_model as f32 - d_test as f32) <= delta || d_test == 0.0)
 }
 
-/// VSD errors, one per tau, from the distance image of the test scene
-/// (`width` columns) and the windows of the model rendered at the
-/// ground-truth pose and at the estimate. Pixels outside both windows see
-/// neither model and count for nothing, so only the windows' union is
-/// visited; the taus (ascending) are counted in the same pass.
+/// VSD errors, one per tau, from the test scene's distances and the windows
+/// of the model rendered at the ground-truth pose and at the estimate.
+/// Pixels outside both windows see neither model and count for nothing, so
+/// only the windows' union is visited; the taus (ascending) are counted in
+/// the same pass.
 pub fn vsd(
-    dist_test: &[f64],
-    width: usize,
+    test: &TestDistance<'_>,
     gt: &DistanceWindow,
     est: &DistanceWindow,
     delta: f64,
@@ -139,16 +175,15 @@ pub fn vsd(
     let mut costs_from = vec![0u64; taus.len() + 1];
     let [gx0, gx1, gy0, gy1] = gt.bounds();
     let [ex0, ex1, ey0, ey1] = est.bounds();
-    let height = dist_test.len().checked_div(width).unwrap_or(0);
-    let (x0, x1) = (gx0.min(ex0), gx1.max(ex1).min(width));
-    let (y0, y1) = (gy0.min(ey0), gy1.max(ey1).min(height));
+    let (x0, x1) = (gx0.min(ex0), gx1.max(ex1).min(test.width));
+    let (y0, y1) = (gy0.min(ey0), gy1.max(ey1).min(test.height));
     for y in y0..y1 {
         for x in x0..x1 {
             let (g, e) = (gt.at(x, y), est.at(x, y));
             if g == 0.0 && e == 0.0 {
                 continue;
             }
-            let t = dist_test[y * width + x];
+            let t = test.at(x, y);
             let visib_gt = visible(g, t, delta);
             let visib_est = visible(e, t, delta) || (visib_gt && e > 0.0);
             if visib_gt || visib_est {
@@ -190,8 +225,27 @@ mod tests {
         }
     }
 
+    /// A `width` x `height` camera so long-sighted that a pixel's distance
+    /// is its depth, to the last bit (its rays are 1e-9 rad off the axis).
+    fn far_sighted(width: usize, height: usize) -> Camera {
+        Camera {
+            k: crate::math::Matrix3::new(1e12, 0.0, 0.0, 0.0, 1e12, 0.0, 0.0, 0.0, 1.0),
+            width: width as u32,
+            height: height as u32,
+            depth_scale: 1.0,
+        }
+    }
+
+    fn depth(distance: &[f64]) -> Vec<f32> {
+        distance.iter().map(|&d| d as f32).collect()
+    }
+
     fn vsd_row(test: &[f64], gt: &[f64], est: &[f64], taus: &[f64]) -> Vec<f64> {
-        vsd(test, test.len(), &row(gt), &row(est), 15.0, taus, 100.0)
+        let camera = far_sighted(test.len(), 1);
+        let depth = depth(test);
+        let test = TestDistance::new(&depth, &camera);
+        assert_eq!(test.at(0, 0), f64::from(depth[0]));
+        vsd(&test, &row(gt), &row(est), 15.0, taus, 100.0)
     }
 
     #[test]
@@ -258,9 +312,11 @@ mod tests {
                 .collect(),
         };
         let taus = bop19_vsd_taus();
+        let camera = far_sighted(w, h);
+        let depth = depth(&test);
+        let test = TestDistance::new(&depth, &camera);
         let expected = vsd(
             &test,
-            w,
             &whole(&gt_full),
             &whole(&est_full),
             15.0,
@@ -269,7 +325,6 @@ mod tests {
         );
         let windowed = vsd(
             &test,
-            w,
             &window(&gt_full, 1, 0, 2, 2),
             &window(&est_full, 2, 1, 2, 2),
             15.0,
@@ -294,5 +349,12 @@ mod tests {
         let y = -242.04899 * 1000.0 / 573.57043;
         assert!((d[0] - (x * x + y * y + 1e6f64).sqrt()).abs() < 1e-9);
         assert_eq!(d[1], 0.0);
+        // Computed where VSD looks, the same bits.
+        let test = TestDistance::new(&depth, &camera);
+        assert_eq!(test.at(0, 0).to_bits(), d[0].to_bits());
+        depth[641] = 1234.5;
+        let d = depth_to_distance(&depth, &camera);
+        let test = TestDistance::new(&depth, &camera);
+        assert_eq!(test.at(1, 1).to_bits(), d[641].to_bits());
     }
 }

@@ -144,14 +144,57 @@ struct TriangleShading {
     vertex_inv_z: [f64; 3],
 }
 
-/// How triangles are seen: the camera, the window filled, `K⁻¹` and the
-/// clip planes.
+/// How triangles are seen: the camera, the window filled, `K⁻ᵀ` (the
+/// transpose of `K⁻¹`) and the clip planes.
 #[derive(Clone, Copy)]
 struct View<'a> {
     camera: &'a Camera,
     window: &'a Window,
-    k_inverse: &'a Matrix3,
+    k_inverse_transpose: &'a Matrix3,
     planes: &'a [ClipPlane],
+}
+
+/// A vertex projected for filling: its fixed-point position in the window
+/// and `1/z`.
+#[derive(Clone, Copy, Default)]
+struct Projected {
+    fixed: [i64; 2],
+    inv_z: f64,
+}
+
+impl Projected {
+    fn of(position: &Point3, camera: &Camera, window: &Window) -> Self {
+        // Pixel (x, y) samples the image point (x + 0.5, y + 0.5): in the
+        // fixed-point frame, shifted by half a pixel and to the window's
+        // origin (in whole pixels, so coverage is that of the whole image),
+        // the sample of the window's pixel (x, y) is (x, y).
+        let [u, w] = camera.project(position);
+        Projected {
+            fixed: [
+                round_half_away(u * SUBPIXEL as f64) - SUBPIXEL / 2 - window.x0 * SUBPIXEL,
+                round_half_away(w * SUBPIXEL as f64) - SUBPIXEL / 2 - window.y0 * SUBPIXEL,
+            ],
+            inv_z: 1.0 / position.z,
+        }
+    }
+}
+
+/// The vertices of one object in the camera frame: positions, colours
+/// (empty unless shading) and, when no face needs clipping, each vertex
+/// projected once (else empty).
+struct Vertices<'a> {
+    positions: &'a [Point3],
+    colours: &'a [[f64; 3]],
+    projected: &'a [Projected],
+}
+
+impl Vertices<'_> {
+    fn clip_vertex(&self, i: u32) -> ClipVertex {
+        ClipVertex {
+            position: self.positions[i as usize],
+            colour: self.colours.get(i as usize).copied().unwrap_or([0.0; 3]),
+        }
+    }
 }
 
 /// The set-up triangles of a render and what fills them: shading data (for
@@ -284,75 +327,75 @@ fn clip_polygon(polygon: &[ClipVertex], plane: &ClipPlane, out: &mut Polygon) {
     }
 }
 
-/// Clips, projects and sets up the triangles of one face.
+/// Clips, projects and sets up the triangles of face `face` of `vertices`.
+/// The triangles that cover no pixel are left out before the face's plane
+/// is computed (most faces of a detailed model at a distance).
 fn setup_face(
     view: &View<'_>,
     object: u16,
-    corners: [ClipVertex; 3],
+    face: [u32; 3],
+    vertices: &Vertices<'_>,
     out: &mut Vec<ScreenTriangle>,
     mut shading: Option<&mut Vec<TriangleShading>>,
 ) {
     let View {
         camera,
         window,
-        k_inverse,
+        k_inverse_transpose,
         planes,
     } = *view;
-    let [a, b, c] = corners.map(|v| v.position);
-    let normal = (b - a).cross(&(c - a));
-    let norm = normal.norm();
-    if !(norm > 0.0 && norm.is_finite()) {
-        return;
-    }
-    let normal = normal / norm;
-    let plane_offset = normal.dot(&a.coords);
-    if plane_offset.abs() < 1e-12 {
-        return; // seen edge-on: covers no area
-    }
-    // 1/z along the ray K^-1 (u, v, 1) is (n · K^-1 (u, v, 1)) / (n · a).
-    let m = k_inverse.transpose() * normal / plane_offset;
-
-    let mut polygon = Polygon {
-        vertices: [corners[0]; MAX_POLYGON],
-        len: 3,
+    let [a, b, c] = face.map(|i| vertices.positions[i as usize]);
+    // The polygon to fill, projected, and its colours over z (shading).
+    let mut projected = [Projected::default(); MAX_POLYGON];
+    let mut colour_over_z = [[0.0; 3]; MAX_POLYGON];
+    let len = if vertices.projected.is_empty() {
+        let mut polygon = Polygon {
+            vertices: [vertices.clip_vertex(face[0]); MAX_POLYGON],
+            len: 3,
+        };
+        polygon.vertices[1] = vertices.clip_vertex(face[1]);
+        polygon.vertices[2] = vertices.clip_vertex(face[2]);
+        let mut scratch = polygon;
+        for plane in planes {
+            if polygon
+                .as_slice()
+                .iter()
+                .all(|v| plane.distance(&v.position) >= 0.0)
+            {
+                continue;
+            }
+            clip_polygon(polygon.as_slice(), plane, &mut scratch);
+            std::mem::swap(&mut polygon, &mut scratch);
+            if polygon.len < 3 {
+                return;
+            }
+        }
+        for (k, v) in polygon.as_slice().iter().enumerate() {
+            projected[k] = Projected::of(&v.position, camera, window);
+            colour_over_z[k] = v.colour.map(|c| c * projected[k].inv_z);
+        }
+        polygon.len
+    } else {
+        for (k, &i) in face.iter().enumerate() {
+            projected[k] = vertices.projected[i as usize];
+            if let Some(colour) = vertices.colours.get(i as usize) {
+                colour_over_z[k] = colour.map(|c| c * projected[k].inv_z);
+            }
+        }
+        3
     };
-    polygon.vertices[..3].copy_from_slice(&corners);
-    let mut scratch = polygon;
-    for plane in planes {
-        if polygon
-            .as_slice()
-            .iter()
-            .all(|v| plane.distance(&v.position) >= 0.0)
-        {
-            continue;
-        }
-        clip_polygon(polygon.as_slice(), plane, &mut scratch);
-        std::mem::swap(&mut polygon, &mut scratch);
-        if polygon.len < 3 {
-            return;
-        }
-    }
-    let centroid = (a.coords + b.coords + c.coords) / 3.0;
-    let incidence = (normal.dot(&centroid) / centroid.norm()).abs() as f32;
-    let mut projected = [([0i64; 2], 0.0, [0.0; 3]); MAX_POLYGON];
-    for (slot, v) in projected.iter_mut().zip(polygon.as_slice()) {
-        // Pixel (x, y) samples the image point (x + 0.5, y + 0.5): in the
-        // fixed-point frame, shifted by half a pixel and to the window's
-        // origin (in whole pixels, so coverage is that of the whole image),
-        // the sample of the window's pixel (x, y) is (x, y).
-        let [u, w] = camera.project(&v.position);
-        let fixed = [
-            round_half_away(u * SUBPIXEL as f64) - SUBPIXEL / 2 - window.x0 * SUBPIXEL,
-            round_half_away(w * SUBPIXEL as f64) - SUBPIXEL / 2 - window.y0 * SUBPIXEL,
-        ];
-        let inv_z = 1.0 / v.position.z;
-        *slot = (fixed, inv_z, v.colour.map(|c| c * inv_z));
-    }
-    let projected = &projected[..polygon.len];
+    // The fan's triangles that cover a pixel of the window: their corners
+    // (positively oriented), twice their area and their pixel boxes.
     let (width, height) = (window.width, window.height);
-    for i in 1..projected.len() - 1 {
-        let mut tri = [projected[0], projected[i], projected[i + 1]];
-        let mut area2 = edge(tri[0].0, tri[1].0, tri[2].0);
+    let mut covering = [([0; 3], 0, (0, 0), (0, 0)); MAX_POLYGON - 2];
+    let mut count = 0;
+    for i in 1..len - 1 {
+        let mut tri = [0, i, i + 1];
+        let mut area2 = edge(
+            projected[0].fixed,
+            projected[i].fixed,
+            projected[i + 1].fixed,
+        );
         if area2 == 0 {
             continue;
         }
@@ -360,11 +403,10 @@ fn setup_face(
             tri.swap(1, 2);
             area2 = -area2;
         }
-        let v = [tri[0].0, tri[1].0, tri[2].0];
         let floor_px = |x: i64| x.div_euclid(SUBPIXEL);
         let ceil_px = |x: i64| -(-x).div_euclid(SUBPIXEL);
-        let xs = v.map(|p| p[0]);
-        let ys = v.map(|p| p[1]);
+        let xs = tri.map(|k| projected[k].fixed[0]);
+        let ys = tri.map(|k| projected[k].fixed[1]);
         let x_range = (
             ceil_px(*xs.iter().min().unwrap_or(&0)).max(0),
             floor_px(*xs.iter().max().unwrap_or(&0)).min(width - 1),
@@ -376,6 +418,28 @@ fn setup_face(
         if x_range.0 > x_range.1 || y_range.0 > y_range.1 {
             continue;
         }
+        covering[count] = (tri, area2, x_range, y_range);
+        count += 1;
+    }
+    if count == 0 {
+        return;
+    }
+    let normal = (b - a).cross(&(c - a));
+    let norm = normal.norm();
+    if !(norm > 0.0 && norm.is_finite()) {
+        return;
+    }
+    let normal = normal / norm;
+    let plane_offset = normal.dot(&a.coords);
+    if plane_offset.abs() < 1e-12 {
+        return; // seen edge-on: covers no area
+    }
+    // 1/z along the ray K^-1 (u, v, 1) is (n · K^-1 (u, v, 1)) / (n · a).
+    let m = k_inverse_transpose * normal / plane_offset;
+    let centroid = (a.coords + b.coords + c.coords) / 3.0;
+    let incidence = (normal.dot(&centroid) / centroid.norm()).abs() as f32;
+    for &(tri, area2, x_range, y_range) in &covering[..count] {
+        let v = tri.map(|k| projected[k].fixed);
         // Edge k is opposite vertex k.
         let bias = [(1, 2), (2, 0), (0, 1)].map(|(s, e)| i64::from(!is_top_left(v[s], v[e])));
         out.push(ScreenTriangle {
@@ -390,8 +454,8 @@ fn setup_face(
         });
         if let Some(shading) = shading.as_deref_mut() {
             shading.push(TriangleShading {
-                colour_over_z: [tri[0].2, tri[1].2, tri[2].2],
-                vertex_inv_z: [tri[0].1, tri[1].1, tri[2].1],
+                colour_over_z: tri.map(|k| colour_over_z[k]),
+                vertex_inv_z: tri.map(|k| projected[k].inv_z),
             });
         }
     }
@@ -407,7 +471,17 @@ fn setup(
     shade: bool,
 ) -> (Vec<ScreenTriangle>, Vec<TriangleShading>) {
     let planes = clip_planes(camera, near);
-    let k_inverse = camera.k.try_inverse().unwrap_or_else(Matrix3::identity);
+    let k_inverse_transpose = camera
+        .k
+        .try_inverse()
+        .unwrap_or_else(Matrix3::identity)
+        .transpose();
+    let view = View {
+        camera,
+        window,
+        k_inverse_transpose: &k_inverse_transpose,
+        planes: &planes,
+    };
     let mut triangles = Vec::new();
     let mut shading = Vec::new();
     for (index, object) in objects.iter().enumerate() {
@@ -417,23 +491,33 @@ fn setup(
             .iter()
             .map(|x| object.pose.transform_point(x))
             .collect();
-        // An object wholly inside the visible volume needs no clipping: its
-        // faces skip the per-plane tests.
+        let colours: Vec<[f64; 3]> = if shade {
+            (0..positions.len())
+                .map(|i| {
+                    let c = mesh.colors.as_ref().map_or(DEFAULT_COLOUR, |c| c[i]);
+                    c.map(f64::from)
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        // An object wholly inside the visible volume needs no clipping:
+        // each vertex is projected once, not once per face.
         let inside = positions
             .iter()
             .all(|p| planes.iter().all(|plane| plane.distance(p) >= 0.0));
-        let view = View {
-            camera,
-            window,
-            k_inverse: &k_inverse,
-            planes: if inside { &[] } else { &planes },
+        let projected: Vec<Projected> = if inside {
+            positions
+                .iter()
+                .map(|p| Projected::of(p, camera, window))
+                .collect()
+        } else {
+            Vec::new()
         };
-        let colour = |i: u32| -> [f64; 3] {
-            let c = mesh
-                .colors
-                .as_ref()
-                .map_or(DEFAULT_COLOUR, |c| c[i as usize]);
-            c.map(f64::from)
+        let vertices = Vertices {
+            positions: &positions,
+            colours: &colours,
+            projected: &projected,
         };
         let id = u16::try_from(index + 1).unwrap_or(u16::MAX);
         let per_face: Vec<(Vec<ScreenTriangle>, Vec<TriangleShading>)> = mesh
@@ -442,15 +526,12 @@ fn setup(
             .map(|faces| {
                 let mut out = Vec::with_capacity(faces.len());
                 let mut out_shading = Vec::new();
-                for f in faces {
-                    let corners = f.map(|i| ClipVertex {
-                        position: positions[i as usize],
-                        colour: if shade { colour(i) } else { [0.0; 3] },
-                    });
+                for &face in faces {
                     setup_face(
                         &view,
                         id,
-                        corners,
+                        face,
+                        &vertices,
                         &mut out,
                         shade.then_some(&mut out_shading),
                     );
