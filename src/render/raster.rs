@@ -120,28 +120,29 @@ impl ClipPlane {
 /// in the sense of a positive `edge(v0, v1, v2)`), its plane as `1/z` over
 /// the image, and per-vertex attributes.
 struct ScreenTriangle {
-    /// 1 + object index.
-    object: u16,
-    v: [[i64; 2]; 3],
-    /// Twice the signed area (positive).
-    area2: i64,
     /// `1/z = inv_z[0] u + inv_z[1] v + inv_z[2]` at pixel `(u, v)`.
     inv_z: [f64; 3],
+    /// Fixed-point corners (within the guard band: |coordinate| < 2^27).
+    v: [[i32; 2]; 3],
+    /// Pixel bounding box, inclusive, clamped to the image.
+    x_range: (i32, i32),
+    y_range: (i32, i32),
     /// `|cos|` of the angle between the normal and the ray to the centroid.
     incidence: f32,
-    /// Pixel bounding box, inclusive, clamped to the image.
-    x_range: (i64, i64),
-    y_range: (i64, i64),
+    /// 1 + object index.
+    object: u16,
     /// Edge biases of the top-left rule (0 on top-left edges, 1 otherwise).
-    bias: [i64; 3],
+    bias: [u8; 3],
 }
 
 /// What a shaded render interpolates over a triangle, kept apart from
 /// [`ScreenTriangle`] so that depth-only renders do not carry it: colour
-/// over z and 1/z at each vertex (perspective-correct interpolation).
+/// over z and 1/z at each vertex (perspective-correct interpolation), and
+/// the inverse of twice the triangle's area (for barycentric weights).
 struct TriangleShading {
     colour_over_z: [[f64; 3]; 3],
     vertex_inv_z: [f64; 3],
+    inv_area: f64,
 }
 
 /// How triangles are seen: the camera, the window filled, `K⁻ᵀ` (the
@@ -441,21 +442,23 @@ fn setup_face(
     for &(tri, area2, x_range, y_range) in &covering[..count] {
         let v = tri.map(|k| projected[k].fixed);
         // Edge k is opposite vertex k.
-        let bias = [(1, 2), (2, 0), (0, 1)].map(|(s, e)| i64::from(!is_top_left(v[s], v[e])));
+        let bias = [(1, 2), (2, 0), (0, 1)].map(|(s, e)| u8::from(!is_top_left(v[s], v[e])));
+        // (Corners within the guard band and boxes within the window fit
+        // in 32 bits.)
         out.push(ScreenTriangle {
-            object,
-            v,
-            area2,
             inv_z: [m.x, m.y, m.z],
+            v: v.map(|p| p.map(|c| c as i32)),
+            x_range: (x_range.0 as i32, x_range.1 as i32),
+            y_range: (y_range.0 as i32, y_range.1 as i32),
             incidence,
-            x_range,
-            y_range,
+            object,
             bias,
         });
         if let Some(shading) = shading.as_deref_mut() {
             shading.push(TriangleShading {
                 colour_over_z: tri.map(|k| colour_over_z[k]),
                 vertex_inv_z: tri.map(|k| projected[k].inv_z),
+                inv_area: 1.0 / area2 as f64,
             });
         }
     }
@@ -567,13 +570,17 @@ fn fill_band(
     let row1 = row0 + (band.z.len() as i64) / width - 1;
     for &index in bin {
         let t = &triangles[index as usize];
-        let (y0, y1) = (t.y_range.0.max(row0), t.y_range.1.min(row1));
+        let (y0, y1) = (
+            i64::from(t.y_range.0).max(row0),
+            i64::from(t.y_range.1).min(row1),
+        );
         if y0 > y1 {
             continue;
         }
-        let [v0, v1, v2] = t.v;
+        let [v0, v1, v2] = t.v.map(|p| p.map(i64::from));
+        let bias = t.bias.map(i64::from);
+        let x_range = (i64::from(t.x_range.0), i64::from(t.x_range.1));
         let buffer = &buffers[usize::from(t.object) - 1];
-        let inv_area = 1.0 / t.area2 as f64;
         // Change of each edge function per pixel step in x.
         let step = [
             -(v2[1] - v1[1]) * SUBPIXEL,
@@ -581,12 +588,12 @@ fn fill_band(
             -(v1[1] - v0[1]) * SUBPIXEL,
         ];
         for y in y0..=y1 {
-            let p = [t.x_range.0 * SUBPIXEL, y * SUBPIXEL];
+            let p = [x_range.0 * SUBPIXEL, y * SUBPIXEL];
             let mut e = [edge(v1, v2, p), edge(v2, v0, p), edge(v0, v1, p)];
             let row_start = ((y - row0) * width) as usize;
             let v = (y + window.y0) as f64 + PIXEL_CENTRE;
-            for x in t.x_range.0..=t.x_range.1 {
-                if e[0] >= t.bias[0] && e[1] >= t.bias[1] && e[2] >= t.bias[2] {
+            for x in x_range.0..=x_range.1 {
+                if e[0] >= bias[0] && e[1] >= bias[1] && e[2] >= bias[2] {
                     let u = (x + window.x0) as f64 + PIXEL_CENTRE;
                     let z = 1.0 / (t.inv_z[0] * u + t.inv_z[1] * v + t.inv_z[2]);
                     let i = row_start + x as usize;
@@ -601,9 +608,9 @@ fn fill_band(
                         band.incidence[i] = t.incidence;
                         if let Some(s) = shading.get(index as usize) {
                             let w = [
-                                e[0] as f64 * inv_area,
-                                e[1] as f64 * inv_area,
-                                e[2] as f64 * inv_area,
+                                e[0] as f64 * s.inv_area,
+                                e[1] as f64 * s.inv_area,
+                                e[2] as f64 * s.inv_area,
                             ];
                             let inv_z_vertices = w[0] * s.vertex_inv_z[0]
                                 + w[1] * s.vertex_inv_z[1]
