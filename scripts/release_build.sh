@@ -6,19 +6,15 @@
 # silent for long.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source scripts/ticker.sh
 step="${1:-build:}"
 echo "$step the release build (the first one compiles every dependency: about 2.5 minutes on 2 cores)" >&2
-ticker=""
 if [ ! -t 2 ]; then
-    ( started=$SECONDS; while sleep 20 >/dev/null 2>&1; do echo "$step still building ($((SECONDS - started)) s)" >&2; done ) &
-    ticker=$!
+    start_ticker "$step still building"
 fi
 status=0
 # The manifest by its real path: a checkout whose files are links to this
 # one (the README test's) shares its build instead of compiling it again.
 cargo build --release --manifest-path "$(realpath Cargo.toml)" || status=$?
-if [ -n "$ticker" ]; then
-    kill "$ticker" 2>/dev/null || true
-    wait "$ticker" 2>/dev/null || true
-fi
+stop_ticker
 exit "$status"

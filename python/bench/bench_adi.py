@@ -1,4 +1,4 @@
-"""posebench.pose_error.adi against the BOP toolkit's way (numpy and scipy's cKDTree, one pose
+"""posebench6d.pose_error.adi against the BOP toolkit's way (numpy and scipy's cKDTree, one pose
 at a time, as bop_toolkit_lib.pose_error.adi computes it) on 1000 poses of an LM-O model, in
 one run: the medians of a few repeats and their ratio.
 
@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from posebench import model_points, pose_error
+from posebench6d import model_points, pose_error
 from scipy.spatial import cKDTree
 
 
@@ -67,7 +67,7 @@ def main():
     )
     print(f"model {args.model.name}: {len(pts)} points, {args.poses} poses, median of {args.repeats}")
     print(f"numpy + scipy cKDTree (the toolkit's adi, one pose at a time): {t_theirs:.3f} s")
-    print(f"posebench.pose_error.adi (one batch, every core): {t_ours:.3f} s")
+    print(f"posebench6d.pose_error.adi (one batch, every core): {t_ours:.3f} s")
     print(f"ratio: {t_theirs / t_ours:.1f}x")
 
 

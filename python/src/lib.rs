@@ -1,8 +1,8 @@
-//! The Python module `posebench._posebench`: posebench's pose errors (the
+//! The Python module `posebench6d._posebench`: posebench's pose errors (the
 //! BOP toolkit's `pose_error` functions over batches of poses), its
 //! evaluation of a results file, and an in-memory scorer. The Python
-//! package (`python/posebench/`) wraps these with the toolkit's argument
-//! conventions; errors are raised as `posebench.PosebenchError` with the
+//! package (`python/posebench6d/`) wraps these with the toolkit's argument
+//! conventions; errors are raised as `posebench6d.PosebenchError` with the
 //! command line's one-line messages.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -437,7 +437,7 @@ fn detection_arrays<'py>(py: Python<'py>, run: &DetectionResults) -> PyResult<Bo
 
 /// A scorer built once per dataset (its targets, models and indexes), that
 /// scores batches of estimates given as arrays, without files.
-#[pyclass(module = "posebench._posebench")]
+#[pyclass(module = "posebench6d._posebench")]
 struct Scorer {
     dataset: Dataset,
     settings: ProtocolSettings,
@@ -554,7 +554,7 @@ impl Scorer {
         let summary = summary_json(
             &evaluation,
             &self.dataset,
-            "arrays given to posebench.Scorer".to_string(),
+            "arrays given to posebench6d.Scorer".to_string(),
         )?;
         let (pairs, targets) = arrays(py, &evaluation, &self.dataset)?;
         Ok((summary, pairs, targets))

@@ -1,13 +1,13 @@
-"""posebench.pose_error against a numpy transcription of the BOP toolkit's formulas, and
+"""posebench6d.pose_error against a numpy transcription of the BOP toolkit's formulas, and
 against the official toolkit's errors and posebench's own (Rust) run on ../shared."""
 
 import json
 
 import numpy as np
-import posebench
+import posebench6d
 import pytest
 from conftest import MEGAPOSE, official_errors, read_results, scene_gt
-from posebench import pose_error
+from posebench6d import pose_error
 from scipy.spatial import cKDTree
 
 # The BOP toolkit's formulas, transcribed with numpy (bop_toolkit_lib/pose_error.py).
@@ -77,7 +77,7 @@ K = np.array([[572.4114, 0.0, 325.2611], [0.0, 573.57043, 242.04899], [0.0, 0.0,
 
 @pytest.fixture(scope="module")
 def model(shared):
-    return posebench.model_points(shared / "lmo/models_eval/obj_000001.ply")
+    return posebench6d.model_points(shared / "lmo/models_eval/obj_000001.ply")
 
 
 @pytest.fixture(scope="module")
@@ -143,27 +143,27 @@ def test_a_batch_gives_each_poses_error(model, poses):
 
 def test_bad_input_raises_a_one_line_error(model):
     R, t = np.eye(3), np.array([0.0, 0.0, 500.0])
-    with pytest.raises(posebench.PosebenchError, match="NaN or infinite"):
+    with pytest.raises(posebench6d.PosebenchError, match="NaN or infinite"):
         pose_error.add(R, [np.nan, 0.0, 0.0], R, t, model)
-    with pytest.raises(posebench.PosebenchError, match=r"pts must be \(N, 3\)"):
+    with pytest.raises(posebench6d.PosebenchError, match=r"pts must be \(N, 3\)"):
         pose_error.add(R, t, R, t, model[:, :2])
-    with pytest.raises(posebench.PosebenchError, match="2 estimated poses but 3 ground-truth poses"):
+    with pytest.raises(posebench6d.PosebenchError, match="2 estimated poses but 3 ground-truth poses"):
         pose_error.add(np.stack([R] * 2), np.stack([t] * 2), np.stack([R] * 3), np.stack([t] * 3), model)
-    with pytest.raises(posebench.PosebenchError, match=r"R_est must be \(3, 3\)"):
+    with pytest.raises(posebench6d.PosebenchError, match=r"R_est must be \(3, 3\)"):
         pose_error.adi(np.eye(4), t, R, t, model)
-    with pytest.raises(posebench.PosebenchError, match="cannot read"):
-        posebench.model_points("no-such-model.ply")
+    with pytest.raises(posebench6d.PosebenchError, match="cannot read"):
+        posebench6d.model_points("no-such-model.ply")
 
 
 def test_on_the_megapose_pairs_the_errors_equal_the_official_ones_and_posebenchs_run(shared):
     """Every MegaPose pair of LM-O, one batch per object: the toolkit's add, adi, mssd and mspd
     equal these functions' values, and so do posebench's own (the Rust library's) through
-    posebench.evaluate."""
+    posebench6d.evaluate."""
     scene_id, im_id, obj_id, score, R, t = read_results(shared / MEGAPOSE)
     row = {(int(im_id[i]), int(obj_id[i]), float(score[i])): i for i in range(len(score))}
     gts = scene_gt(shared)
     info = json.loads((shared / "lmo/models_eval/models_info.json").read_text())
-    pairs = posebench.evaluate(shared / "lmo", shared / MEGAPOSE)["pair_errors"]
+    pairs = posebench6d.evaluate(shared / "lmo", shared / MEGAPOSE)["pair_errors"]
     ours = {
         (int(pairs["im_id"][i]), int(pairs["obj_id"][i]), float(pairs["est_score"][i]), int(pairs["gt_id"][i])): i
         for i in range(len(pairs["im_id"]))
@@ -176,7 +176,7 @@ def test_on_the_megapose_pairs_the_errors_equal_the_official_ones_and_posebenchs
             est = [row[k[:3]] for k in keys]
             R_g = np.array([gts[k[0]][k[3]][1] for k in keys])
             t_g = np.array([gts[k[0]][k[3]][2] for k in keys])
-            pts = posebench.model_points(shared / f"lmo/models_eval/obj_{obj:06d}.ply")
+            pts = posebench6d.model_points(shared / f"lmo/models_eval/obj_{obj:06d}.ply")
             args = {
                 "add": (pts,),
                 "adi": (pts,),

@@ -4,10 +4,10 @@ Each function takes the arguments of the toolkit's function of the same name, in
 units (rotations 3 x 3, translations in mm as (3,) or (3, 1), model points (N, 3) in mm), and
 gives the same value. Each is also vectorised: with rotations (B, 3, 3) and translations
 (B, 3) or (B, 3, 1) it returns an array of B errors, computed in parallel with the GIL
-released. Bad input raises :class:`posebench.PosebenchError` with a one-line message.
+released. Bad input raises :class:`posebench6d.PosebenchError` with a one-line message.
 
 >>> import numpy as np
->>> from posebench import pose_error
+>>> from posebench6d import pose_error
 >>> pts = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]])
 >>> R, t = np.eye(3), np.array([0.0, 0.0, 500.0])
 >>> pose_error.add(R, t + [3.0, 4.0, 0.0], R, t, pts)
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from posebench import _posebench
+from posebench6d import _posebench
 
 __all__ = ["add", "adi", "mssd", "mspd", "proj", "re", "te"]
 

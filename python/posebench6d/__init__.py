@@ -1,6 +1,8 @@
-"""posebench for Python: the BOP toolkit's pose errors and scores, to the digit, and fast.
+"""posebench6d: posebench for Python, the BOP toolkit's pose errors and scores, to the digit,
+and fast (the distribution and import name ``posebench6d``: ``posebench`` on PyPI is another
+project).
 
-- :mod:`posebench.pose_error`: ``add``, ``adi``, ``mssd``, ``mspd``, ``proj``, ``re``, ``te`` with
+- :mod:`posebench6d.pose_error`: ``add``, ``adi``, ``mssd``, ``mspd``, ``proj``, ``re``, ``te`` with
   the arguments and units of ``bop_toolkit_lib.pose_error``, vectorised over batches of poses.
 - :func:`evaluate`: a BOP results file scored on a dataset, as ``posebench run-eval`` scores it.
 - :class:`Scorer`: built once per dataset, it scores batches of poses given as arrays (a
@@ -14,10 +16,10 @@ from __future__ import annotations
 
 import json
 
-from posebench import pose_error
-from posebench._posebench import PosebenchError, model_points
-from posebench._posebench import Scorer as _Scorer
-from posebench._posebench import evaluate as _evaluate
+from posebench6d import pose_error
+from posebench6d._posebench import PosebenchError, model_points
+from posebench6d._posebench import Scorer as _Scorer
+from posebench6d._posebench import evaluate as _evaluate
 
 __all__ = ["PosebenchError", "Scorer", "evaluate", "model_points", "pose_error"]
 

@@ -5,7 +5,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from posebench import pose_error as pose_error
+from posebench6d import pose_error as pose_error
 
 PathLike = str | os.PathLike[str]
 
