@@ -1,7 +1,7 @@
 """Writes small ONNX models that follow posebench's ONNX backend contract,
 and reference outputs computed by onnxruntime, for the Rust tests.
 
-The contract (README, "The ONNX backend"): inputs `points` [B,N,3] f32
+The contract (docs/method.md, "The ONNX backend"): inputs `points` [B,N,3] f32
 (metres), `colors` [B,N,3] f32, `choose` [B,N] i64 (cells of the crop),
 `rgb` [B,3,H,W] f32, `obj_index` [B] i64; output `directions` [B,N,K+1,3].
 
@@ -20,7 +20,7 @@ Files written into --out:
   bad_voting.onnx     tiny.onnx whose `posebench.voting` has theta 2
   reference.json      inputs (B = 3, N = 50) and onnxruntime's output of tiny.onnx
 
-and models of the refiner stage's contract (README, "The learned refiner"):
+and models of the refiner stage's contract (docs/training.md, "The learned refiner"):
 inputs `points` [B,N,3] f32, `colors` [B,N,3] f32, `obj_index` [B] i64;
 outputs `rotation` [B,4] (w, x, y, z) and `translation` [B,3]. The test
 refiner's residual is known in closed form: the rotation is the constant

@@ -1,7 +1,7 @@
 """Independent transcriptions of the reference evaluation loops.
 
 Each of `densefusion`, `pvn3d` and `pvnet` is written here from its
-reference's rules (README, "Protocols"), not from posebench's code, with
+reference's rules (docs/protocols.md), not from posebench's code, with
 numpy and scipy: the ADD(-S) success count and denominator of every object.
 The tests run it on posebench's run directories and require the same counts.
 

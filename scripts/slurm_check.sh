@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# The README's Slurm recipe, run on Slurm: starts a one-node Slurm cluster on
+# The Slurm recipe of docs/slurm.md, run on Slurm: starts a one-node Slurm cluster on
 # this machine (Debian's slurm-wlm and munge, installed with apt if missing,
 # configured in a temporary folder, stopped and removed at the end), writes
-# the README's job script and submits the README's job array and merge job
-# exactly as the README writes them (taken from it), requeues one array task
+# that page's job script and submits its job array and merge job exactly
+# as it writes them (taken from it), requeues one array task
 # in the middle of its run, and checks that the merged run equals the run
 # made at once byte for byte (but the times: timings.json and the time
 # column of poses.csv; and the journal).
@@ -105,14 +105,14 @@ cd "$work"
 posebench synth --out data/lmo --images 90 >/dev/null
 ln -s "$repo/data/models/pkvnet-synth.onnx" model.onnx
 
-# The job script and the submission, as the README writes them.
+# The job script and the submission, as docs/slurm.md writes them.
 awk '/^\*\*Slurm\.\*\*/ {found = 1} found && /^```sh skip: a job script/ {inside = 1; next}
-     inside && /^```$/ {exit} inside {print}' "$repo/README.md" > shards.sbatch
+     inside && /^```$/ {exit} inside {print}' "$repo/docs/slurm.md" > shards.sbatch
 awk '/^\*\*Slurm\.\*\*/ {found = 1} found && /^```sh skip: needs a Slurm cluster/ {inside = 1; next}
-     inside && /^```$/ {exit} inside {print}' "$repo/README.md" > submit.sh
+     inside && /^```$/ {exit} inside {print}' "$repo/docs/slurm.md" > submit.sh
 grep -q -- "--array=1-8" submit.sh && grep -q "posebench run-eval" shards.sbatch ||
-    { say "the README's Slurm blocks were not found"; exit 1; }
-say "submitting the README's job array and merge job"
+    { say "the Slurm blocks of docs/slurm.md were not found"; exit 1; }
+say "submitting the job array and merge job of docs/slurm.md"
 bash submit.sh
 array=$(squeue -h -o '%F' -n posebench-lmo | head -1)
 

@@ -1,7 +1,7 @@
 """Trains the paper's point-to-keypoint voting network on the `.npz` of
 `posebench prepare-data samples` and exports it to ONNX for run-eval.
 
-Usage (see the README, "Training the network"):
+Usage (see docs/training.md):
 
     .venv/bin/python scripts/train.py --samples train.npz --out runs/net \\
         [--epochs 40] [--batch-size 16] [--points 500] [--device cpu|cuda] ...

@@ -2,7 +2,7 @@
 the `.npz` of `posebench prepare-data samples` and exports it to ONNX for
 run-eval's `--refine net:MODEL.onnx`.
 
-Usage (see the README, "Training the refiner"):
+Usage (see docs/training.md, "The learned refiner"):
 
     .venv/bin/python scripts/train_refiner.py --samples train.npz --val test.npz \\
         --out runs/refiner [--epochs 60] [--iterations 2] [--rotation-deg 30] ...

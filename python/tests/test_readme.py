@@ -1,4 +1,4 @@
-"""The README's Python section runs as written (from the project folder)."""
+"""The Python page of the docs runs as written (from the top of the checkout)."""
 
 import os
 import re
@@ -6,13 +6,11 @@ import re
 from conftest import ROOT
 
 
-def test_the_readme_python_examples_run_as_written(shared, monkeypatch):
-    text = (ROOT / "README.md").read_text()
-    section = text[text.index("## Python") :]
-    section = section[: section.index("\n## ", 1)]
-    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
-    assert blocks, "no python block in the README's Python section"
+def test_the_python_page_examples_run_as_written(shared, monkeypatch):
+    page = (ROOT / "docs/python.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", page, flags=re.S)
+    assert blocks, "no python block in docs/python.md"
     monkeypatch.chdir(ROOT)
     for block in blocks:
-        exec(compile(block, "README.md", "exec"), {"__name__": "readme"})
+        exec(compile(block, "docs/python.md", "exec"), {"__name__": "readme"})
     assert os.getcwd() == str(ROOT)

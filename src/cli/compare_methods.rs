@@ -47,7 +47,7 @@ pub struct Args {
     dataset_kind: Option<DatasetKind>,
     /// Protocol of results files and --rescore.
     ///
-    /// `bop`, `densefusion`, `pvn3d` or `pvnet` (README, "Protocols").
+    /// `bop`, `densefusion`, `pvn3d` or `pvnet` (docs/protocols.md).
     #[arg(long, value_name = "NAME", default_value = "bop", value_parser = parse_with(Protocol::parse))]
     protocol: Protocol,
     /// Targets of results files and --rescore.

@@ -68,7 +68,7 @@ const SETTING_FLAGS: &[(&str, &str)] = &[
         posebench demo\n  \
         posebench run-eval --dataset ../shared/lmo --backend poses:estimates.csv --out results/mine\n  \
         posebench compare-methods --run mine=results/mine --out results/report\n\n\
-        Each subcommand's --help gives its options and examples; the README gives every output file."
+        Each subcommand's --help gives its options and examples; docs/run-eval.md gives every output file."
 )]
 struct Cli {
     /// Worker threads (default: one per core).

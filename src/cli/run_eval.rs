@@ -60,7 +60,7 @@ pub struct Args {
     pub task: Task,
     /// Protocol: bop, densefusion, pvn3d or pvnet.
     ///
-    /// Each is its reference's rules (README, "Protocols"): `bop` (the BOP
+    /// Each is its reference's rules (docs/protocols.md): `bop` (the BOP
     /// toolkit), `densefusion` (500 vertices drawn per frame, ADD-S estimate
     /// to ground truth, lost detections left out), `pvn3d` (2000 vertices
     /// drawn per object, a miss scored as the identity pose) or `pvnet`

@@ -1,7 +1,8 @@
-//! The README's command blocks, run as written, in the order a reader meets
-//! them, so that the README cannot drift from what posebench does.
+//! The command blocks of the README and of the pages of `docs/` it lists,
+//! run as written, page after page in the order of the README's table of
+//! contents, so that the documentation cannot drift from what posebench does.
 //!
-//! Every fenced block of README.md has a language:
+//! Every fenced block has a language:
 //! - ` ```sh `: run with `bash -euo pipefail` from the top of a checkout;
 //! - ` ```sh skip: REASON `: not run (a job script for a cluster, a GPU, a
 //!   benchmark, the test command itself); the reason is required;
@@ -10,9 +11,12 @@
 //!   compiled doctest in `src/run/mod.rs`;
 //! - ` ```text ` and other languages: not commands.
 //!
+//! The README's block of examples (its section "Use") is not run itself:
+//! each of its lines must be a command that a page runs.
+//!
 //! The checkout is a scratch folder of links to this one's files (its
 //! `target/`, `.venv/` and `data/models/` included), with its own empty
-//! `results/` and `data/synth` and a `../shared` beside it, so the README's
+//! `results/` and `data/synth` and a `../shared` beside it, so the pages'
 //! outputs go there, not into the developer's folders. `HOME` is a scratch
 //! folder, so `scripts/install.sh` puts `posebench` on a PATH of the test's
 //! own (`$HOME/.local/bin`); no other `posebench` is on it.
@@ -21,9 +25,11 @@ use std::path::{Path, PathBuf};
 
 use crate::common;
 
-/// A fenced block of the README.
+/// A fenced block of a page.
 #[derive(Debug)]
 struct Block {
+    /// The page (`README.md`, `docs/protocols.md`).
+    page: String,
     /// Line of the opening fence (1-based).
     line: usize,
     /// The info string after the fence (`sh`, `sh skip: ...`, `text output`).
@@ -46,22 +52,44 @@ impl Block {
     }
 }
 
-fn readme() -> String {
-    std::fs::read_to_string(root().join("README.md")).unwrap()
-}
-
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The fenced blocks of a Markdown text, in order.
-fn blocks(markdown: &str) -> Vec<Block> {
+/// The README and the pages its table of contents links, in that order.
+fn pages() -> Vec<String> {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let mut pages = vec!["README.md".to_string()];
+    for link in readme.split("](docs/").skip(1) {
+        let page = format!("docs/{}", link.split(')').next().unwrap());
+        if !pages.contains(&page) {
+            pages.push(page);
+        }
+    }
+    pages
+}
+
+/// Every fenced block of every page, page after page.
+fn all_blocks() -> Vec<Block> {
+    pages()
+        .iter()
+        .flat_map(|page| {
+            let text = std::fs::read_to_string(root().join(page))
+                .unwrap_or_else(|e| panic!("{page}: {e}"));
+            blocks(page, &text)
+        })
+        .collect()
+}
+
+/// The fenced blocks of a Markdown page, in order.
+fn blocks(page: &str, markdown: &str) -> Vec<Block> {
     let mut blocks = Vec::new();
     let mut open: Option<Block> = None;
     for (index, line) in markdown.lines().enumerate() {
         match (&mut open, line.strip_prefix("```")) {
             (None, Some(info)) => {
                 open = Some(Block {
+                    page: page.to_string(),
                     line: index + 1,
                     info: info.trim().to_string(),
                     body: String::new(),
@@ -75,8 +103,19 @@ fn blocks(markdown: &str) -> Vec<Block> {
             (None, None) => {}
         }
     }
-    assert!(open.is_none(), "README.md: a fenced block is not closed");
+    assert!(open.is_none(), "{page}: a fenced block is not closed");
     blocks
+}
+
+/// The commands of a shell block: continuation lines joined, comments and
+/// runs of spaces dropped.
+fn commands(body: &str) -> Vec<String> {
+    body.replace("\\\n", " ")
+        .lines()
+        .map(|line| line.split(" #").next().unwrap_or("").trim())
+        .filter(|line| !line.is_empty() && !line.starts_with('#'))
+        .map(|line| line.split_whitespace().collect::<Vec<_>>().join(" "))
+        .collect()
 }
 
 /// A scratch checkout: links to this one's entries, its own `results/` and
@@ -148,7 +187,8 @@ impl Checkout {
         let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
         assert!(
             output.status.success(),
-            "README.md:{}: the block failed ({}):\n{}\nstdout:\n{}\nstderr:\n{}",
+            "{}:{}: the block failed ({}):\n{}\nstdout:\n{}\nstderr:\n{}",
+            block.page,
             block.line,
             output.status,
             block.body,
@@ -173,19 +213,21 @@ fn code_tokens(code: &str) -> String {
 }
 
 #[test]
-fn every_block_of_the_readme_says_what_it_is() {
-    let blocks = blocks(&readme());
+fn every_block_says_what_it_is_and_every_page_is_listed() {
+    let blocks = all_blocks();
     assert!(blocks.len() > 10);
     for block in &blocks {
         assert!(
             !block.language().is_empty(),
-            "README.md:{}: a block without a language (sh, text, rust)",
+            "{}:{}: a block without a language (sh, text, rust)",
+            block.page,
             block.line
         );
         if block.info.starts_with("sh skip") {
             assert!(
                 block.skip_reason().is_some(),
-                "README.md:{}: `sh skip:` needs a reason",
+                "{}:{}: `sh skip:` needs a reason",
+                block.page,
                 block.line
             );
         }
@@ -193,14 +235,29 @@ fn every_block_of_the_readme_says_what_it_is() {
     // Output blocks follow the command that prints them.
     for pair in blocks.windows(2) {
         if pair[1].info == "text output" {
-            assert_eq!(pair[0].info, "sh", "README.md:{}", pair[1].line);
+            assert_eq!(
+                (pair[0].page.as_str(), pair[0].info.as_str()),
+                (pair[1].page.as_str(), "sh"),
+                "{}:{}",
+                pair[1].page,
+                pair[1].line
+            );
         }
+    }
+    // No page of docs/ is left out of the README's table of contents.
+    let listed = pages();
+    for entry in std::fs::read_dir(root().join("docs")).unwrap() {
+        let name = format!("docs/{}", entry.unwrap().file_name().to_string_lossy());
+        assert!(
+            listed.contains(&name),
+            "{name} is not linked from README.md"
+        );
     }
 }
 
 #[test]
-fn the_readme_library_example_is_the_compiled_doctest() {
-    let rust: Vec<Block> = blocks(&readme())
+fn the_library_example_is_the_compiled_doctest() {
+    let rust: Vec<Block> = all_blocks()
         .into_iter()
         .filter(|block| block.language() == "rust")
         .collect();
@@ -214,13 +271,36 @@ fn the_readme_library_example_is_the_compiled_doctest() {
     assert_eq!(
         code_tokens(&rust[0].body),
         code_tokens(doctest),
-        "README.md:{}: the library example differs from the doctest of src/run/mod.rs",
+        "{}:{}: the library example differs from the doctest of src/run/mod.rs",
+        rust[0].page,
         rust[0].line
     );
 }
 
 #[test]
-fn the_readme_commands_run_as_written() {
+fn every_example_of_the_readme_is_run_by_a_page() {
+    let blocks = all_blocks();
+    let run: Vec<String> = blocks
+        .iter()
+        .filter(|b| b.info == "sh")
+        .flat_map(|b| commands(&b.body))
+        .collect();
+    let examples = blocks
+        .iter()
+        .find(|b| b.page == "README.md" && b.info.contains("every line is run as written"))
+        .expect("README.md has its block of examples");
+    let examples = commands(&examples.body);
+    assert!(examples.len() >= 7, "{examples:?}");
+    for example in &examples {
+        assert!(
+            run.contains(example),
+            "README.md: the example `{example}` is not run by any page"
+        );
+    }
+}
+
+#[test]
+fn the_pages_commands_run_as_written() {
     let Some(shared) = common::shared_dir() else {
         return;
     };
@@ -228,7 +308,7 @@ fn the_readme_commands_run_as_written() {
         return;
     }
     let checkout = Checkout::new(&shared);
-    let blocks = blocks(&readme());
+    let blocks = all_blocks();
     let mut ran = 0;
     let mut skipped = Vec::new();
     let mut last_stdout = String::new();
@@ -242,12 +322,15 @@ fn the_readme_commands_run_as_written() {
                 for line in block.body.lines().filter(|line| !line.trim().is_empty()) {
                     assert!(
                         last_stdout.contains(line),
-                        "README.md:{}: the command above does not print {line:?}; it printed:\n{last_stdout}",
+                        "{}:{}: the command above does not print {line:?}; it printed:\n{last_stdout}",
+                        block.page,
                         block.line
                     );
                 }
             }
-            info if info.starts_with("sh skip:") => skipped.push((block.line, info.to_string())),
+            info if info.starts_with("sh skip:") => {
+                skipped.push((block.page.clone(), block.line, info.to_string()))
+            }
             _ => {}
         }
     }
