@@ -81,9 +81,11 @@ pub struct Args {
     /// occlusion_visibility.csv (accuracy against the visible fraction).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// The criterion compared (a column of targets.csv); without it, each
-    /// benchmark's own: ad for LINEMOD and Occlusion, auc_adi and auc_ad
-    /// (a table each) for YCB-Video.
+    /// The criterion compared (default: each benchmark's own).
+    ///
+    /// A column of targets.csv, one table per benchmark; without it, each
+    /// benchmark's own: ad for LINEMOD and Occlusion, auc_adi and auc_ad (a
+    /// table each) for YCB-Video.
     ///
     /// ad (ADD(-S)), add, adi (ADD-S), proj (2D projection), rete (5 cm 5
     /// deg), ar_mssd, ar_mspd (BOP'19 average recalls), auc_adi, auc_ad

@@ -106,7 +106,7 @@ enum Command {
     #[command(after_help = "Example:\n  \
         posebench merge --out results/lmo results/lmo-1of2 results/lmo-2of2")]
     Merge(merge::Args),
-    /// Per-object LINEMOD and Occlusion tables beside the published baselines.
+    /// Per-object LINEMOD, Occlusion and YCB-Video tables beside the published baselines.
     ///
     /// Runs (run directories or BOP results files) beside the published
     /// columns, with bootstrap intervals, paired tests, and a mark on every
