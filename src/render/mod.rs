@@ -136,7 +136,7 @@ pub fn render(camera: &Camera, objects: &[RenderObject<'_>], options: &RenderOpt
         width: i64::from(camera.width),
         height: i64::from(camera.height),
     };
-    raster::rasterize(camera, objects, options, window)
+    raster::rasterize(camera, objects, None, options, window)
 }
 
 /// Renders one model alone, depth only (what VSD and full masks need), the
@@ -159,6 +159,11 @@ pub fn render_depth_window(camera: &Camera, mesh: &Mesh, pose: &Pose) -> Render 
     let mut lo = [f64::INFINITY; 2];
     let mut hi = [f64::NEG_INFINITY; 2];
     let mut in_front = true;
+    // The vertices posed and projected here serve the set-up too.
+    let mut posed = raster::PosedVertices {
+        positions: Vec::with_capacity(mesh.vertices.len()),
+        image_points: Vec::with_capacity(mesh.vertices.len()),
+    };
     for v in &mesh.vertices {
         let p = pose.transform_point(v);
         if p.z.is_nan() || p.z < options.near {
@@ -168,6 +173,8 @@ pub fn render_depth_window(camera: &Camera, mesh: &Mesh, pose: &Pose) -> Render 
         let [u, v] = camera.project(&p);
         lo = [lo[0].min(u), lo[1].min(v)];
         hi = [hi[0].max(u), hi[1].max(v)];
+        posed.positions.push(p);
+        posed.image_points.push([u, v]);
     }
     let window = if in_front && lo[0].is_finite() && hi[0].is_finite() {
         // Pixel x samples x + 0.5: the covered columns lie in
@@ -193,6 +200,7 @@ pub fn render_depth_window(camera: &Camera, mesh: &Mesh, pose: &Pose) -> Render 
     raster::rasterize(
         camera,
         &[RenderObject { mesh, pose: *pose }],
+        in_front.then_some(&posed),
         &options,
         window,
     )

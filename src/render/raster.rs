@@ -165,11 +165,16 @@ struct Projected {
 
 impl Projected {
     fn of(position: &Point3, camera: &Camera, window: &Window) -> Self {
+        Projected::at(position, camera.project(position), window)
+    }
+
+    /// The vertex at `position` whose image point is `[u, w]`
+    /// (`camera.project(position)`).
+    fn at(position: &Point3, [u, w]: [f64; 2], window: &Window) -> Self {
         // Pixel (x, y) samples the image point (x + 0.5, y + 0.5): in the
         // fixed-point frame, shifted by half a pixel and to the window's
         // origin (in whole pixels, so coverage is that of the whole image),
         // the sample of the window's pixel (x, y) is (x, y).
-        let [u, w] = camera.project(position);
         Projected {
             fixed: [
                 round_half_away(u * SUBPIXEL as f64) - SUBPIXEL / 2 - window.x0 * SUBPIXEL,
@@ -464,12 +469,22 @@ fn setup_face(
     }
 }
 
+/// The vertices of an object at its pose, in the camera frame, and their
+/// image points (`camera.project`), as a caller that chose the window from
+/// them has them: the set-up does not compute them again.
+pub(super) struct PosedVertices {
+    pub(super) positions: Vec<Point3>,
+    pub(super) image_points: Vec<[f64; 2]>,
+}
+
 /// Sets up every triangle of every object, in object and face order, and
-/// (when `shade`) what shading interpolates over each.
+/// (when `shade`) what shading interpolates over each; `posed`: the first
+/// object's vertices posed and projected, when the caller has them.
 fn setup(
     camera: &Camera,
     window: &Window,
     objects: &[RenderObject<'_>],
+    posed: Option<&PosedVertices>,
     near: f64,
     shade: bool,
 ) -> (Vec<ScreenTriangle>, Vec<TriangleShading>) {
@@ -489,11 +504,19 @@ fn setup(
     let mut shading = Vec::new();
     for (index, object) in objects.iter().enumerate() {
         let mesh = object.mesh;
-        let positions: Vec<Point3> = mesh
-            .vertices
-            .iter()
-            .map(|x| object.pose.transform_point(x))
-            .collect();
+        let given = posed.filter(|_| index == 0);
+        let transformed: Vec<Point3>;
+        let positions: &[Point3] = match given {
+            Some(posed) => &posed.positions,
+            None => {
+                transformed = mesh
+                    .vertices
+                    .iter()
+                    .map(|x| object.pose.transform_point(x))
+                    .collect();
+                &transformed
+            }
+        };
         let colours: Vec<[f64; 3]> = if shade {
             (0..positions.len())
                 .map(|i| {
@@ -509,16 +532,20 @@ fn setup(
         let inside = positions
             .iter()
             .all(|p| planes.iter().all(|plane| plane.distance(p) >= 0.0));
-        let projected: Vec<Projected> = if inside {
-            positions
+        let projected: Vec<Projected> = match (inside, given) {
+            (false, _) => Vec::new(),
+            (true, Some(posed)) => positions
+                .iter()
+                .zip(&posed.image_points)
+                .map(|(p, &uv)| Projected::at(p, uv, window))
+                .collect(),
+            (true, None) => positions
                 .iter()
                 .map(|p| Projected::of(p, camera, window))
-                .collect()
-        } else {
-            Vec::new()
+                .collect(),
         };
         let vertices = Vertices {
-            positions: &positions,
+            positions,
             colours: &colours,
             projected: &projected,
         };
@@ -641,11 +668,12 @@ fn fill_band(
 pub(super) fn rasterize(
     camera: &Camera,
     objects: &[RenderObject<'_>],
+    posed: Option<&PosedVertices>,
     options: &RenderOptions,
     window: Window,
 ) -> Render {
     let (width, height) = (window.width.max(0) as usize, window.height.max(0) as usize);
-    let (triangles, shading) = setup(camera, &window, objects, options.near, options.shade);
+    let (triangles, shading) = setup(camera, &window, objects, posed, options.near, options.shade);
     let buffers: Vec<DepthBuffer> = objects
         .iter()
         .map(|object| DepthBuffer::of(object, options.near))
