@@ -119,6 +119,13 @@ impl Benchmark {
         }
     }
 
+    /// Whether comparisons show its tables without a run on it: LINEMOD's
+    /// and Occlusion's are the paper's tables I and III; YCB-Video's only
+    /// come with a run.
+    pub fn tabled_without_runs(self) -> bool {
+        matches!(self, Benchmark::Linemod | Benchmark::Occlusion)
+    }
+
     /// The metrics papers report on it, one table each: ADD(-S) accuracy
     /// for LINEMOD and Occlusion, the ADD-S and ADD(-S) AUCs for YCB-Video.
     pub fn metrics(self) -> &'static [&'static dyn Criterion] {

@@ -346,25 +346,7 @@ fn metrics_of(benchmark: Benchmark, settings: &CompareSettings) -> Vec<Metric> {
 /// no published columns. The runs of a table must be scored under the same
 /// rules, as in [`compare`].
 pub fn ablation(runs: &[RunDirectory], settings: &CompareSettings) -> Result<Vec<Table>> {
-    check_benchmarks(runs)?;
-    let mut tables = Vec::new();
-    for benchmark in Benchmark::ALL {
-        let runs = runs_of(runs, benchmark);
-        if runs.is_empty() {
-            continue;
-        }
-        for metric in metrics_of(benchmark, settings) {
-            let table = TableInputs {
-                kind: TableKind::Ablation,
-                benchmark,
-                metric,
-                published: &[],
-                findings: &[],
-            };
-            tables.push(table.build(&runs, settings)?);
-        }
-    }
-    Ok(tables)
+    tables(TableKind::Ablation, &[], &[], runs, settings)
 }
 
 /// Builds the tables from the published columns and the runs: LINEMOD's
@@ -374,21 +356,41 @@ pub fn compare(
     runs: &[RunDirectory],
     settings: &CompareSettings,
 ) -> Result<Vec<Table>> {
+    tables(
+        TableKind::Comparison,
+        published,
+        &check(published),
+        runs,
+        settings,
+    )
+}
+
+/// The tables of `kind`, one per benchmark shown and metric: a benchmark
+/// with runs is shown, and a comparison shows the paper's tables without
+/// them ([`Benchmark::tabled_without_runs`]).
+fn tables(
+    kind: TableKind,
+    published: &[PublishedColumn],
+    findings: &[Finding],
+    runs: &[RunDirectory],
+    settings: &CompareSettings,
+) -> Result<Vec<Table>> {
     check_benchmarks(runs)?;
-    let findings = check(published);
     let mut tables = Vec::new();
     for benchmark in Benchmark::ALL {
         let runs = runs_of(runs, benchmark);
-        if benchmark == Benchmark::YcbVideo && runs.is_empty() {
+        let shown =
+            !runs.is_empty() || (kind == TableKind::Comparison && benchmark.tabled_without_runs());
+        if !shown {
             continue;
         }
         for metric in metrics_of(benchmark, settings) {
             let table = TableInputs {
-                kind: TableKind::Comparison,
+                kind,
                 benchmark,
                 metric,
                 published,
-                findings: &findings,
+                findings,
             };
             tables.push(table.build(&runs, settings)?);
         }

@@ -35,7 +35,7 @@ pub fn bop19_vsd_taus() -> Vec<f64> {
 #[derive(Clone, Copy, Debug)]
 pub struct TestDistance<'a> {
     depth: &'a [f32],
-    camera: &'a Camera,
+    rays: Rays,
     width: usize,
     height: usize,
 }
@@ -46,7 +46,7 @@ impl<'a> TestDistance<'a> {
         let width = camera.width as usize;
         TestDistance {
             depth,
-            camera,
+            rays: Rays::of(camera),
             width,
             height: depth.len().checked_div(width).unwrap_or(0),
         }
@@ -55,13 +55,8 @@ impl<'a> TestDistance<'a> {
     /// The distance (mm) at image pixel `(x, y)`, inside the image.
     #[inline]
     fn at(&self, x: usize, y: usize) -> f64 {
-        pixel_distance(self.depth[y * self.width + x], x, y, self.camera)
+        self.rays.distance(self.depth[y * self.width + x], x, y)
     }
-}
-
-/// Converts a depth image (mm, 0 = missing) into a distance image (mm).
-pub fn depth_to_distance(depth: &[f32], camera: &Camera) -> Vec<f64> {
-    window_distance(depth, camera, 0, 0, camera.width as usize)
 }
 
 /// The distance image of a rendered model in the window it was rendered
@@ -120,24 +115,47 @@ fn window_distance(depth: &[f32], camera: &Camera, x0: usize, y0: usize, width: 
     if width == 0 {
         return Vec::new();
     }
+    let rays = Rays::of(camera);
     depth
         .iter()
         .enumerate()
-        .map(|(i, &z)| pixel_distance(z, x0 + i % width, y0 + i / width, camera))
+        .map(|(i, &z)| rays.distance(z, x0 + i % width, y0 + i / width))
         .collect()
 }
 
-/// The distance of the point at depth `z` seen at image pixel `(u, v)`.
-#[inline]
-fn pixel_distance(z: f32, u: usize, v: usize, camera: &Camera) -> f64 {
-    if z == 0.0 {
-        return 0.0;
+/// What back-projects a pixel: the principal point and the inverse focal
+/// lengths, each inverse computed once (the same bits as computing it for
+/// every pixel).
+#[derive(Clone, Copy, Debug)]
+struct Rays {
+    cx: f64,
+    cy: f64,
+    inv_fx: f64,
+    inv_fy: f64,
+}
+
+impl Rays {
+    fn of(camera: &Camera) -> Self {
+        let (fx, fy, cx, cy) = camera.intrinsics();
+        Rays {
+            cx,
+            cy,
+            inv_fx: 1.0 / fx,
+            inv_fy: 1.0 / fy,
+        }
     }
-    let (fx, fy, cx, cy) = camera.intrinsics();
-    let z = f64::from(z);
-    let x = (u as f64 - cx) * z * (1.0 / fx);
-    let y = (v as f64 - cy) * z * (1.0 / fy);
-    (x * x + y * y + z * z).sqrt()
+
+    /// The distance of the point at depth `z` seen at image pixel `(u, v)`.
+    #[inline]
+    fn distance(&self, z: f32, u: usize, v: usize) -> f64 {
+        if z == 0.0 {
+            return 0.0;
+        }
+        let z = f64::from(z);
+        let x = (u as f64 - self.cx) * z * self.inv_fx;
+        let y = (v as f64 - self.cy) * z * self.inv_fy;
+        (x * x + y * y + z * z).sqrt()
+    }
 }
 
 /// The toolkit's shortcut: whether the image projections of the bounding
@@ -344,17 +362,15 @@ mod tests {
         let camera = Camera::linemod();
         let mut depth = vec![0f32; 640 * 480];
         depth[0] = 1000.0;
-        let d = depth_to_distance(&depth, &camera);
+        depth[641] = 1234.5;
+        let test = TestDistance::new(&depth, &camera);
         let x = -325.2611 * 1000.0 / 572.4114;
         let y = -242.04899 * 1000.0 / 573.57043;
-        assert!((d[0] - (x * x + y * y + 1e6f64).sqrt()).abs() < 1e-9);
-        assert_eq!(d[1], 0.0);
-        // Computed where VSD looks, the same bits.
-        let test = TestDistance::new(&depth, &camera);
-        assert_eq!(test.at(0, 0).to_bits(), d[0].to_bits());
-        depth[641] = 1234.5;
-        let d = depth_to_distance(&depth, &camera);
-        let test = TestDistance::new(&depth, &camera);
-        assert_eq!(test.at(1, 1).to_bits(), d[641].to_bits());
+        assert!((test.at(0, 0) - (x * x + y * y + 1e6f64).sqrt()).abs() < 1e-9);
+        assert_eq!(test.at(1, 0), 0.0);
+        // Where VSD looks and over a whole window, the same bits.
+        let whole = window_distance(&depth, &camera, 0, 0, 640);
+        assert_eq!(test.at(0, 0).to_bits(), whole[0].to_bits());
+        assert_eq!(test.at(1, 1).to_bits(), whole[641].to_bits());
     }
 }
