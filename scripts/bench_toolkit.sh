@@ -23,7 +23,10 @@
 #           and scripts/perturbed_estimates.py --seed 2 on it (not a
 #           default task: the toolkit takes minutes a round)
 # It prints every time, the best and the median of each side and the ratios
-# of the medians and of the bests. The toolkit's Python is set up once in
+# of the medians and of the bests. posebench's Delaunay graphs are cached in
+# a folder of each task (POSEBENCH_CACHE), empty at its start: each task's
+# first posebench round builds them, as a user's first run on a dataset
+# does, and the later rounds read them, as the user's next runs do. The toolkit's Python is set up once in
 # BOP_VENV (default: a folder under the temporary directory).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -77,6 +80,7 @@ stats() {
 }
 
 for task in "${tasks[@]}"; do
+    export POSEBENCH_CACHE="$work/cache-$task"
     case $task in
         errors)
             csv=$megapose datasets=$shared

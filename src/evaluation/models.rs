@@ -11,6 +11,7 @@ use crate::dataset::{Dataset, ModelSet, ObjectInfo};
 use crate::error::{Error, Result};
 use crate::math::{Point3, Pose};
 use crate::mesh::{Mesh, load_mesh};
+use crate::metrics::graph_cache::GraphCache;
 use crate::metrics::nearest::NearestVertexIndex;
 use crate::metrics::symmetry::{BOP_MAX_SYM_DISC_STEP, symmetry_transformations};
 use crate::protocol::{PointSelection, ProtocolSettings};
@@ -78,6 +79,7 @@ pub(super) fn load_models(
     // the small ones to even out the threads (the result does not depend on
     // the order).
     files.sort_unstable_by_key(|&(size, obj_id, _, _)| std::cmp::Reverse((size, obj_id)));
+    let cache = GraphCache::from_environment();
     files
         .into_iter()
         .par_bridge()
@@ -109,7 +111,7 @@ pub(super) fn load_models(
                     model_set,
                     diameter: settings.diameter(obj_id, model.info.diameter),
                     vertex_count: mesh.vertices.len(),
-                    index: NearestVertexIndex::for_queries(&points, nearest_queries),
+                    index: NearestVertexIndex::for_queries_cached(&points, nearest_queries, &cache),
                     points,
                     drawn,
                     symmetries: symmetry_transformations(&model.info, BOP_MAX_SYM_DISC_STEP),

@@ -34,7 +34,7 @@ const NONE: u32 = u32::MAX;
 /// in cache. Each point's neighbours are listed nearest first, in blocks of
 /// four, so that a walk stops reading a list where its neighbours are too
 /// far to be nearer to the query than the point itself.
-#[derive(Clone)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct DelaunayGraph {
     /// `offsets[k]..offsets[k + 1]` are the blocks of internal point `k`:
     /// block `b` is `neighbours[4 b..4 b + 4]`.
@@ -167,31 +167,29 @@ impl DelaunayGraph {
             .collect();
         let mut offsets = Vec::with_capacity(n + 1);
         let mut neighbours = Vec::with_capacity(buckets.len() / 2);
-        let mut reach_sq = Vec::with_capacity(buckets.len() / 8);
         offsets.push(0u32);
         // Each point's neighbours once (`seen[v] == k` once taken), nearest
         // first.
         let mut seen = vec![NONE; n + 4];
         let mut list: Vec<(f64, u32)> = Vec::new();
         for k in 0..n {
-            let [x, y, z] = coordinates[k];
-            let point = Point3::new(x, y, z);
+            let point = &coordinates[k];
             list.clear();
             for &v in &buckets[counts[k] as usize..counts[k + 1] as usize] {
                 if seen[v as usize] != k as u32 {
                     seen[v as usize] = k as u32;
-                    list.push((squared_distance(&coordinates[v as usize], &point), v));
+                    list.push((squared_edge(&coordinates[v as usize], point), v));
                 }
             }
             list.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             for four in list.chunks(4) {
-                reach_sq.push(rounded_down(four[0].0));
                 for m in 0..4 {
                     neighbours.push(four[m.min(four.len() - 1)].1);
                 }
             }
-            offsets.push(reach_sq.len() as u32);
+            offsets.push((neighbours.len() / 4) as u32);
         }
+        let reach_sq = block_reach(&offsets, &neighbours, &coordinates);
         DelaunayGraph {
             coordinates,
             offsets,
@@ -201,6 +199,99 @@ impl DelaunayGraph {
             group_next,
             original: layout.iter().map(|&i| i as u32).collect(),
         }
+    }
+
+    /// The graph as bytes, little-endian: the number of points and of
+    /// blocks (`u64` each), then the offsets, the neighbour lists, each
+    /// point's vertex and the groups' links (`u32` each). What the points
+    /// and the layout give (coordinates, far vertices, reach) is not
+    /// written; [`Self::decode`] takes it from them.
+    pub fn encode(&self) -> Vec<u8> {
+        let n = self.internal.len();
+        let words = self.offsets.len() + self.neighbours.len() + 2 * n;
+        let mut bytes = Vec::with_capacity(16 + 4 * words);
+        bytes.extend_from_slice(&(n as u64).to_le_bytes());
+        bytes.extend_from_slice(&(self.reach_sq.len() as u64).to_le_bytes());
+        for list in [
+            &self.offsets,
+            &self.neighbours,
+            &self.internal,
+            &self.group_next,
+        ] {
+            for &word in list {
+                bytes.extend_from_slice(&word.to_le_bytes());
+            }
+        }
+        bytes
+    }
+
+    /// The graph of `points`, laid out in `layout`, that [`Self::encode`]
+    /// wrote; `None` where `bytes` are not such a graph: lengths that do
+    /// not fit, offsets out of order, neighbours or vertices out of range,
+    /// a group that loops, or a list not sorted nearest first. A graph that
+    /// passes is one every query can walk without going out of bounds or
+    /// round in circles, and whose blocks the walk may skip as it does on a
+    /// graph just built; whether its lists are the Delaunay neighbours is
+    /// for the caller to vouch for (`super::graph_cache` keys and checksums
+    /// them).
+    pub fn decode(bytes: &[u8], points: &[Point3], layout: &[usize]) -> Option<Self> {
+        let n = points.len();
+        if layout.len() != n || n > Self::MAX_POINTS {
+            return None;
+        }
+        let (header, body) = bytes.split_at_checked(16)?;
+        let count = |i: usize| u64::from_le_bytes(header[8 * i..8 * i + 8].try_into().unwrap());
+        let blocks = usize::try_from(count(1)).ok()?;
+        if count(0) != n as u64 || blocks > (1 << 32) {
+            return None;
+        }
+        if body.len() != 4 * ((n + 1) + 4 * blocks + 2 * n) {
+            return None;
+        }
+        let mut words = body
+            .chunks_exact(4)
+            .map(|w| u32::from_le_bytes(w.try_into().unwrap()));
+        let mut take = |len: usize| -> Vec<u32> { words.by_ref().take(len).collect() };
+        let (offsets, neighbours, internal, group_next) =
+            (take(n + 1), take(4 * blocks), take(n), take(n));
+        let ordered = offsets[0] == 0
+            && offsets.windows(2).all(|w| w[0] <= w[1])
+            && offsets[n] as usize == blocks;
+        let in_range = neighbours.iter().all(|&v| (v as usize) < n + 4)
+            && internal.iter().all(|&v| (v as usize) < n)
+            && group_next.iter().all(|&v| v == NONE || (v as usize) < n);
+        if !(ordered && in_range && groups_end(&group_next)) {
+            return None;
+        }
+        let mut original = Vec::with_capacity(n);
+        let mut coordinates = Vec::with_capacity(n + 4);
+        for &i in layout {
+            let p = points.get(i)?;
+            original.push(i as u32);
+            coordinates.push([p.x, p.y, p.z]);
+        }
+        coordinates.extend(far_vertices(points));
+        let sorted = (0..n).all(|k| {
+            let list = &neighbours[4 * offsets[k] as usize..4 * offsets[k + 1] as usize];
+            let key = |&v: &u32| (squared_edge(&coordinates[v as usize], &coordinates[k]), v);
+            list.windows(2).all(|w| {
+                let ((a, u), (b, v)) = (key(&w[0]), key(&w[1]));
+                a.total_cmp(&b).then(u.cmp(&v)).is_le()
+            })
+        });
+        if !sorted {
+            return None;
+        }
+        let reach_sq = block_reach(&offsets, &neighbours, &coordinates);
+        Some(DelaunayGraph {
+            coordinates,
+            offsets,
+            neighbours,
+            reach_sq,
+            internal,
+            group_next,
+            original,
+        })
     }
 
     /// The neighbours of point `i`, as point indices; `None` stands for a
@@ -312,11 +403,72 @@ fn rounded_down(x: f64) -> f32 {
     if f64::from(r) > x { r.next_down() } else { r }
 }
 
+/// Each block's shortest squared edge length (its first neighbour's),
+/// rounded down, for the lists `offsets` and `neighbours` over
+/// `coordinates`.
+fn block_reach(offsets: &[u32], neighbours: &[u32], coordinates: &[[f64; 3]]) -> Vec<f32> {
+    let mut reach = Vec::with_capacity(neighbours.len() / 4);
+    for (k, blocks) in offsets.windows(2).enumerate() {
+        for b in blocks[0] as usize..blocks[1] as usize {
+            let first = neighbours[4 * b] as usize;
+            reach.push(rounded_down(squared_edge(
+                &coordinates[first],
+                &coordinates[k],
+            )));
+        }
+    }
+    reach
+}
+
+/// Whether every chain of `group_next` (`NONE` ends one) ends: no point is
+/// the next of two, and walking from the points that are no one's next
+/// reaches every point (a loop would be out of reach).
+fn groups_end(group_next: &[u32]) -> bool {
+    let mut is_next = vec![false; group_next.len()];
+    for &v in group_next.iter().filter(|&&v| v != NONE) {
+        if std::mem::replace(&mut is_next[v as usize], true) {
+            return false;
+        }
+    }
+    let mut reached = 0;
+    for start in (0..group_next.len()).filter(|&k| !is_next[k]) {
+        let mut k = start as u32;
+        while k != NONE {
+            reached += 1;
+            k = group_next[k as usize];
+        }
+    }
+    reached == group_next.len()
+}
+
+/// The squared length of the edge from `a` to `b`, as a walk measures it
+/// from a query at `b`.
+#[inline]
+fn squared_edge(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    squared_distance(a, &Point3::new(b[0], b[1], b[2]))
+}
+
 /// `|c - q|²`, summed x, y, z (the walk and the hints compare these).
 #[inline]
 fn squared_distance(c: &[f64; 3], q: &Point3) -> f64 {
     let (dx, dy, dz) = (c[0] - q.x, c[1] - q.y, c[2] - q.z);
     dx * dx + dy * dy + dz * dz
+}
+
+/// The four far vertices around `points`: a tetrahedron a thousand times
+/// their extent about the centre of their bounding box.
+fn far_vertices(points: &[Point3]) -> [[f64; 3]; 4] {
+    let (lo, hi) = bounds(points);
+    let extent = (0..3).map(|k| hi[k] - lo[k]).fold(1.0, f64::max);
+    let c: Vec<f64> = (0..3).map(|k| 0.5 * (lo[k] + hi[k])).collect();
+    let r = 1000.0 * extent;
+    [
+        [1.0, 1.0, 1.0],
+        [1.0, -1.0, -1.0],
+        [-1.0, 1.0, -1.0],
+        [-1.0, -1.0, 1.0],
+    ]
+    .map(|s| [c[0] + r * s[0], c[1] + r * s[1], c[2] + r * s[2]])
 }
 
 /// The corners of the bounding box of `points` (the origin for none).
@@ -453,10 +605,6 @@ fn split(link: u32) -> (usize, usize) {
 impl Triangulation {
     /// One far tetrahedron around `points`.
     fn around(points: &[Point3]) -> Self {
-        let (lo, hi) = bounds(points);
-        let extent = (0..3).map(|k| hi[k] - lo[k]).fold(1.0, f64::max);
-        let c: Vec<f64> = (0..3).map(|k| 0.5 * (lo[k] + hi[k])).collect();
-        let r = 1000.0 * extent;
         let mut coords: Vec<Coord3D<f64>> = points
             .iter()
             .map(|p| Coord3D {
@@ -466,18 +614,7 @@ impl Triangulation {
             })
             .collect();
         let n = coords.len() as u32;
-        for s in [
-            [1.0, 1.0, 1.0],
-            [1.0, -1.0, -1.0],
-            [-1.0, 1.0, -1.0],
-            [-1.0, -1.0, 1.0],
-        ] {
-            coords.push(Coord3D {
-                x: c[0] + r * s[0],
-                y: c[1] + r * s[1],
-                z: c[2] + r * s[2],
-            });
-        }
+        coords.extend(far_vertices(points).map(|[x, y, z]| Coord3D { x, y, z }));
         let mut far = [n, n + 1, n + 2, n + 3];
         let at = |i: u32| coords[i as usize];
         if orient3d(at(far[0]), at(far[1]), at(far[2]), at(far[3])) < 0.0 {

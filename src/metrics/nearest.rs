@@ -22,6 +22,7 @@ use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy, BvhNode};
 use std::sync::OnceLock;
 
 use super::delaunay::{DelaunayGraph, WalkEnd};
+use super::graph_cache::GraphCache;
 use crate::math::Point3;
 
 /// Below this many queries per vertex, the hierarchy alone answers: the
@@ -59,11 +60,20 @@ impl NearestVertexIndex {
     /// `DelaunayGraph::MAX_POINTS` vertices. The answers are the same
     /// either way.
     pub fn for_queries(vertices: &[Point3], queries: usize) -> Self {
+        Self::for_queries_cached(vertices, queries, &GraphCache::disabled())
+    }
+
+    /// [`Self::for_queries`], the Delaunay graph read from `cache` where it
+    /// holds the graph of these vertices, and written to it where it does
+    /// not; the index, and every answer, is the same as one built.
+    pub fn for_queries_cached(vertices: &[Point3], queries: usize, cache: &GraphCache) -> Self {
         let points: Vec<PVec> = vertices.iter().map(|v| PVec::new(v.x, v.y, v.z)).collect();
         let coherent_order = morton_order(vertices);
         let pays = queries / GRAPH_MIN_QUERIES_PER_VERTEX >= vertices.len();
         let graph = (pays && vertices.len() <= DelaunayGraph::MAX_POINTS).then(|| {
-            DelaunayGraph::new(vertices, &coherent_order, &insertion_order(&coherent_order))
+            cache.graph(vertices, &coherent_order, || {
+                DelaunayGraph::new(vertices, &coherent_order, &insertion_order(&coherent_order))
+            })
         });
         NearestVertexIndex {
             graph,

@@ -355,3 +355,88 @@ fn refiners_run_in_order_and_are_timed_by_name() {
     assert!(same > 0, "no instance ran all its iterations");
     assert_ne!(poses(&none), poses(&once));
 }
+
+/// The entry files of a graph cache folder, by name.
+fn cache_entries(cache: &Path) -> BTreeMap<String, Vec<u8>> {
+    let Ok(dir) = std::fs::read_dir(cache.join("delaunay")) else {
+        return BTreeMap::new();
+    };
+    dir.map(|e| e.unwrap().path())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn runs_that_read_the_graph_cache_write_the_files_of_runs_that_build_it() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path().join("cache");
+    // MegaPose's LM-O estimates scored into `out` by `command`.
+    let megapose_run = |command: &mut Command, out: &str| {
+        let out = tmp.path().join(out);
+        run(command
+            .args(["run-eval", "--dataset"])
+            .arg(shared.join("lmo"))
+            .arg(format!(
+                "--backend=poses:{}",
+                common::megapose_csv(&shared).display()
+            ))
+            .arg("--out")
+            .arg(&out));
+        out
+    };
+    let run_with = |cache: &std::ffi::OsStr, out: &str| {
+        megapose_run(posebench().env("POSEBENCH_CACHE", cache), out)
+    };
+    // Without a cache; then the first run with one builds and writes every
+    // model's graph; the second reads them.
+    let built = run_with("off".as_ref(), "off");
+    let first = run_with(cache.as_os_str(), "first");
+    let entries = cache_entries(&cache);
+    assert_eq!(entries.len(), 8, "one graph per LM-O object");
+    let second = run_with(cache.as_os_str(), "second");
+    assert_eq!(cache_entries(&cache), entries);
+    // Entries corrupt in the middle, cut short or emptied are built again
+    // and written whole.
+    for (k, (name, bytes)) in entries.iter().enumerate() {
+        let bad = match k % 3 {
+            0 => {
+                let mut b = bytes.clone();
+                b[bytes.len() / 2] ^= 0x40;
+                b
+            }
+            1 => bytes[..bytes.len() / 3].to_vec(),
+            _ => Vec::new(),
+        };
+        std::fs::write(cache.join("delaunay").join(name), bad).unwrap();
+    }
+    let rebuilt = run_with(cache.as_os_str(), "rebuilt");
+    assert_eq!(cache_entries(&cache), entries);
+    for out in [first, second, rebuilt] {
+        assert_same_files(&built, &out);
+    }
+    // Unset, the cache is `posebench` in the user's cache folder; `off`
+    // writes none there.
+    let home = tmp.path().join("home");
+    let xdg = tmp.path().join("xdg");
+    for (setting, out) in [(Some("off"), "home-off"), (None, "home-default")] {
+        let mut command = posebench();
+        command.env("HOME", &home).env("XDG_CACHE_HOME", &xdg);
+        match setting {
+            Some(value) => command.env("POSEBENCH_CACHE", value),
+            None => command.env_remove("POSEBENCH_CACHE"),
+        };
+        megapose_run(&mut command, out);
+        if setting.is_some() {
+            assert!(!home.exists() && !xdg.exists());
+        }
+    }
+    assert_eq!(cache_entries(&xdg.join("posebench")), entries);
+}
