@@ -11,6 +11,7 @@
 #![deny(missing_docs)]
 
 pub mod backend;
+pub mod cache;
 pub mod compare;
 pub mod dataset;
 pub(crate) mod error;

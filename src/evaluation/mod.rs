@@ -37,6 +37,7 @@ use std::path::Path;
 
 use rayon::prelude::*;
 
+use crate::cache::{Cache, Key};
 use crate::dataset::{Dataset, ImageGt, ImageId, Target};
 use crate::error::{Error, Result};
 use crate::estimates::Estimate;
@@ -46,7 +47,7 @@ use crate::metrics::vsd::{
 };
 use crate::progress::Progress;
 use crate::protocol::{MissRule, PointSelection, ProtocolSettings};
-use crate::render::render_depth_window;
+use crate::render::{depth_window_cached, mesh_key, render_depth_window};
 use candidates::inst_counts;
 use errors::{ScoredPoints, pair_errors};
 use scores::{Scored, TargetGroup, score_groups};
@@ -67,6 +68,10 @@ pub struct Scoring<'a> {
     targets_by_image: BTreeMap<ImageId, Vec<&'a Target>>,
     inst_counts: BTreeMap<(ImageId, u32), usize>,
     with_depth: bool,
+    /// Where the ground truths' depth renders (VSD) are kept between runs.
+    cache: Cache,
+    /// Each model's key for its cached renders (VSD only).
+    mesh_keys: BTreeMap<u32, Key>,
 }
 
 impl<'a> Scoring<'a> {
@@ -99,6 +104,14 @@ impl<'a> Scoring<'a> {
         for t in &dataset.targets {
             targets_by_image.entry(t.image).or_default().push(t);
         }
+        let mesh_keys = if with_depth {
+            models
+                .par_iter()
+                .map(|(&obj_id, m)| (obj_id, mesh_key(&m.mesh)))
+                .collect()
+        } else {
+            BTreeMap::new()
+        };
         Ok(Scoring {
             dataset,
             settings: settings.clone(),
@@ -107,6 +120,8 @@ impl<'a> Scoring<'a> {
             targets_by_image,
             inst_counts: inst_counts(dataset),
             with_depth,
+            cache: Cache::from_environment(),
+            mesh_keys,
         })
     }
 
@@ -219,8 +234,9 @@ impl<'a> Scoring<'a> {
     }
 
     /// Computes the VSD of every evaluated pair of one image: the test depth
-    /// is decoded once, each ground truth rendered once, each estimate once
-    /// (and only when some ground truth's sphere projection overlaps it).
+    /// is decoded once, each ground truth rendered once (or read from the
+    /// cache, where an earlier run rendered it), each estimate once (and
+    /// only when some ground truth's sphere projection overlaps it).
     fn add_vsd(
         &self,
         id: ImageId,
@@ -249,14 +265,21 @@ impl<'a> Scoring<'a> {
                     )
                 {
                     let g = gt_dist.entry(*gt_id).or_insert_with(|| {
+                        let mesh_key = &self.mesh_keys[&ev.obj_id];
                         DistanceWindow::of(
-                            &render_depth_window(camera, &model.mesh, &gt_pose),
+                            &depth_window_cached(
+                                camera,
+                                &model.mesh,
+                                mesh_key,
+                                &gt_pose,
+                                &self.cache,
+                            ),
                             camera,
                         )
                     });
                     let e = est_dist.get_or_insert_with(|| {
                         DistanceWindow::of(
-                            &render_depth_window(camera, &model.mesh, &est_pose),
+                            &render_depth_window(camera, &model.mesh, &est_pose).into(),
                             camera,
                         )
                     });

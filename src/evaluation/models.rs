@@ -7,11 +7,11 @@ use std::path::PathBuf;
 use rand::SeedableRng;
 use rayon::prelude::*;
 
+use crate::cache::Cache;
 use crate::dataset::{Dataset, ModelSet, ObjectInfo};
 use crate::error::{Error, Result};
 use crate::math::{Point3, Pose};
 use crate::mesh::{Mesh, load_mesh};
-use crate::metrics::graph_cache::GraphCache;
 use crate::metrics::nearest::NearestVertexIndex;
 use crate::metrics::symmetry::{BOP_MAX_SYM_DISC_STEP, symmetry_transformations};
 use crate::protocol::{PointSelection, ProtocolSettings};
@@ -79,7 +79,7 @@ pub(super) fn load_models(
     // the small ones to even out the threads (the result does not depend on
     // the order).
     files.sort_unstable_by_key(|&(size, obj_id, _, _)| std::cmp::Reverse((size, obj_id)));
-    let cache = GraphCache::from_environment();
+    let cache = Cache::from_environment();
     files
         .into_iter()
         .par_bridge()

@@ -20,7 +20,15 @@
 
 use robust::{Coord3D, insphere, orient3d};
 
+use crate::cache::{Cache, Key, Kind};
 use crate::math::Point3;
+
+/// The graphs kept in the cache: bump the version when the build or
+/// [`DelaunayGraph::encode`] changes.
+const CACHED_GRAPH: Kind = Kind {
+    folder: "delaunay",
+    version: 1,
+};
 
 /// No tetrahedron (outside the far tetrahedron, or a freed slot).
 const NONE: u32 = u32::MAX;
@@ -201,6 +209,31 @@ impl DelaunayGraph {
         }
     }
 
+    /// [`Self::new`] with the insertion order `insertion(layout)`, read
+    /// from `cache` where it holds the graph of these points in this
+    /// layout, and written to it where it does not: the same graph either
+    /// way.
+    pub fn cached(
+        points: &[Point3],
+        layout: &[usize],
+        insertion: impl FnOnce(&[usize]) -> Vec<usize>,
+        cache: &Cache,
+    ) -> Self {
+        let coordinates: Vec<f64> = points.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+        let layout_ids: Vec<u32> = layout.iter().map(|&i| i as u32).collect();
+        let key = Key::builder(&CACHED_GRAPH)
+            .f64s(&coordinates)
+            .u32s(&layout_ids)
+            .finish();
+        cache.get_or_make(
+            &CACHED_GRAPH,
+            &key,
+            |bytes| Self::decode(bytes, points, layout),
+            || Self::new(points, layout, &insertion(layout)),
+            Self::encode,
+        )
+    }
+
     /// The graph as bytes, little-endian: the number of points and of
     /// blocks (`u64` each), then the offsets, the neighbour lists, each
     /// point's vertex and the groups' links (`u32` each). What the points
@@ -232,7 +265,7 @@ impl DelaunayGraph {
     /// passes is one every query can walk without going out of bounds or
     /// round in circles, and whose blocks the walk may skip as it does on a
     /// graph just built; whether its lists are the Delaunay neighbours is
-    /// for the caller to vouch for (`super::graph_cache` keys and checksums
+    /// for the caller to vouch for ([`Self::cached`] keys and checksums
     /// them).
     pub fn decode(bytes: &[u8], points: &[Point3], layout: &[usize]) -> Option<Self> {
         let n = points.len();
@@ -908,5 +941,96 @@ mod tests {
         let member = graph.nearest_member(graph.vertex_of(5), &q);
         assert_eq!(graph.point_of(member), 17);
         check_delaunay(&points);
+    }
+
+    /// `n` points drawn in a box, and a coherent layout of them (any
+    /// permutation serves).
+    fn drawn_points(seed: u64, n: usize) -> (Vec<Point3>, Vec<usize>) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let points: Vec<Point3> = (0..n)
+            .map(|_| {
+                Point3::new(
+                    rng.random_range(-40.0..40.0),
+                    rng.random_range(-40.0..40.0),
+                    rng.random_range(-10.0..10.0),
+                )
+            })
+            .collect();
+        let mut layout: Vec<usize> = (0..n).collect();
+        layout.sort_by(|&a, &b| points[a].x.total_cmp(&points[b].x));
+        (points, layout)
+    }
+
+    #[test]
+    fn a_cached_graph_is_the_graph_built() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Cache::at(dir.path());
+        // With near-coincident points, whose vertices form groups.
+        let (mut points, _) = drawn_points(1, 400);
+        points.push(points[7] + nalgebra::Vector3::new(1e-13, 0.0, 0.0));
+        points.push(points[7]);
+        let layout: Vec<usize> = (0..points.len()).rev().collect();
+        let built = DelaunayGraph::new(&points, &layout, &layout);
+        let same = |l: &[usize]| l.to_vec();
+        assert_eq!(DelaunayGraph::cached(&points, &layout, same, &cache), built);
+        assert_eq!(
+            std::fs::read_dir(dir.path().join("delaunay"))
+                .unwrap()
+                .count(),
+            1
+        );
+        let read = DelaunayGraph::cached(&points, &layout, |_| panic!("read, not built"), &cache);
+        assert_eq!(read, built);
+        // Another layout of the same points is another entry.
+        let forward: Vec<usize> = (0..points.len()).collect();
+        let other = DelaunayGraph::cached(&points, &forward, same, &cache);
+        assert_eq!(other, DelaunayGraph::new(&points, &forward, &forward));
+        assert_eq!(
+            std::fs::read_dir(dir.path().join("delaunay"))
+                .unwrap()
+                .count(),
+            2
+        );
+    }
+
+    #[test]
+    fn decoding_refuses_lists_a_walk_cannot_trust() {
+        let (points, layout) = drawn_points(5, 100);
+        let graph = DelaunayGraph::new(&points, &layout, &layout);
+        let encoded = graph.encode();
+        assert_eq!(
+            DelaunayGraph::decode(&encoded, &points, &layout).as_ref(),
+            Some(&graph)
+        );
+        let n = points.len();
+        let word = |i: usize| 16 + 4 * i;
+        let set = |bytes: &mut Vec<u8>, i: usize, v: u32| {
+            bytes[word(i)..word(i) + 4].copy_from_slice(&v.to_le_bytes())
+        };
+        let blocks = ((encoded.len() - 16) / 4 - (n + 1) - 2 * n) / 4;
+        let neighbours = n + 1;
+        let group_next = neighbours + 4 * blocks + n;
+        // A neighbour beyond the far vertices; an offset past the lists; a
+        // group that loops; two neighbours out of order; a vertex out of
+        // range.
+        let mut beyond = encoded.clone();
+        set(&mut beyond, neighbours, (n + 4) as u32);
+        let mut past = encoded.clone();
+        set(&mut past, 1, u32::MAX);
+        let mut looped = encoded.clone();
+        set(&mut looped, group_next, 0);
+        let mut swapped = encoded.clone();
+        swapped[word(neighbours)..word(neighbours + 2)].rotate_left(4);
+        let mut vertex = encoded.clone();
+        set(&mut vertex, neighbours + 4 * blocks, n as u32);
+        for bad in [beyond, past, looped, swapped, vertex] {
+            assert!(DelaunayGraph::decode(&bad, &points, &layout).is_none());
+        }
+        // Bytes cut short or too long; another number of points.
+        assert!(DelaunayGraph::decode(&encoded[..20], &points, &layout).is_none());
+        let mut longer = encoded.clone();
+        longer.extend_from_slice(&[0; 4]);
+        assert!(DelaunayGraph::decode(&longer, &points, &layout).is_none());
+        assert!(DelaunayGraph::decode(&encoded, &points[..99], &layout[..99]).is_none());
     }
 }

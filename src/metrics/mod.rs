@@ -6,15 +6,12 @@
 //! - [`symmetry`]: the symmetry transformations of a model (BOP's
 //!   discretisation of continuous symmetries).
 //! - [`nearest`]: the nearest-vertex search structure behind ADD-S.
-//! - [`graph_cache`]: that structure's Delaunay graphs kept on disk
-//!   between runs.
 //! - `matching`: BOP's greedy one-to-one matching, recall and average
 //!   recall.
 //!
 //! All distances are in millimetres, projections in pixels, angles in degrees.
 
 pub(crate) mod delaunay;
-pub mod graph_cache;
 pub(crate) mod matching;
 pub mod nearest;
 pub mod pose_error;

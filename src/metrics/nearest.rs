@@ -22,7 +22,7 @@ use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy, BvhNode};
 use std::sync::OnceLock;
 
 use super::delaunay::{DelaunayGraph, WalkEnd};
-use super::graph_cache::GraphCache;
+use crate::cache::Cache;
 use crate::math::Point3;
 
 /// Below this many queries per vertex, the hierarchy alone answers: the
@@ -60,21 +60,18 @@ impl NearestVertexIndex {
     /// `DelaunayGraph::MAX_POINTS` vertices. The answers are the same
     /// either way.
     pub fn for_queries(vertices: &[Point3], queries: usize) -> Self {
-        Self::for_queries_cached(vertices, queries, &GraphCache::disabled())
+        Self::for_queries_cached(vertices, queries, &Cache::disabled())
     }
 
     /// [`Self::for_queries`], the Delaunay graph read from `cache` where it
     /// holds the graph of these vertices, and written to it where it does
     /// not; the index, and every answer, is the same as one built.
-    pub fn for_queries_cached(vertices: &[Point3], queries: usize, cache: &GraphCache) -> Self {
+    pub fn for_queries_cached(vertices: &[Point3], queries: usize, cache: &Cache) -> Self {
         let points: Vec<PVec> = vertices.iter().map(|v| PVec::new(v.x, v.y, v.z)).collect();
         let coherent_order = morton_order(vertices);
         let pays = queries / GRAPH_MIN_QUERIES_PER_VERTEX >= vertices.len();
-        let graph = (pays && vertices.len() <= DelaunayGraph::MAX_POINTS).then(|| {
-            cache.graph(vertices, &coherent_order, || {
-                DelaunayGraph::new(vertices, &coherent_order, &insertion_order(&coherent_order))
-            })
-        });
+        let graph = (pays && vertices.len() <= DelaunayGraph::MAX_POINTS)
+            .then(|| DelaunayGraph::cached(vertices, &coherent_order, insertion_order, cache));
         NearestVertexIndex {
             graph,
             points,

@@ -18,7 +18,7 @@
 //! Comparisons with `delta` are made in float32, as the toolkit's casts do.
 
 use crate::math::{Camera, Vector3};
-use crate::render::Render;
+use crate::render::DepthWindow;
 
 /// The BOP'19 misalignment tolerance `delta` for LM and LM-O (mm).
 pub const VSD_DELTA_MM: f64 = 15.0;
@@ -72,7 +72,7 @@ pub struct DistanceWindow {
 
 impl DistanceWindow {
     /// The distances of a render's depth, with the image's pixel coordinates.
-    pub fn of(render: &Render, camera: &Camera) -> Self {
+    pub fn of(render: &DepthWindow, camera: &Camera) -> Self {
         let (x0, y0, width) = (
             render.x0 as usize,
             render.y0 as usize,

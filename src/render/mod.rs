@@ -32,6 +32,7 @@
 
 mod raster;
 
+use crate::cache::{Cache, Key, Kind};
 use crate::math::{Camera, Pose};
 use crate::mesh::Mesh;
 
@@ -206,6 +207,152 @@ pub fn render_depth_window(camera: &Camera, mesh: &Mesh, pose: &Pose) -> Render 
     )
 }
 
+/// The depth of a render in its window, what VSD reads of one: row-major,
+/// `width * height` values, the window's pixel `(x, y)` the image's
+/// `(x0 + x, y0 + y)`; 0 where nothing was drawn.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DepthWindow {
+    /// Image column of the window's first column.
+    pub x0: u32,
+    /// Image row of the window's first row.
+    pub y0: u32,
+    /// Window width.
+    pub width: u32,
+    /// Window height.
+    pub height: u32,
+    /// Depth (z, mm).
+    pub depth: Vec<f32>,
+}
+
+impl From<Render> for DepthWindow {
+    fn from(render: Render) -> Self {
+        DepthWindow {
+            x0: render.x0,
+            y0: render.y0,
+            width: render.width,
+            height: render.height,
+            depth: render.depth,
+        }
+    }
+}
+
+/// The depth windows kept in the cache: bump the version when the
+/// renderer's depth or [`DepthWindow::encode`] changes.
+const CACHED_DEPTH_WINDOW: Kind = Kind {
+    folder: "depth-windows",
+    version: 1,
+};
+
+/// What a mesh gives its cached depth windows' keys: its vertices' and
+/// faces' exact values (computed once per mesh, for
+/// [`depth_window_cached`]).
+pub fn mesh_key(mesh: &Mesh) -> Key {
+    let vertices: Vec<f64> = mesh.vertices.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
+    let faces: Vec<u32> = mesh.faces.iter().flatten().copied().collect();
+    Key::builder(&CACHED_DEPTH_WINDOW)
+        .f64s(&vertices)
+        .u32s(&faces)
+        .finish()
+}
+
+/// [`render_depth_window`]'s depth of `mesh` (whose [`mesh_key`] is
+/// `mesh_key`) at `pose`, read from `cache` where it holds it for this
+/// camera, and written to it where it does not: the same values either
+/// way. For renders that runs repeat: ground truths.
+pub fn depth_window_cached(
+    camera: &Camera,
+    mesh: &Mesh,
+    mesh_key: &Key,
+    pose: &Pose,
+    cache: &Cache,
+) -> DepthWindow {
+    let seen: Vec<f64> = camera
+        .k
+        .iter()
+        .chain(pose.rotation.iter())
+        .chain(pose.translation.iter())
+        .copied()
+        .collect();
+    let key = Key::builder(&CACHED_DEPTH_WINDOW)
+        .key(mesh_key)
+        .f64s(&seen)
+        .u64(u64::from(camera.width))
+        .u64(u64::from(camera.height))
+        .finish();
+    cache.get_or_make(
+        &CACHED_DEPTH_WINDOW,
+        &key,
+        |bytes| DepthWindow::decode(bytes, camera),
+        || render_depth_window(camera, mesh, pose).into(),
+        DepthWindow::encode,
+    )
+}
+
+impl DepthWindow {
+    /// The window as bytes, little-endian: `x0, y0, width, height` (`u32`),
+    /// then runs over the pixels in order, each a count of pixels of depth 0
+    /// and a count of others (`u32`) followed by those others' bits.
+    pub fn encode(&self) -> Vec<u8> {
+        let mut bytes = Vec::with_capacity(16 + 2 * self.depth.len());
+        for v in [self.x0, self.y0, self.width, self.height] {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        let mut rest = &self.depth[..];
+        while !rest.is_empty() {
+            let zeros = rest.iter().take_while(|d| d.to_bits() == 0).count();
+            let drawn = rest[zeros..]
+                .iter()
+                .take_while(|d| d.to_bits() != 0)
+                .count();
+            bytes.extend_from_slice(&(zeros as u32).to_le_bytes());
+            bytes.extend_from_slice(&(drawn as u32).to_le_bytes());
+            for d in &rest[zeros..zeros + drawn] {
+                bytes.extend_from_slice(&d.to_bits().to_le_bytes());
+            }
+            rest = &rest[zeros + drawn..];
+        }
+        bytes
+    }
+
+    /// The window [`Self::encode`] wrote, if `bytes` are one that lies in
+    /// `camera`'s image with runs that add up to its pixels.
+    pub fn decode(bytes: &[u8], camera: &Camera) -> Option<Self> {
+        if !bytes.len().is_multiple_of(4) {
+            return None;
+        }
+        let mut words = bytes
+            .chunks_exact(4)
+            .map(|w| u32::from_le_bytes(w.try_into().unwrap()));
+        let [x0, y0, width, height] = [(); 4].map(|()| words.next());
+        let (x0, y0, width, height) = (x0?, y0?, width?, height?);
+        let fits = |start: u32, size: u32, image: u32| {
+            start.checked_add(size).is_some_and(|end| end <= image)
+        };
+        if !fits(x0, width, camera.width) || !fits(y0, height, camera.height) {
+            return None;
+        }
+        let pixels = width as usize * height as usize;
+        let mut depth = Vec::with_capacity(pixels);
+        while depth.len() < pixels {
+            let (zeros, drawn) = (words.next()? as usize, words.next()? as usize);
+            if zeros + drawn > pixels - depth.len() {
+                return None;
+            }
+            depth.resize(depth.len() + zeros, 0.0);
+            for _ in 0..drawn {
+                depth.push(f32::from_bits(words.next()?));
+            }
+        }
+        words.next().is_none().then_some(DepthWindow {
+            x0,
+            y0,
+            width,
+            height,
+            depth,
+        })
+    }
+}
+
 /// A depth image in the 16-bit PNG convention: `round(z / depth_scale)`,
 /// saturated at 65,535, 0 where there is no depth.
 pub fn depth_to_u16(depth: &[f32], depth_scale: f64) -> Vec<u16> {
@@ -242,4 +389,108 @@ pub fn mask_bbox(mask: &[bool], width: u32) -> [i64; 4] {
         (x1 - x0 + 1) as i64,
         (y1 - y0 + 1) as i64,
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{Matrix3, Point3, Vector3};
+
+    /// A 40 mm cube about the origin.
+    fn cube() -> Mesh {
+        let vertices = (0..8)
+            .map(|c| {
+                let s = |bit: u32| if c >> bit & 1 == 0 { -20.0 } else { 20.0 };
+                Point3::new(s(0), s(1), s(2))
+            })
+            .collect();
+        let faces = vec![
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        Mesh {
+            vertices,
+            normals: None,
+            colors: None,
+            faces,
+        }
+    }
+
+    fn pose(x: f64) -> Pose {
+        let rotation = nalgebra::Rotation3::from_euler_angles(0.3, -0.2, 0.5);
+        Pose {
+            rotation: Matrix3::from(rotation),
+            translation: Vector3::new(x, 10.0, 400.0),
+        }
+    }
+
+    #[test]
+    fn a_cached_depth_window_is_the_depth_rendered() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Cache::at(dir.path());
+        let (camera, mesh) = (Camera::linemod(), cube());
+        let key = mesh_key(&mesh);
+        for x in [0.0, 30.0] {
+            let rendered: DepthWindow = render_depth_window(&camera, &mesh, &pose(x)).into();
+            assert!(rendered.depth.iter().any(|&d| d > 0.0) && rendered.depth.contains(&0.0));
+            assert_eq!(
+                depth_window_cached(&camera, &mesh, &key, &pose(x), &cache),
+                rendered
+            );
+            assert_eq!(
+                depth_window_cached(&camera, &mesh, &key, &pose(x), &cache),
+                rendered
+            );
+        }
+        // One entry per pose; another camera or mesh is another entry.
+        let entries = || {
+            std::fs::read_dir(dir.path().join("depth-windows"))
+                .unwrap()
+                .count()
+        };
+        assert_eq!(entries(), 2);
+        let mut wider = camera;
+        wider.k[(0, 0)] *= 1.5;
+        depth_window_cached(&wider, &mesh, &key, &pose(0.0), &cache);
+        assert_eq!(entries(), 3);
+        let mut bigger = mesh.clone();
+        bigger.vertices[0].x -= 1.0;
+        depth_window_cached(&camera, &bigger, &mesh_key(&bigger), &pose(0.0), &cache);
+        assert_eq!(entries(), 4);
+    }
+
+    #[test]
+    fn depth_window_decoding_refuses_what_encoding_cannot_write() {
+        let camera = Camera::linemod();
+        let window: DepthWindow = render_depth_window(&camera, &cube(), &pose(0.0)).into();
+        let encoded = window.encode();
+        assert_eq!(DepthWindow::decode(&encoded, &camera), Some(window.clone()));
+        // Cut short, one word too many, a window past the image's edge, and
+        // runs that add up to more pixels than the window's.
+        let mut longer = encoded.clone();
+        longer.extend_from_slice(&[0; 4]);
+        let mut past_edge = encoded.clone();
+        past_edge[..4].copy_from_slice(&(camera.width - window.width + 1).to_le_bytes());
+        let mut too_many = encoded.clone();
+        too_many[16..20].copy_from_slice(&(window.width * window.height + 1).to_le_bytes());
+        for bad in [
+            &encoded[..encoded.len() - 4],
+            &longer,
+            &past_edge,
+            &too_many,
+            &[],
+        ] {
+            assert_eq!(DepthWindow::decode(bad, &camera), None);
+        }
+    }
 }

@@ -356,34 +356,36 @@ fn refiners_run_in_order_and_are_timed_by_name() {
     assert_ne!(poses(&none), poses(&once));
 }
 
-/// The entry files of a graph cache folder, by name.
+/// The entry files of a cache folder, by kind and name.
 fn cache_entries(cache: &Path) -> BTreeMap<String, Vec<u8>> {
-    let Ok(dir) = std::fs::read_dir(cache.join("delaunay")) else {
-        return BTreeMap::new();
-    };
-    dir.map(|e| e.unwrap().path())
-        .map(|p| {
-            (
-                p.file_name().unwrap().to_string_lossy().into_owned(),
-                std::fs::read(&p).unwrap(),
-            )
-        })
-        .collect()
+    let mut entries = BTreeMap::new();
+    for kind in ["delaunay", "depth-windows"] {
+        let Ok(dir) = std::fs::read_dir(cache.join(kind)) else {
+            continue;
+        };
+        for path in dir.map(|e| e.unwrap().path()) {
+            let name = path.file_name().unwrap().to_string_lossy();
+            entries.insert(format!("{kind}/{name}"), std::fs::read(&path).unwrap());
+        }
+    }
+    entries
 }
 
 #[test]
-fn runs_that_read_the_graph_cache_write_the_files_of_runs_that_build_it() {
+fn runs_that_read_the_cache_write_the_files_of_runs_that_compute_everything() {
     let Some(shared) = common::shared_dir() else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
+    // LM-O with depth, so that VSD renders the ground truths.
+    let dataset = crate::official_renderer::lmo_with_official_depth(&shared, tmp.path());
     let cache = tmp.path().join("cache");
     // MegaPose's LM-O estimates scored into `out` by `command`.
     let megapose_run = |command: &mut Command, out: &str| {
         let out = tmp.path().join(out);
         run(command
             .args(["run-eval", "--dataset"])
-            .arg(shared.join("lmo"))
+            .arg(&dataset)
             .arg(format!(
                 "--backend=poses:{}",
                 common::megapose_csv(&shared).display()
@@ -395,32 +397,39 @@ fn runs_that_read_the_graph_cache_write_the_files_of_runs_that_build_it() {
     let run_with = |cache: &std::ffi::OsStr, out: &str| {
         megapose_run(posebench().env("POSEBENCH_CACHE", cache), out)
     };
-    // Without a cache; then the first run with one builds and writes every
-    // model's graph; the second reads them.
-    let built = run_with("off".as_ref(), "off");
+    // Without a cache; then the first run with one computes and writes
+    // every model's graph and every ground truth's depth; the second reads
+    // them.
+    let computed = run_with("off".as_ref(), "off");
     let first = run_with(cache.as_os_str(), "first");
     let entries = cache_entries(&cache);
-    assert_eq!(entries.len(), 8, "one graph per LM-O object");
+    let graphs = entries
+        .keys()
+        .filter(|k| k.starts_with("delaunay/"))
+        .count();
+    assert_eq!(graphs, 8, "one graph per LM-O object");
+    assert!(entries.len() > 1000, "{} entries", entries.len());
     let second = run_with(cache.as_os_str(), "second");
     assert_eq!(cache_entries(&cache), entries);
-    // Entries corrupt in the middle, cut short or emptied are built again
-    // and written whole.
+    // Entries corrupt in the middle, cut short or emptied are computed
+    // again and written whole.
     for (k, (name, bytes)) in entries.iter().enumerate() {
-        let bad = match k % 3 {
+        let bad = match k % 4 {
             0 => {
                 let mut b = bytes.clone();
                 b[bytes.len() / 2] ^= 0x40;
                 b
             }
             1 => bytes[..bytes.len() / 3].to_vec(),
-            _ => Vec::new(),
+            2 => Vec::new(),
+            _ => continue,
         };
-        std::fs::write(cache.join("delaunay").join(name), bad).unwrap();
+        std::fs::write(cache.join(name), bad).unwrap();
     }
-    let rebuilt = run_with(cache.as_os_str(), "rebuilt");
+    let recomputed = run_with(cache.as_os_str(), "recomputed");
     assert_eq!(cache_entries(&cache), entries);
-    for out in [first, second, rebuilt] {
-        assert_same_files(&built, &out);
+    for out in [first, second, recomputed] {
+        assert_same_files(&computed, &out);
     }
     // Unset, the cache is `posebench` in the user's cache folder; `off`
     // writes none there.
