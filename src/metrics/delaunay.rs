@@ -890,17 +890,7 @@ mod tests {
 
     #[test]
     fn random_points_are_triangulated_delaunay() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let points: Vec<Point3> = (0..300)
-            .map(|_| {
-                Point3::new(
-                    rng.random_range(-10.0..10.0),
-                    rng.random_range(-10.0..10.0),
-                    rng.random_range(-3.0..3.0),
-                )
-            })
-            .collect();
-        check_delaunay(&points);
+        check_delaunay(&drawn_points(3, 300).0);
     }
 
     #[test]
