@@ -197,6 +197,28 @@ impl DelaunayGraph {
             }
             offsets.push((neighbours.len() / 4) as u32);
         }
+        let original = layout.iter().map(|&i| i as u32).collect();
+        Self::from_lists(
+            coordinates,
+            offsets,
+            neighbours,
+            internal,
+            group_next,
+            original,
+        )
+    }
+
+    /// The graph of these lists over `coordinates` (internal ids, far
+    /// vertices last), with each block's reach computed from them: what
+    /// [`Self::new`] builds and [`Self::decode`] reads.
+    fn from_lists(
+        coordinates: Vec<[f64; 3]>,
+        offsets: Vec<u32>,
+        neighbours: Vec<u32>,
+        internal: Vec<u32>,
+        group_next: Vec<u32>,
+        original: Vec<u32>,
+    ) -> Self {
         let reach_sq = block_reach(&offsets, &neighbours, &coordinates);
         DelaunayGraph {
             coordinates,
@@ -205,7 +227,7 @@ impl DelaunayGraph {
             reach_sq,
             internal,
             group_next,
-            original: layout.iter().map(|&i| i as u32).collect(),
+            original,
         }
     }
 
@@ -315,16 +337,14 @@ impl DelaunayGraph {
         if !sorted {
             return None;
         }
-        let reach_sq = block_reach(&offsets, &neighbours, &coordinates);
-        Some(DelaunayGraph {
+        Some(Self::from_lists(
             coordinates,
             offsets,
             neighbours,
-            reach_sq,
             internal,
             group_next,
             original,
-        })
+        ))
     }
 
     /// The neighbours of point `i`, as point indices; `None` stands for a
