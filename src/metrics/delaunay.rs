@@ -241,12 +241,7 @@ impl DelaunayGraph {
         insertion: impl FnOnce(&[usize]) -> Vec<usize>,
         cache: &Cache,
     ) -> Self {
-        let coordinates: Vec<f64> = points.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
-        let layout_ids: Vec<u32> = layout.iter().map(|&i| i as u32).collect();
-        let key = Key::builder(&CACHED_GRAPH)
-            .f64s(&coordinates)
-            .u32s(&layout_ids)
-            .finish();
+        let key = Self::cache_key(points, layout);
         cache.get_or_make(
             &CACHED_GRAPH,
             &key,
@@ -254,6 +249,16 @@ impl DelaunayGraph {
             || Self::new(points, layout, &insertion(layout)),
             Self::encode,
         )
+    }
+
+    /// The name of the cache entry of the graph of `points` in `layout`.
+    pub fn cache_key(points: &[Point3], layout: &[usize]) -> Key {
+        let coordinates: Vec<f64> = points.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+        let layout_ids: Vec<u32> = layout.iter().map(|&i| i as u32).collect();
+        Key::builder(&CACHED_GRAPH)
+            .f64s(&coordinates)
+            .u32s(&layout_ids)
+            .finish()
     }
 
     /// The graph as bytes, little-endian: the number of points and of
@@ -387,6 +392,38 @@ impl DelaunayGraph {
     #[inline]
     pub fn point_of(&self, vertex: u32) -> usize {
         self.original[vertex as usize] as usize
+    }
+
+    /// The number of points (internal ids `0..count`; far vertices follow).
+    #[inline]
+    pub fn point_count(&self) -> usize {
+        self.internal.len()
+    }
+
+    /// The Delaunay neighbours of vertex `vertex` (internal ids, nearest
+    /// first, some twice; ids from [`Self::point_count`] up are far
+    /// vertices). A point that shares another's vertex has none.
+    #[inline]
+    pub fn neighbour_ids(&self, vertex: u32) -> &[u32] {
+        let k = vertex as usize;
+        &self.neighbours[4 * self.offsets[k] as usize..4 * self.offsets[k + 1] as usize]
+    }
+
+    /// The coordinates of internal id `vertex`.
+    #[inline]
+    pub fn coordinates_of(&self, vertex: u32) -> &[f64; 3] {
+        &self.coordinates[vertex as usize]
+    }
+
+    /// The squared distance from each vertex to its nearest neighbour,
+    /// rounded down to `f32`, for the vertices that have a neighbour in the
+    /// set (all, where it has two vertices or more).
+    pub fn nearest_edges_sq(&self) -> impl Iterator<Item = f32> + '_ {
+        let n = self.internal.len() as u32;
+        self.offsets
+            .windows(2)
+            .filter(move |w| w[1] > w[0] && self.neighbours[4 * w[0] as usize] < n)
+            .map(|w| self.reach_sq[w[0] as usize])
     }
 
     /// The squared distance from vertex `vertex` to `q`.
@@ -590,7 +627,13 @@ impl CoincidenceGrid {
                     if (ix > 0 && dx == 0) || (iy > 0 && dy == 0) || (iz > 0 && dz == 0) {
                         continue;
                     }
-                    let cell = [key[0] + dx, key[1] + dy, key[2] + dz];
+                    // (Saturating: a key saturates where the cell is tiny
+                    // beside the coordinates, a lone point's.)
+                    let cell = [
+                        key[0].saturating_add(dx),
+                        key[1].saturating_add(dy),
+                        key[2].saturating_add(dz),
+                    ];
                     let mut v = self.last.get(&cell).copied().unwrap_or(NONE);
                     while v != NONE {
                         if (points[v as usize] - p).norm_squared() <= radius_sq {

@@ -16,6 +16,7 @@ pub(crate) mod matching;
 pub mod nearest;
 pub mod pose_error;
 pub mod symmetry;
+pub(crate) mod voronoi_grid;
 pub mod vsd;
 
 /// The mean of `values` summed as numpy sums a contiguous float64 array

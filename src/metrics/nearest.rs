@@ -9,6 +9,10 @@
 //! must rule out every box that reaches nearer than its answer, and the
 //! queries of ADD-S on a bad estimate are mostly far.
 //!
+//! Where the index is kept in a cache, a [`VoronoiGrid`] answers most
+//! queries before any walk: the queries within its reach of the model
+//! measure only their cell's list (see `super::voronoi_grid`).
+//!
 //! One [`NearestVertexIndex`] is built per model, once, in the model frame.
 //! Distances are invariant under rigid motions, so a query point given in the
 //! camera frame is first mapped into the model frame of the pose whose
@@ -22,6 +26,7 @@ use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy, BvhNode};
 use std::sync::OnceLock;
 
 use super::delaunay::{DelaunayGraph, WalkEnd};
+use super::voronoi_grid::VoronoiGrid;
 use crate::cache::Cache;
 use crate::math::Point3;
 
@@ -44,6 +49,8 @@ pub struct NearestVertexIndex {
     /// without a graph; beyond a thousand model extents with one).
     bvh: OnceLock<Bvh>,
     coherent_order: Vec<usize>,
+    /// The cells' lists, for an index kept in a cache (with the graph).
+    grid: Option<VoronoiGrid>,
 }
 
 impl NearestVertexIndex {
@@ -65,14 +72,25 @@ impl NearestVertexIndex {
 
     /// [`Self::for_queries`], the Delaunay graph read from `cache` where it
     /// holds the graph of these vertices, and written to it where it does
-    /// not; the index, and every answer, is the same as one built.
+    /// not; with a cache folder, the grid of the graph's Voronoi cells too,
+    /// which costs more to build than one run of a dataset saves (about 13
+    /// us a vertex against 30 ns a query) and so is made only to be kept.
+    /// Every answer is the same as that of an index built without a cache.
     pub fn for_queries_cached(vertices: &[Point3], queries: usize, cache: &Cache) -> Self {
         let points: Vec<PVec> = vertices.iter().map(|v| PVec::new(v.x, v.y, v.z)).collect();
         let coherent_order = morton_order(vertices);
         let pays = queries / GRAPH_MIN_QUERIES_PER_VERTEX >= vertices.len();
         let graph = (pays && vertices.len() <= DelaunayGraph::MAX_POINTS)
             .then(|| DelaunayGraph::cached(vertices, &coherent_order, insertion_order, cache));
+        let grid = graph
+            .as_ref()
+            .filter(|_| cache.dir().is_some())
+            .and_then(|graph| {
+                let key = DelaunayGraph::cache_key(vertices, &coherent_order);
+                VoronoiGrid::cached(graph, &key, cache)
+            });
         NearestVertexIndex {
+            grid,
             graph,
             points,
             bvh: OnceLock::new(),
@@ -117,6 +135,13 @@ impl NearestVertexIndex {
         let Some((&first, others)) = hints.split_first() else {
             return self.search_bvh(query, f64::INFINITY, usize::MAX);
         };
+        if let Some(nearest) = self.grid.as_ref().and_then(|g| g.nearest(graph, query)) {
+            let member = graph.nearest_member(nearest, query);
+            return (
+                graph.distance_sq(member, query).sqrt(),
+                graph.point_of(member),
+            );
+        }
         let mut start = graph.vertex_of(first);
         let mut start_sq = graph.distance_sq(start, query);
         for &h in others {
@@ -137,8 +162,9 @@ impl NearestVertexIndex {
     /// The nearest vertex to each query of a stream whose `k`-th query
     /// belongs to the `k`-th vertex of [`Self::coherent_order`]: `found(i,
     /// nearest)` for each vertex `i` and the index of the vertex nearest to
-    /// `query(i)`. The walks start from the nearer of the query's own vertex
-    /// and the previous answer, as [`Self::nearest`] with those two hints.
+    /// `query(i)`. A query in a listed cell of the grid measures its list;
+    /// the others walk from the nearer of the query's own vertex and the
+    /// previous answer, as [`Self::nearest`] with those two hints.
     pub fn nearest_each(
         &self,
         mut query: impl FnMut(usize) -> Point3,
@@ -158,15 +184,18 @@ impl NearestVertexIndex {
         let mut previous = graph.vertex_of(0);
         for &i in &self.coherent_order {
             let q = query(i);
-            let own = graph.vertex_of(i);
-            let (own_sq, previous_sq) =
-                (graph.distance_sq(own, &q), graph.distance_sq(previous, &q));
-            let (start, start_sq) = if previous_sq < own_sq {
-                (previous, previous_sq)
-            } else {
-                (own, own_sq)
-            };
-            let nearest = self.nearest_from(graph, &q, start, start_sq);
+            let listed = self.grid.as_ref().and_then(|g| g.nearest(graph, &q));
+            let nearest = listed.unwrap_or_else(|| {
+                let own = graph.vertex_of(i);
+                let (own_sq, previous_sq) =
+                    (graph.distance_sq(own, &q), graph.distance_sq(previous, &q));
+                let (start, start_sq) = if previous_sq < own_sq {
+                    (previous, previous_sq)
+                } else {
+                    (own, own_sq)
+                };
+                self.nearest_from(graph, &q, start, start_sq)
+            });
             found(i, graph.point_of(graph.nearest_member(nearest, &q)));
             previous = nearest;
         }
@@ -339,6 +368,53 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn an_index_kept_in_a_cache_answers_as_one_built_without() {
+        let folder = tempfile::tempdir().unwrap();
+        let cache = Cache::at(folder.path());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        // A sampled surface (a sphere of radius 40, about 2 apart) and a
+        // few vertices inside, as an eval model.
+        let mut vertices: Vec<Point3> = (0..1500)
+            .map(|k| {
+                let z = 1.0 - 2.0 * (k as f64 + 0.5) / 1500.0;
+                let phi = k as f64 * 2.399_963_229_728_653;
+                let r = (1.0 - z * z).sqrt();
+                40.0 * Point3::new(r * phi.cos(), r * phi.sin(), z)
+            })
+            .collect();
+        vertices.extend(random_vertices(&mut rng, 30).iter().map(|v| v * 0.3));
+        let built = NearestVertexIndex::new(&vertices);
+        // The first index fills the cache, the second reads it.
+        for kept in
+            [0, 1].map(|_| NearestVertexIndex::for_queries_cached(&vertices, usize::MAX, &cache))
+        {
+            assert!(kept.grid.is_some() && built.grid.is_none());
+            // Posed as estimates pose them, near and far off.
+            for (angle, shift) in [(0.02, 1.0), (0.3, 8.0), (2.0, 60.0), (0.0, 900.0)] {
+                let rotation = nalgebra::Rotation3::from_euler_angles(angle, -0.5 * angle, 0.2);
+                let query =
+                    |i: usize| rotation * vertices[i] + nalgebra::Vector3::new(shift, 0.3, -shift);
+                let (mut by_kept, mut by_built) =
+                    (vec![0; vertices.len()], vec![0; vertices.len()]);
+                kept.nearest_each(query, |i, nearest| by_kept[i] = nearest);
+                built.nearest_each(query, |i, nearest| by_built[i] = nearest);
+                for i in 0..vertices.len() {
+                    let q = query(i);
+                    let brute = brute_force_distance(&vertices, &q);
+                    assert_eq!((vertices[by_kept[i]] - q).norm(), brute, "query {q}");
+                    assert_eq!(kept.nearest(&q, &[i]).0, brute, "query {q}");
+                    assert_eq!(by_kept[i], by_built[i], "query {q}");
+                }
+            }
+        }
+        let kinds: Vec<_> = std::fs::read_dir(folder.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        assert_eq!(kinds.len(), 2, "{kinds:?}");
     }
 
     #[test]

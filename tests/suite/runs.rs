@@ -398,16 +398,14 @@ fn runs_that_read_the_cache_write_the_files_of_runs_that_compute_everything() {
         megapose_run(posebench().env("POSEBENCH_CACHE", cache), out)
     };
     // Without a cache; then the first run with one computes and writes
-    // every model's graph and every ground truth's depth; the second reads
-    // them.
+    // every model's graph and grid and every ground truth's depth; the
+    // second reads them.
     let computed = run_with("off".as_ref(), "off");
     let first = run_with(cache.as_os_str(), "first");
     let entries = cache_entries(&cache);
-    let graphs = entries
-        .keys()
-        .filter(|k| k.starts_with("delaunay/"))
-        .count();
-    assert_eq!(graphs, 8, "one graph per LM-O object");
+    let of_kind = |kind: &str| entries.keys().filter(|k| k.starts_with(kind)).count();
+    assert_eq!(of_kind("delaunay/"), 8, "one graph per LM-O object");
+    assert_eq!(of_kind("voronoi-grid/"), 8, "one grid per LM-O object");
     assert!(entries.len() > 1000, "{} entries", entries.len());
     let second = run_with(cache.as_os_str(), "second");
     assert_eq!(cache_entries(&cache), entries);
