@@ -9,7 +9,7 @@
 //! must rule out every box that reaches nearer than its answer, and the
 //! queries of ADD-S on a bad estimate are mostly far.
 //!
-//! Where the index is kept in a cache, a [`VoronoiGrid`] answers most
+//! Where the index is kept in a cache, a Voronoi grid answers most
 //! queries before any walk: the queries within its reach of the model
 //! measure only their cell's list (see `super::voronoi_grid`).
 //!
