@@ -359,11 +359,14 @@ fn refiners_run_in_order_and_are_timed_by_name() {
 /// The entry files of a cache folder, by kind and name.
 fn cache_entries(cache: &Path) -> BTreeMap<String, Vec<u8>> {
     let mut entries = BTreeMap::new();
-    for kind in ["delaunay", "depth-windows"] {
-        let Ok(dir) = std::fs::read_dir(cache.join(kind)) else {
-            continue;
-        };
-        for path in dir.map(|e| e.unwrap().path()) {
+    let Ok(kinds) = std::fs::read_dir(cache) else {
+        return entries;
+    };
+    for kind in kinds.map(|e| e.unwrap().file_name().into_string().unwrap()) {
+        for path in std::fs::read_dir(cache.join(&kind))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+        {
             let name = path.file_name().unwrap().to_string_lossy();
             entries.insert(format!("{kind}/{name}"), std::fs::read(&path).unwrap());
         }
