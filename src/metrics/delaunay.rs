@@ -65,6 +65,8 @@ pub struct DelaunayGraph {
     group_next: Vec<u32>,
     /// The point of each internal id.
     original: Vec<u32>,
+    /// Whether any vertex has a group of more than one point.
+    grouped: bool,
 }
 
 /// A neighbour whose edge is longer than twice the distance from a point to
@@ -220,7 +222,9 @@ impl DelaunayGraph {
         original: Vec<u32>,
     ) -> Self {
         let reach_sq = block_reach(&offsets, &neighbours, &coordinates);
+        let grouped = group_next.iter().any(|&next| next != NONE);
         DelaunayGraph {
+            grouped,
             coordinates,
             offsets,
             neighbours,
@@ -369,6 +373,9 @@ impl DelaunayGraph {
     /// The point of `vertex`'s group nearest to `q` (internal id; the vertex
     /// itself where it stands alone, or where its points coincide exactly).
     pub fn nearest_member(&self, vertex: u32, q: &Point3) -> u32 {
+        if !self.grouped {
+            return vertex;
+        }
         let (mut best, mut best_sq) = (vertex, self.distance_sq(vertex, q));
         let mut next = self.group_next[vertex as usize];
         while next != NONE {
