@@ -42,10 +42,11 @@ const CACHED_GRID: Kind = Kind {
 };
 
 /// A cell's edge, in vertex spacings (the median distance from a vertex to
-/// its nearest neighbour). On LM-O's models (spacing about 2 mm), 1.5
-/// spacings list 6.7 vertices a query but spread the lists over more memory
-/// than the caches hold (113 ns a query on one thread), 2.5 list 13.7 (57
-/// ns), 3 list 18 (60 ns); the walk takes 87 ns.
+/// its nearest neighbour). On LM-O's models (spacing about 2 mm; the
+/// search of MegaPose's estimates alone, one thread), 1.5 spacings list 6.7
+/// vertices a query but spread the lists over more memory than the caches
+/// hold (92 ns a query), 2 list 9.8 (78 ns), 2.5 list 13.7 (59 ns); the walk
+/// takes 87 ns.
 const CELL_SPACINGS: f64 = 2.5;
 
 /// The reach, in cells.
