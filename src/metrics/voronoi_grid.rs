@@ -16,11 +16,14 @@
 //! connected through the faces they share inside it, and two Voronoi cells
 //! share a face exactly when their vertices are Delaunay neighbours, so the
 //! search, which moves only to neighbours that may meet the box, reaches
-//! every one. A vertex `w` is ruled out where another vertex `u` is nearer
-//! than `w` to every point of the box (the difference of their squared
-//! distances is affine, least at a corner) by a margin far above rounding,
-//! so that every vertex left out is farther in floating point too: the
-//! nearest of a list, measured as the walk measures, is the nearest of all.
+//! every one. (The graph's four far vertices, a thousand extents away,
+//! change no Voronoi cell near the listed cells, which lie within 30
+//! extents of the set; they rule nothing out.) A vertex `w` is ruled out
+//! where another vertex `u` is nearer than `w` to every point of the box
+//! (the difference of their squared distances is affine, least at a
+//! corner) by a margin far above rounding, so that every vertex left out is
+//! farther in floating point too: the nearest of a list, measured as the
+//! walk measures, is the nearest of all.
 //!
 //! Cells are stored in bricks of 4 x 4 x 4, the bricks in Z-order like the
 //! graph's vertices, so that a stream of coherent queries reads nearby
