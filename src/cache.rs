@@ -190,6 +190,125 @@ fn entry_bytes(kind: &Kind, key: &Key, payload: &[u8]) -> Vec<u8> {
     bytes
 }
 
+/// What one kind's entries take in a cache folder.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct KindUsage {
+    /// The kind's subfolder ([`Kind::folder`]).
+    pub folder: String,
+    /// How many entries it holds.
+    pub entries: usize,
+    /// The bytes of its files: the entries and the temporary files of
+    /// writes that were cut short.
+    pub bytes: u64,
+}
+
+impl Cache {
+    /// The entries of the cache folder, kind by kind (by folder name; each
+    /// subfolder that holds one), as they are on disk: none for no cache
+    /// or a folder not yet made.
+    pub fn usage(&self) -> std::io::Result<Vec<KindUsage>> {
+        Ok(self
+            .kind_files()?
+            .into_iter()
+            .map(|(folder, files)| KindUsage {
+                folder,
+                entries: files.iter().filter(|file| file.entry).count(),
+                bytes: files.iter().map(|file| file.bytes).sum(),
+            })
+            .filter(|usage| usage.entries > 0)
+            .collect())
+    }
+
+    /// Deletes every entry of the cache folder, with the temporary files
+    /// that interrupted writes left beside them, and the kind folders that
+    /// end up empty; nothing else (a file of another name stays, and so
+    /// does its folder). Returns what was deleted, as [`Self::usage`]
+    /// gives it.
+    pub fn clear(&self) -> std::io::Result<Vec<KindUsage>> {
+        let kinds = self.kind_files()?;
+        let mut deleted = Vec::new();
+        for (folder, files) in kinds {
+            let mut usage = KindUsage {
+                folder,
+                entries: 0,
+                bytes: 0,
+            };
+            for file in files {
+                std::fs::remove_file(&file.path)?;
+                usage.entries += usize::from(file.entry);
+                usage.bytes += file.bytes;
+            }
+            if let Some(dir) = &self.dir {
+                // (Fails, and is let go, where other files remain.)
+                let _ = std::fs::remove_dir(dir.join(&usage.folder));
+            }
+            if usage.entries > 0 || usage.bytes > 0 {
+                deleted.push(usage);
+            }
+        }
+        Ok(deleted)
+    }
+
+    /// The cache's files in each subfolder of the cache folder, sorted by
+    /// folder name and path; files of other names are left out.
+    fn kind_files(&self) -> std::io::Result<Vec<(String, Vec<CacheFile>)>> {
+        let Some(dir) = &self.dir else {
+            return Ok(Vec::new());
+        };
+        let listing = match std::fs::read_dir(dir) {
+            Ok(listing) => listing,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(e) => return Err(e),
+        };
+        let mut kinds = Vec::new();
+        for kind in listing {
+            let kind = kind?;
+            let Ok(folder) = kind.file_name().into_string() else {
+                continue;
+            };
+            if !kind.file_type()?.is_dir() {
+                continue;
+            }
+            let mut files = Vec::new();
+            for file in std::fs::read_dir(kind.path())? {
+                let file = file?;
+                let name = file.file_name();
+                let name = name.to_string_lossy();
+                let entry = is_entry_name(&name);
+                if (entry || name.starts_with(".tmp")) && file.file_type()?.is_file() {
+                    files.push(CacheFile {
+                        path: file.path(),
+                        entry,
+                        bytes: file.metadata()?.len(),
+                    });
+                }
+            }
+            files.sort_by(|a, b| a.path.cmp(&b.path));
+            kinds.push((folder, files));
+        }
+        kinds.sort_by(|a, b| a.0.cmp(&b.0));
+        Ok(kinds)
+    }
+}
+
+/// One of the cache's files in a kind's folder.
+struct CacheFile {
+    path: PathBuf,
+    /// An entry, else the temporary file of a write.
+    entry: bool,
+    bytes: u64,
+}
+
+/// Whether `name` is that of an entry's file: a key in hex, `.entry`.
+fn is_entry_name(name: &str) -> bool {
+    name.strip_suffix(".entry").is_some_and(|hex| {
+        hex.len() == 64
+            && hex
+                .bytes()
+                .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+    })
+}
+
 /// The payload of an entry's `bytes`, if they are a sound entry of `kind`
 /// for `key`.
 fn payload<'a>(bytes: &'a [u8], kind: &Kind, key: &Key) -> Option<&'a [u8]> {
@@ -325,5 +444,54 @@ mod tests {
         assert_eq!(square(&cache, 5, &mut computed), 25);
         assert_eq!(square(&cache, 5, &mut computed), 25);
         assert_eq!(computed, 3);
+    }
+
+    #[test]
+    fn usage_counts_the_entries_and_clear_deletes_them_and_nothing_else() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Cache::at(dir.path().join("cache"));
+        assert_eq!(cache.usage().unwrap(), []);
+        let mut computed = 0;
+        for x in 0..3 {
+            square(&cache, x, &mut computed);
+        }
+        let other = Kind {
+            folder: "other",
+            version: 1,
+        };
+        let key = Key::builder(&other).u64(7).finish();
+        cache.get_or_make(&other, &key, |_| Some(()), || (), |_| vec![0; 100]);
+        let folder = dir.path().join("cache");
+        // A temporary file an interrupted write left, and files not the
+        // cache's, which stay.
+        std::fs::write(folder.join("numbers/.tmpAbC123"), [1, 2, 3]).unwrap();
+        std::fs::write(folder.join("other/notes.txt"), "mine").unwrap();
+        std::fs::write(folder.join("README"), "mine").unwrap();
+        let entry = |payload: u64| 48 + payload;
+        let usage = cache.usage().unwrap();
+        assert_eq!(
+            usage,
+            [
+                KindUsage {
+                    folder: "numbers".into(),
+                    entries: 3,
+                    bytes: 3 * entry(8) + 3,
+                },
+                KindUsage {
+                    folder: "other".into(),
+                    entries: 1,
+                    bytes: entry(100),
+                },
+            ]
+        );
+        assert_eq!(cache.clear().unwrap(), usage);
+        assert_eq!(cache.usage().unwrap(), []);
+        assert!(!folder.join("numbers").exists());
+        assert!(folder.join("other/notes.txt").exists() && folder.join("README").exists());
+        // Cleared, the values are computed again.
+        square(&cache, 1, &mut computed);
+        assert_eq!(computed, 4);
+        assert_eq!(Cache::disabled().usage().unwrap(), []);
+        assert_eq!(Cache::disabled().clear().unwrap(), []);
     }
 }

@@ -12,6 +12,7 @@
 //! chain of causes. The library names its settings in words ("points");
 //! here they become the flags that set them (`--points`).
 
+mod cache;
 mod check_results;
 mod compare_methods;
 mod demo;
@@ -154,6 +155,14 @@ enum Command {
             posebench visualize --run results/megapose-lmo --images 2/3,2/8 --select all --out results/two-images"
     )]
     Visualize(visualize::Args),
+    /// Show or clear the cache that run-eval keeps between runs.
+    ///
+    /// The folder (POSEBENCH_CACHE, else posebench in the user's cache
+    /// folder) and, for each kind of entry (Delaunay graphs, Voronoi grids,
+    /// depth windows), how many there are and their size. Deleting them is
+    /// always safe: the next runs compute them again.
+    #[command(after_help = "Examples:\n  posebench cache\n  posebench cache --clear")]
+    Cache(cache::Args),
 }
 
 /// Parses the command line, runs the subcommand and returns the exit code.
@@ -236,6 +245,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::PrepareData(args) => prepare_data::run(args),
         Command::Synth(args) => synth::run(args),
         Command::Visualize(args) => visualize::run(args),
+        Command::Cache(args) => cache::run(args),
     }
 }
 

@@ -430,7 +430,82 @@ const SUBCOMMANDS: &[&[&str]] = &[
     &["prepare-data", "render-gt"],
     &["prepare-data", "samples"],
     &["synth"],
+    &["cache"],
 ];
+
+#[test]
+fn the_cache_command_lists_the_entries_runs_wrote_and_clears_them() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let (lmo, csv) = mini_lmo(&shared, tmp.path());
+    let cache = tmp.path().join("cache");
+    let in_cache = |args: &[&str]| {
+        let output = posebench()
+            .env("POSEBENCH_CACHE", &cache)
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(output.status.success(), "{args:?}: {output:?}");
+        String::from_utf8(output.stdout).unwrap()
+    };
+    // Each kind's line (and the total's): its name and how many entries.
+    let counts = |listing: &str| -> Vec<(String, usize)> {
+        listing
+            .lines()
+            .filter(|line| line.starts_with("  "))
+            .map(|line| {
+                let words: Vec<&str> = line.split_whitespace().collect();
+                (words[0].to_string(), words[1].parse().unwrap())
+            })
+            .collect()
+    };
+    let total = |count: usize| vec![("total".to_string(), count)];
+    let empty = in_cache(&["cache"]);
+    assert!(empty.contains(&cache.display().to_string()), "{empty}");
+    assert_eq!(counts(&empty), total(0), "{empty}");
+    let out = tmp.path().join("run");
+    in_cache(&[
+        "run-eval",
+        "--dataset",
+        lmo.to_str().unwrap(),
+        "--backend",
+        &format!("poses:{}", csv.display()),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    // The ape's graph and grid.
+    let listed = in_cache(&["cache"]);
+    let kinds = [("delaunay", 1), ("voronoi-grid", 1), ("total", 2)];
+    let expected: Vec<(String, usize)> = kinds.iter().map(|&(k, n)| (k.to_string(), n)).collect();
+    assert_eq!(counts(&listed), expected, "{listed}");
+    let cleared = in_cache(&["cache", "--clear"]);
+    assert_eq!(counts(&cleared), expected, "{cleared}");
+    assert!(cleared.contains("deleted 2 entries"), "{cleared}");
+    assert_eq!(counts(&in_cache(&["cache"])), total(0));
+    // Off, there is nothing to list; a cache folder that is a file is an
+    // error that names it.
+    let off = posebench()
+        .env("POSEBENCH_CACHE", "off")
+        .arg("cache")
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&off.stdout).contains("no cache"));
+    let file = tmp.path().join("a file");
+    std::fs::write(&file, "").unwrap();
+    let output = posebench()
+        .env("POSEBENCH_CACHE", &file)
+        .arg("cache")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("a file") && stderr.lines().count() == 1,
+        "{stderr}"
+    );
+}
 
 /// The help that `posebench SUBCOMMAND FLAG` prints.
 fn help(subcommand: &[&str], flag: &str) -> String {
