@@ -1,4 +1,5 @@
-//! Benchmarks: ADD-S through the Delaunay walk (the product's search)
+//! Benchmarks: ADD-S through the Delaunay walk (the product's search) and
+//! through the Voronoi grid of an index kept in a cache
 //! against parry3d's hierarchy alone, a purpose-built kd-tree and brute
 //! force at 5,000 model points; the Delaunay graph's build on the LM-O
 //! driller against the hierarchy's; and the whole MegaPose LM-O
@@ -11,6 +12,7 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{Rotation3, Vector3};
+use posebench::cache::Cache;
 use posebench::math::{Point3, Pose};
 use posebench::metrics::nearest::NearestVertexIndex;
 use posebench::metrics::pose_error::adds_gt_to_est;
@@ -57,6 +59,7 @@ fn brute_force_adds(points: &[Point3], est: &Pose, gt: &Pose) -> f64 {
 /// with an explicit stack, started from the same hints as the product's
 /// ADD-S (the query's own vertex and the previous answer, in Z-order).
 mod kdtree {
+    use posebench::cache::Cache;
     use posebench::math::{Point3, Pose};
 
     /// Vertices per leaf.
@@ -233,12 +236,19 @@ fn adds(c: &mut Criterion) {
         rotation: Rotation3::from_euler_angles(0.23, 0.38, 0.12).into_inner(),
         translation: Vector3::new(13.0, -2.0, 806.0),
     };
+    // The index as a run keeps it in a cache: with its Voronoi grid.
+    let folder = tempfile::tempdir().unwrap();
+    let kept =
+        NearestVertexIndex::for_queries_cached(&points, usize::MAX, &Cache::at(folder.path()));
     let mut group = c.benchmark_group("adds_5000_points");
     group
         .sample_size(10)
         .measurement_time(Duration::from_secs(3));
     group.bench_function("delaunay_walk", |b| {
         b.iter(|| adds_gt_to_est(&points, &index, &est, &gt))
+    });
+    group.bench_function("voronoi_grid", |b| {
+        b.iter(|| adds_gt_to_est(&points, &kept, &est, &gt))
     });
     group.bench_function("parry3d_bvh", |b| {
         b.iter(|| adds_by_bvh(&points, &index, &est, &gt))
@@ -250,8 +260,10 @@ fn adds(c: &mut Criterion) {
         b.iter(|| brute_force_adds(&points, &est, &gt))
     });
     group.finish();
-    // The four agree (up to the order of the sum).
+    // The five agree (up to the order of the sum; the grid and the walk
+    // exactly).
     let walk = adds_gt_to_est(&points, &index, &est, &gt);
+    assert_eq!(adds_gt_to_est(&points, &kept, &est, &gt), walk);
     let parry = adds_by_bvh(&points, &index, &est, &gt);
     let kd = kdtree::adds_gt_to_est(&points, index.coherent_order(), &tree, &est, &gt);
     let brute = brute_force_adds(&points, &est, &gt);

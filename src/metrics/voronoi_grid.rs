@@ -5,8 +5,9 @@
 //! A query in a listed cell is answered by measuring its list alone. A
 //! Delaunay walk must read every neighbour of the vertex it ends at to know
 //! that it is the nearest, and most walks take two steps; the grid has done
-//! that proof once per cell, so a query measures about 14 vertices (cells
-//! of 2.5 vertex spacings) instead of about 25, with no step to decide.
+//! that proof once per cell, so a query measures about 14 vertices (on
+//! LM-O's models, whose cells are about 5 mm) instead of about 25, with no
+//! step to decide.
 //! Building the lists costs about 13 us a vertex, more than a run of LM-O
 //! saves, so the grid is made only where the cache keeps it for the next
 //! runs (see [`super::nearest::NearestVertexIndex::for_queries_cached`]).
@@ -28,8 +29,7 @@
 //! Cells are stored in bricks of 4 x 4 x 4, the bricks in Z-order like the
 //! graph's vertices, so that a stream of coherent queries reads nearby
 //! memory. Cells whose centre is farther than the reach from every vertex
-//! (25 vertex spacings, 50 mm on LM-O's models) hold no list: their queries
-//! walk.
+//! (ten cells, 52 mm on LM-O's models) hold no list: their queries walk.
 
 use rayon::prelude::*;
 
@@ -41,16 +41,26 @@ use crate::math::Point3;
 /// [`VoronoiGrid::encode`] changes.
 const CACHED_GRID: Kind = Kind {
     folder: "voronoi-grid",
-    version: 1,
+    version: 2,
 };
 
-/// A cell's edge, in vertex spacings (the median distance from a vertex to
-/// its nearest neighbour). On LM-O's models (spacing about 2 mm; the
-/// search of MegaPose's estimates alone, one thread), 1.5 spacings list 6.7
-/// vertices a query but spread the lists over more memory than the caches
-/// hold (92 ns a query), 2 list 9.8 (78 ns), 2.5 list 13.7 (59 ns); the walk
-/// takes 87 ns.
-const CELL_SPACINGS: f64 = 2.5;
+/// A cell's edge, in nearest-neighbour distances: the 90th percentile of
+/// the distances from the vertices to their nearest neighbours, a quantile
+/// that follows the spacing of evenly and unevenly sampled models alike
+/// (the median does not: it is 2.0 mm on LM-O's evenly resampled eval
+/// models, 90th percentile 2.6 mm, but half the spacing of points drawn at
+/// random, 0.8 mm against 1.6 mm on the 5,000 of the `adds_5000_points`
+/// benchmark). On LM-O's models (the search of MegaPose's estimates alone,
+/// one thread), cells of 3 mm list 6.7 vertices a query but spread the
+/// lists over more memory than the caches hold (92 ns a query), 4 mm list
+/// 9.8 (78 ns), 5 mm 13.7 (59 ns); the walk takes 87 ns. On the random
+/// points, cells of 2 mm take 348 us an ADD-S against the walk's 270 us,
+/// cells of 3.2 mm as long as the walk.
+const CELL_EDGES: f64 = 2.0;
+
+/// The quantile of the nearest-neighbour distances that [`CELL_EDGES`]
+/// multiplies.
+const EDGE_QUANTILE: f64 = 0.9;
 
 /// The reach, in cells.
 const REACH_CELLS: f64 = 10.0;
@@ -91,9 +101,9 @@ impl Geometry {
         if nearest_edges.is_empty() {
             return None;
         }
-        let middle = nearest_edges.len() / 2;
-        let (_, &mut spacing_sq, _) = nearest_edges.select_nth_unstable_by(middle, f32::total_cmp);
-        let cell = CELL_SPACINGS * f64::from(spacing_sq).sqrt();
+        let rank = (EDGE_QUANTILE * (nearest_edges.len() - 1) as f64) as usize;
+        let (_, &mut edge_sq, _) = nearest_edges.select_nth_unstable_by(rank, f32::total_cmp);
+        let cell = CELL_EDGES * f64::from(edge_sq).sqrt();
         let reach = REACH_CELLS * cell;
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
