@@ -59,7 +59,6 @@ fn brute_force_adds(points: &[Point3], est: &Pose, gt: &Pose) -> f64 {
 /// with an explicit stack, started from the same hints as the product's
 /// ADD-S (the query's own vertex and the previous answer, in Z-order).
 mod kdtree {
-    use posebench::cache::Cache;
     use posebench::math::{Point3, Pose};
 
     /// Vertices per leaf.
