@@ -23,11 +23,13 @@
 #           and scripts/perturbed_estimates.py --seed 2 on it (not a
 #           default task: the toolkit takes minutes a round)
 # It prints every time, the best and the median of each side and the ratios
-# of the medians and of the bests. posebench's Delaunay graphs are cached in
-# a folder of each task (POSEBENCH_CACHE), empty at its start: each task's
-# first posebench round builds them, as a user's first run on a dataset
-# does, and the later rounds read them, as the user's next runs do. The toolkit's Python is set up once in
-# BOP_VENV (default: a folder under the temporary directory).
+# of the medians and of the bests. posebench's cache (POSEBENCH_CACHE: the
+# models' Delaunay graphs and Voronoi grids, the ground truths' depth
+# windows) is a folder of each task, empty at its start: each task's first
+# posebench round fills it, as a user's first run on a dataset does, and
+# the later rounds read it, as the user's next runs do. The toolkit's
+# Python is set up once in BOP_VENV (default: a folder under the temporary
+# directory).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 

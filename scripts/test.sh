@@ -18,8 +18,9 @@ trap stop_ticker EXIT
 if [ "${CI:-}" = "true" ]; then
     bash scripts/install_chromium.sh
 fi
-# The graphs the runs of the tests build are cached in target/, not in the
-# user's cache folder (the tests of the cache set their own).
+# What the runs of the tests cache (graphs, grids, depth windows) is kept
+# in target/, not in the user's cache folder (the tests of the cache set
+# their own).
 export POSEBENCH_CACHE="$PWD/target/posebench-cache"
 echo "test: 1/5 the Python environment (.venv, with PyTorch)" >&2
 bash scripts/setup_python.sh --train

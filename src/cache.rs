@@ -190,6 +190,46 @@ fn entry_bytes(kind: &Kind, key: &Key, payload: &[u8]) -> Vec<u8> {
     bytes
 }
 
+/// The bytes of a value made of counts and lists of ids, the format of
+/// the kinds that keep such lists (graphs, grids): `counts` (`u64` each),
+/// then each of `lists` (`u32` each), little-endian.
+pub fn encode_words(counts: &[u64], lists: &[&[u32]]) -> Vec<u8> {
+    let words: usize = lists.iter().map(|list| list.len()).sum();
+    let mut bytes = Vec::with_capacity(8 * counts.len() + 4 * words);
+    for count in counts {
+        bytes.extend_from_slice(&count.to_le_bytes());
+    }
+    for &word in lists.iter().copied().flatten() {
+        bytes.extend_from_slice(&word.to_le_bytes());
+    }
+    bytes
+}
+
+/// What [`encode_words`] wrote: its `N` counts and the `K` lists after
+/// them, of the lengths `lengths` gives for those counts (`None` there for
+/// counts that do not fit the value); `None` where the bytes are shorter
+/// than the counts or the lengths do not add up to the words that follow.
+pub fn decode_words<const N: usize, const K: usize>(
+    bytes: &[u8],
+    lengths: impl FnOnce(&[u64; N]) -> Option<[usize; K]>,
+) -> Option<([u64; N], [Vec<u32>; K])> {
+    let (header, body) = bytes.split_at_checked(8 * N)?;
+    let counts: [u64; N] =
+        std::array::from_fn(|i| u64::from_le_bytes(header[8 * i..8 * i + 8].try_into().unwrap()));
+    let lengths = lengths(&counts)?;
+    let words = lengths
+        .iter()
+        .try_fold(0usize, |sum, &length| sum.checked_add(length))?;
+    if words.checked_mul(4)? != body.len() {
+        return None;
+    }
+    let mut words = body
+        .chunks_exact(4)
+        .map(|w| u32::from_le_bytes(w.try_into().unwrap()));
+    let lists = lengths.map(|length| words.by_ref().take(length).collect());
+    Some((counts, lists))
+}
+
 /// What one kind's entries take in a cache folder.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct KindUsage {
@@ -444,6 +484,30 @@ mod tests {
         assert_eq!(square(&cache, 5, &mut computed), 25);
         assert_eq!(square(&cache, 5, &mut computed), 25);
         assert_eq!(computed, 3);
+    }
+
+    #[test]
+    fn words_read_back_as_written_and_misfits_are_refused() {
+        let bytes = encode_words(&[2, 7], &[&[1, 2], &[], &[u32::MAX]]);
+        assert_eq!(bytes.len(), 16 + 12);
+        let lengths = |&[a, _]: &[u64; 2]| Some([a as usize, 0, 1]);
+        assert_eq!(
+            decode_words(&bytes, lengths),
+            Some(([2, 7], [vec![1, 2], vec![], vec![u32::MAX]]))
+        );
+        // Counts the value refuses, lengths that do not add up to the
+        // words (or overflow), bytes shorter than the counts.
+        assert_eq!(
+            decode_words(&bytes, |_: &[u64; 2]| None::<[usize; 1]>),
+            None
+        );
+        assert_eq!(decode_words(&bytes, |_: &[u64; 2]| Some([2])), None);
+        assert_eq!(
+            decode_words(&bytes, |_: &[u64; 2]| Some([usize::MAX, 4])),
+            None
+        );
+        assert_eq!(decode_words(&bytes[..12], lengths), None);
+        assert_eq!(decode_words(&bytes[..27], lengths), None);
     }
 
     #[test]

@@ -20,7 +20,7 @@
 
 use robust::{Coord3D, insphere, orient3d};
 
-use crate::cache::{Cache, Key, Kind};
+use crate::cache::{Cache, Key, Kind, decode_words, encode_words};
 use crate::math::Point3;
 
 /// The graphs kept in the cache: bump the version when the build or
@@ -238,17 +238,18 @@ impl DelaunayGraph {
     /// [`Self::new`] with the insertion order `insertion(layout)`, read
     /// from `cache` where it holds the graph of these points in this
     /// layout, and written to it where it does not: the same graph either
-    /// way.
+    /// way. `key` is [`Self::cache_key`] of `points` and `layout` (the
+    /// caller keeps it: the graph's grid is keyed by it too).
     pub fn cached(
         points: &[Point3],
         layout: &[usize],
+        key: &Key,
         insertion: impl FnOnce(&[usize]) -> Vec<usize>,
         cache: &Cache,
     ) -> Self {
-        let key = Self::cache_key(points, layout);
         cache.get_or_make(
             &CACHED_GRAPH,
-            &key,
+            key,
             |bytes| Self::decode(bytes, points, layout),
             || Self::new(points, layout, &insertion(layout)),
             Self::encode,
@@ -271,22 +272,15 @@ impl DelaunayGraph {
     /// and the layout give (coordinates, far vertices, reach) is not
     /// written; [`Self::decode`] takes it from them.
     pub fn encode(&self) -> Vec<u8> {
-        let n = self.internal.len();
-        let words = self.offsets.len() + self.neighbours.len() + 2 * n;
-        let mut bytes = Vec::with_capacity(16 + 4 * words);
-        bytes.extend_from_slice(&(n as u64).to_le_bytes());
-        bytes.extend_from_slice(&(self.reach_sq.len() as u64).to_le_bytes());
-        for list in [
-            &self.offsets,
-            &self.neighbours,
-            &self.internal,
-            &self.group_next,
-        ] {
-            for &word in list {
-                bytes.extend_from_slice(&word.to_le_bytes());
-            }
-        }
-        bytes
+        encode_words(
+            &[self.internal.len() as u64, self.reach_sq.len() as u64],
+            &[
+                &self.offsets,
+                &self.neighbours,
+                &self.internal,
+                &self.group_next,
+            ],
+        )
     }
 
     /// The graph of `points`, laid out in `layout`, that [`Self::encode`]
@@ -303,24 +297,14 @@ impl DelaunayGraph {
         if layout.len() != n || n > Self::MAX_POINTS {
             return None;
         }
-        let (header, body) = bytes.split_at_checked(16)?;
-        let count = |i: usize| u64::from_le_bytes(header[8 * i..8 * i + 8].try_into().unwrap());
-        let blocks = usize::try_from(count(1)).ok()?;
-        if count(0) != n as u64 || blocks > (1 << 32) {
-            return None;
-        }
-        if body.len() != 4 * ((n + 1) + 4 * blocks + 2 * n) {
-            return None;
-        }
-        let mut words = body
-            .chunks_exact(4)
-            .map(|w| u32::from_le_bytes(w.try_into().unwrap()));
-        let mut take = |len: usize| -> Vec<u32> { words.by_ref().take(len).collect() };
-        let (offsets, neighbours, internal, group_next) =
-            (take(n + 1), take(4 * blocks), take(n), take(n));
+        let ([_, blocks], [offsets, neighbours, internal, group_next]) =
+            decode_words(bytes, |&[points, blocks]| {
+                let blocks = usize::try_from(blocks).ok().filter(|&b| b <= 1 << 32)?;
+                (points == n as u64).then_some([n + 1, 4 * blocks, n, n])
+            })?;
         let ordered = offsets[0] == 0
             && offsets.windows(2).all(|w| w[0] <= w[1])
-            && offsets[n] as usize == blocks;
+            && u64::from(offsets[n]) == blocks;
         let in_range = neighbours.iter().all(|&v| (v as usize) < n + 4)
             && internal.iter().all(|&v| (v as usize) < n)
             && group_next.iter().all(|&v| v == NONE || (v as usize) < n);
@@ -1032,18 +1016,30 @@ mod tests {
         let layout: Vec<usize> = (0..points.len()).rev().collect();
         let built = DelaunayGraph::new(&points, &layout, &layout);
         let same = |l: &[usize]| l.to_vec();
-        assert_eq!(DelaunayGraph::cached(&points, &layout, same, &cache), built);
+        let key = DelaunayGraph::cache_key(&points, &layout);
+        assert_eq!(
+            DelaunayGraph::cached(&points, &layout, &key, same, &cache),
+            built
+        );
         assert_eq!(
             std::fs::read_dir(dir.path().join("delaunay"))
                 .unwrap()
                 .count(),
             1
         );
-        let read = DelaunayGraph::cached(&points, &layout, |_| panic!("read, not built"), &cache);
+        let read = DelaunayGraph::cached(
+            &points,
+            &layout,
+            &key,
+            |_| panic!("read, not built"),
+            &cache,
+        );
         assert_eq!(read, built);
         // Another layout of the same points is another entry.
         let forward: Vec<usize> = (0..points.len()).collect();
-        let other = DelaunayGraph::cached(&points, &forward, same, &cache);
+        let forward_key = DelaunayGraph::cache_key(&points, &forward);
+        assert_ne!(forward_key, key);
+        let other = DelaunayGraph::cached(&points, &forward, &forward_key, same, &cache);
         assert_eq!(other, DelaunayGraph::new(&points, &forward, &forward));
         assert_eq!(
             std::fs::read_dir(dir.path().join("delaunay"))

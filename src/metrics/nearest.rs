@@ -80,15 +80,17 @@ impl NearestVertexIndex {
         let points: Vec<PVec> = vertices.iter().map(|v| PVec::new(v.x, v.y, v.z)).collect();
         let coherent_order = morton_order(vertices);
         let pays = queries / GRAPH_MIN_QUERIES_PER_VERTEX >= vertices.len();
-        let graph = (pays && vertices.len() <= DelaunayGraph::MAX_POINTS)
-            .then(|| DelaunayGraph::cached(vertices, &coherent_order, insertion_order, cache));
-        let grid = graph
+        let keyed_graph = (pays && vertices.len() <= DelaunayGraph::MAX_POINTS).then(|| {
+            let key = DelaunayGraph::cache_key(vertices, &coherent_order);
+            let graph =
+                DelaunayGraph::cached(vertices, &coherent_order, &key, insertion_order, cache);
+            (graph, key)
+        });
+        let grid = keyed_graph
             .as_ref()
             .filter(|_| cache.dir().is_some())
-            .and_then(|graph| {
-                let key = DelaunayGraph::cache_key(vertices, &coherent_order);
-                VoronoiGrid::cached(graph, &key, cache)
-            });
+            .and_then(|(graph, key)| VoronoiGrid::cached(graph, key, cache));
+        let graph = keyed_graph.map(|(graph, _)| graph);
         NearestVertexIndex {
             grid,
             graph,

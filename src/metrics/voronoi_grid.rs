@@ -34,7 +34,7 @@
 use rayon::prelude::*;
 
 use super::delaunay::{DelaunayGraph, WalkEnd};
-use crate::cache::{Cache, Key, Kind};
+use crate::cache::{Cache, Key, Kind, decode_words, encode_words};
 use crate::math::Point3;
 
 /// The grids kept in the cache: bump the version when the build or
@@ -251,16 +251,10 @@ impl VoronoiGrid {
     /// it.
     pub fn encode(&self) -> Vec<u8> {
         let stored = (self.starts.len() - 1) / BRICK_CELLS;
-        let words = self.brick_rank.len() + self.starts.len() + self.vertices.len();
-        let mut bytes = Vec::with_capacity(16 + 4 * words);
-        bytes.extend_from_slice(&(stored as u64).to_le_bytes());
-        bytes.extend_from_slice(&(self.vertices.len() as u64).to_le_bytes());
-        for list in [&self.brick_rank, &self.starts, &self.vertices] {
-            for &word in list {
-                bytes.extend_from_slice(&word.to_le_bytes());
-            }
-        }
-        bytes
+        encode_words(
+            &[stored as u64, self.vertices.len() as u64],
+            &[&self.brick_rank, &self.starts, &self.vertices],
+        )
     }
 
     /// The grid of `graph` that [`Self::encode`] wrote (`Some(None)` for a
@@ -273,32 +267,22 @@ impl VoronoiGrid {
         let Some(geometry) = Geometry::of(graph) else {
             return bytes.is_empty().then_some(None);
         };
-        let (header, body) = bytes.split_at_checked(16)?;
-        let count = |i: usize| u64::from_le_bytes(header[8 * i..8 * i + 8].try_into().unwrap());
-        let (stored, listed) = (
-            usize::try_from(count(0)).ok()?,
-            usize::try_from(count(1)).ok()?,
-        );
         let bricks: usize = geometry.bricks.iter().product();
-        if stored > bricks || listed > u32::MAX as usize {
-            return None;
-        }
-        let starts_len = stored * BRICK_CELLS + 1;
-        if body.len() != 4 * (bricks + starts_len + listed) {
-            return None;
-        }
-        let mut words = body
-            .chunks_exact(4)
-            .map(|w| u32::from_le_bytes(w.try_into().unwrap()));
-        let mut take = |len: usize| -> Vec<u32> { words.by_ref().take(len).collect() };
-        let (brick_rank, starts, vertices) = (take(bricks), take(starts_len), take(listed));
+        let ([stored, listed], [brick_rank, starts, vertices]) =
+            decode_words(bytes, |&[stored, listed]| {
+                let stored = usize::try_from(stored).ok().filter(|&s| s <= bricks)?;
+                let listed = usize::try_from(listed)
+                    .ok()
+                    .filter(|&l| l <= u32::MAX as usize)?;
+                Some([bricks, stored * BRICK_CELLS + 1, listed])
+            })?;
         let n = graph.point_count();
         let sound = brick_rank
             .iter()
-            .all(|&r| r == NO_BRICK || (r as usize) < stored)
+            .all(|&r| r == NO_BRICK || u64::from(r) < stored)
             && starts[0] == 0
             && starts.windows(2).all(|w| w[0] <= w[1])
-            && starts[starts_len - 1] as usize == listed
+            && starts.last().is_some_and(|&end| u64::from(end) == listed)
             && vertices.iter().all(|&v| (v as usize) < n);
         sound.then_some(Some(VoronoiGrid {
             geometry,
