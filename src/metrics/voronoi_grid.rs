@@ -87,6 +87,10 @@ struct Geometry {
     origin: [f64; 3],
     /// A cell's edge.
     cell: f64,
+    /// Its inverse.
+    inverse: f64,
+    /// Cells along x, y and z, every brick's counted.
+    cells: [f64; 3],
     /// How far from the nearest vertex a listed cell's centre may be.
     reach: f64,
     /// Bricks along x, y and z.
@@ -120,11 +124,14 @@ impl Geometry {
         if !(cell > 0.0 && cells <= MAX_CELLS as f64) {
             return None;
         }
+        let bricks = spans.map(|s| (s.ceil() as usize + 1).div_ceil(BRICK));
         Some(Geometry {
             origin: lo.map(|l| l - margin),
             cell,
+            inverse: 1.0 / cell,
+            cells: bricks.map(|b| (b * BRICK) as f64),
             reach,
-            bricks: spans.map(|s| (s.ceil() as usize + 1).div_ceil(BRICK)),
+            bricks,
         })
     }
 
@@ -294,17 +301,16 @@ impl VoronoiGrid {
 
     /// The vertices that may be nearest to `q`: its cell's list (never
     /// empty), `None` beyond the reach or for a query that is not finite.
-    #[inline]
+    #[inline(always)]
     pub fn candidates(&self, q: &Point3) -> Option<&[u32]> {
         let g = &self.geometry;
-        let inverse = 1.0 / g.cell;
         let f = [
-            (q.x - g.origin[0]) * inverse,
-            (q.y - g.origin[1]) * inverse,
-            (q.z - g.origin[2]) * inverse,
+            (q.x - g.origin[0]) * g.inverse,
+            (q.y - g.origin[1]) * g.inverse,
+            (q.z - g.origin[2]) * g.inverse,
         ];
         // (A NaN compares false: it is outside.)
-        if !(0..3).all(|a| f[a] >= 0.0 && f[a] < (g.bricks[a] * BRICK) as f64) {
+        if !(0..3).all(|a| f[a] >= 0.0 && f[a] < g.cells[a]) {
             return None;
         }
         let [x, y, z] = f.map(|c| c as usize);
@@ -321,15 +327,20 @@ impl VoronoiGrid {
     /// in a listed cell: the first of the nearest of its list.
     #[inline]
     pub fn nearest(&self, graph: &DelaunayGraph, q: &Point3) -> Option<u32> {
-        let (&first, others) = self.candidates(q)?.split_first()?;
-        let (mut best, mut best_sq) = (first, graph.distance_sq(first, q));
-        for &v in others {
+        Some(Self::nearest_of(graph, self.candidates(q)?, q))
+    }
+
+    /// The first of the vertices of `list` (not empty) nearest to `q`.
+    #[inline]
+    pub fn nearest_of(graph: &DelaunayGraph, list: &[u32], q: &Point3) -> u32 {
+        let (mut best, mut best_sq) = (list[0], graph.distance_sq(list[0], q));
+        for &v in &list[1..] {
             let d = graph.distance_sq(v, q);
             if d < best_sq {
                 (best, best_sq) = (v, d);
             }
         }
-        Some(best)
+        best
     }
 }
 
