@@ -12,7 +12,8 @@ use super::errors::{ErrorSet, EvaluatedEstimate, VSD_TAU_COUNT};
 use super::models::EvalModel;
 use crate::dataset::{Dataset, ImageGt, ImageId};
 use crate::metrics::matching::{
-    Counts, Recall, average_recall, bop19_mspd_thresholds, bop19_mssd_thresholds, greedy_match,
+    Counts, Recall, average_recall, bop19_mspd_thresholds, bop19_mssd_thresholds,
+    by_decreasing_score, greedy_match_ordered,
 };
 use crate::metrics::numpy_mean;
 use crate::metrics::vsd::bop19_vsd_taus;
@@ -200,13 +201,7 @@ pub(super) fn score_groups(
         *missed.entry(obj_id).or_insert(0) += n;
     }
 
-    let scorer = Scorer {
-        settings,
-        groups: &groups,
-        evaluated: &evaluated,
-        models: &models,
-        dataset,
-    };
+    let scorer = Scorer::new(settings, &groups, &evaluated, &models, dataset);
     let target_list = scorer.targets();
     let mut target_values = BTreeMap::new();
     let mut recall = BTreeMap::new();
@@ -326,8 +321,57 @@ pub struct Scorer<'a> {
     settings: &'a ProtocolSettings,
     groups: &'a [TargetGroup],
     evaluated: &'a [EvaluatedEstimate],
-    models: &'a BTreeMap<u32, EvalModel>,
-    dataset: &'a Dataset,
+    /// What matching each group takes, found once for every criterion and
+    /// threshold (a run matches each group about a hundred times).
+    matching: Vec<GroupMatching<'a>>,
+}
+
+/// One group's model, image, estimates in matching order and valid flags,
+/// and where its ground truths start among all groups'.
+struct GroupMatching<'a> {
+    model: &'a EvalModel,
+    image: &'a ImageGt,
+    by_score: Vec<usize>,
+    valid: Vec<bool>,
+    first_gt: usize,
+}
+
+impl<'a> Scorer<'a> {
+    /// The scorer of `groups`, whose estimates `evaluated` are of objects
+    /// of `models` in images of `dataset`.
+    fn new(
+        settings: &'a ProtocolSettings,
+        groups: &'a [TargetGroup],
+        evaluated: &'a [EvaluatedEstimate],
+        models: &'a BTreeMap<u32, EvalModel>,
+        dataset: &'a Dataset,
+    ) -> Self {
+        let mut first_gt = 0;
+        let matching = groups
+            .iter()
+            .map(|g| {
+                let scores: Vec<f64> = evaluated[g.evaluated.clone()]
+                    .iter()
+                    .map(|e| e.score)
+                    .collect();
+                let group = GroupMatching {
+                    model: &models[&g.obj_id],
+                    image: &dataset.images[&g.image],
+                    by_score: by_decreasing_score(&scores),
+                    valid: g.gts.iter().map(|&(_, v)| v).collect(),
+                    first_gt,
+                };
+                first_gt += g.gts.len();
+                group
+            })
+            .collect();
+        Scorer {
+            settings,
+            groups,
+            evaluated,
+            matching,
+        }
+    }
 }
 
 impl Scorer<'_> {
@@ -353,37 +397,32 @@ impl Scorer<'_> {
             .collect()
     }
 
-    /// For each group, the estimates matched to its ground truths by
-    /// [`greedy_match`] under `thresholds` of the normalised `error`: per
-    /// ground truth of the group, the estimate (index into the group's
-    /// estimates) matched to it.
+    /// The estimate matched to each ground truth of each group (index into
+    /// the group's estimates) by greedy matching under `thresholds` of the
+    /// normalised `error`: the groups' ground truths one after another
+    /// (group `g`'s from its `first_gt`).
     fn matches(
         &self,
         thresholds: &[f64],
         error: &impl Fn(&ErrorSet, &EvalModel, &ImageGt) -> [f64; 2],
-    ) -> Vec<Vec<Option<usize>>> {
-        self.groups
-            .iter()
-            .map(|g| {
-                let ests = &self.evaluated[g.evaluated.clone()];
-                let mut matched = vec![None; g.gts.len()];
-                if !ests.is_empty() {
-                    let model = &self.models[&g.obj_id];
-                    let image = &self.dataset.images[&g.image];
-                    let scores: Vec<f64> = ests.iter().map(|e| e.score).collect();
-                    let valid: Vec<bool> = g.gts.iter().map(|&(_, v)| v).collect();
-                    let matches = greedy_match(&scores, &valid, thresholds, |e, k| {
-                        error(&ests[e].errors[k].1, model, image)
-                    });
-                    for (e, k) in matches.iter().enumerate() {
-                        if let Some(k) = *k {
-                            matched[k] = Some(e);
-                        }
-                    }
-                }
-                matched
-            })
-            .collect()
+    ) -> Vec<Option<usize>> {
+        let gt_count = self.groups.iter().map(|g| g.gts.len()).sum();
+        let mut matched = vec![None; gt_count];
+        let mut taken = Vec::new();
+        for (g, m) in self.groups.iter().zip(&self.matching) {
+            let ests = &self.evaluated[g.evaluated.clone()];
+            taken.clear();
+            taken.resize(m.valid.len(), false);
+            greedy_match_ordered(
+                &m.by_score,
+                &m.valid,
+                &mut taken,
+                thresholds,
+                |e, k| error(&ests[e].errors[k].1, m.model, m.image),
+                |e, k| matched[m.first_gt + k] = Some(e),
+            );
+        }
+        matched
     }
 
     /// Whether each target (valid ground truth) is matched by an estimate
@@ -395,7 +434,8 @@ impl Scorer<'_> {
     ) -> Vec<TargetHit> {
         let matches = self.matches(thresholds, &error);
         let mut hits = Vec::new();
-        for (g, matched) in self.groups.iter().zip(matches) {
+        for (g, m) in self.groups.iter().zip(&self.matching) {
+            let matched = &matches[m.first_gt..m.first_gt + g.gts.len()];
             hits.extend(g.gts.iter().zip(matched).filter(|((_, v), _)| *v).map(
                 |(&(gt_id, _), m)| TargetHit {
                     image: g.image,
@@ -418,18 +458,18 @@ impl Scorer<'_> {
         let pair = |e: &ErrorSet, m: &EvalModel, im: &ImageGt| [error(e, m, im), 0.0];
         let matches = self.matches(&[f64::INFINITY], &pair);
         let mut errors = Vec::new();
-        for (g, matched) in self.groups.iter().zip(matches) {
+        for (g, m) in self.groups.iter().zip(&self.matching) {
             let ests = &self.evaluated[g.evaluated.clone()];
-            let model = &self.models[&g.obj_id];
-            let image = &self.dataset.images[&g.image];
+            let matched = &matches[m.first_gt..m.first_gt + g.gts.len()];
             errors.extend(
                 g.gts
                     .iter()
                     .enumerate()
                     .filter(|(_, (_, v))| *v)
                     .map(|(k, _)| {
-                        matched[k]
-                            .map_or(f64::INFINITY, |e| error(&ests[e].errors[k].1, model, image))
+                        matched[k].map_or(f64::INFINITY, |e| {
+                            error(&ests[e].errors[k].1, m.model, m.image)
+                        })
                     }),
             );
         }

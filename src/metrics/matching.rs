@@ -35,16 +35,46 @@ pub fn greedy_match(
     thresholds: &[f64],
     error: impl Fn(usize, usize) -> [f64; 2],
 ) -> Vec<Option<usize>> {
+    let mut result = vec![None; scores.len()];
+    let mut taken = vec![false; valid.len()];
+    greedy_match_ordered(
+        &by_decreasing_score(scores),
+        valid,
+        &mut taken,
+        thresholds,
+        error,
+        |e, g| result[e] = Some(g),
+    );
+    result
+}
+
+/// The estimates' indices in the order [`greedy_match`] takes them:
+/// decreasing score, ties in index order.
+pub fn by_decreasing_score(scores: &[f64]) -> Vec<usize> {
     let mut order: Vec<usize> = (0..scores.len()).collect();
     order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]));
-    let mut matched = vec![false; valid.len()];
-    let mut result = vec![None; scores.len()];
-    for e in order {
+    order
+}
+
+/// [`greedy_match`] with the estimates taken in `order` (from
+/// [`by_decreasing_score`]), for a caller that matches one group under many
+/// thresholds: `matched(e, g)` for each estimate `e` matched to ground
+/// truth `g`. `taken` (one flag a ground truth) must be all false; the
+/// matched ones are left set.
+pub fn greedy_match_ordered(
+    order: &[usize],
+    valid: &[bool],
+    taken: &mut [bool],
+    thresholds: &[f64],
+    error: impl Fn(usize, usize) -> [f64; 2],
+    mut matched: impl FnMut(usize, usize),
+) {
+    for &e in order {
         let mut best = None;
         let mut best_error = [f64::INFINITY; 2];
         best_error[..thresholds.len()].copy_from_slice(thresholds);
         for g in 0..valid.len() {
-            if !valid[g] || matched[g] {
+            if !valid[g] || taken[g] {
                 continue;
             }
             let err = error(e, g);
@@ -54,11 +84,10 @@ pub fn greedy_match(
             }
         }
         if let Some(g) = best {
-            matched[g] = true;
-            result[e] = Some(g);
+            taken[g] = true;
+            matched(e, g);
         }
     }
-    result
 }
 
 /// True positives and targets of one object.
