@@ -229,7 +229,10 @@ impl NearestVertexIndex {
                 previous = nearest;
             }
             for (k, &i) in batch.iter().enumerate() {
-                found(i, graph.point_of(graph.nearest_member(answers[k], &queries[k])));
+                found(
+                    i,
+                    graph.point_of(graph.nearest_member(answers[k], &queries[k])),
+                );
             }
         }
     }
