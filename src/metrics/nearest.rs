@@ -172,7 +172,7 @@ impl NearestVertexIndex {
     /// the others walk from the nearer of the query's own vertex and the
     /// previous answer, as [`Self::nearest`] with those two hints.
     ///
-    /// The stream goes in batches of [`QUERY_BATCH`], each step over the
+    /// The stream goes in batches of `QUERY_BATCH` queries, each step over the
     /// whole batch before the next: the queries, their cells' lists, the
     /// nearest of each, then `found`. A query's own steps depend on each
     /// other (a load that gives the next load's address, a chain of
