@@ -20,8 +20,8 @@ use serde::de::DeserializeOwned;
 use super::records::{CameraRecord, ModelInfoRecord, PoseRecord, camera_matrix, gt_pose, parse_id};
 use super::targets::{TargetRecord, TargetSet, targets_from_records};
 use super::{
-    Dataset, DatasetKind, DatasetParams, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId,
-    ImageLayout, ObjectInfo, ObjectModel, Split, Target, existing, read_provenance,
+    Dataset, DatasetKind, DatasetParams, DatasetReader, FolderFiles, GtInstance, ImageFiles,
+    ImageGt, ImageId, ImageLayout, ObjectInfo, ObjectModel, Split, Target, read_provenance,
 };
 use crate::error::{Error, Result, read_file};
 use crate::math::Camera;
@@ -255,6 +255,9 @@ fn read_scene(
     };
     let camera_path = dir.join(layout.scene_file("scene_camera"));
     let cameras: BTreeMap<String, CameraRecord> = read_json(&camera_path)?;
+    let image_files = FolderFiles::list(dir.join(layout.folder(layout.modality)));
+    let depth_files = FolderFiles::list(dir.join(layout.folder("depth")));
+    let mask_files = FolderFiles::list(dir.join(layout.folder("mask_visib")));
     for (key, records) in gt {
         let im_id = parse_id(&gt_path, &key)?;
         let camera = cameras.get(&key).ok_or_else(|| {
@@ -306,24 +309,19 @@ fn read_scene(
             });
         }
         let name = format!("{im_id:06}");
-        let image_dir = dir.join(layout.folder(layout.modality));
-        let masks_dir = dir.join(layout.folder("mask_visib"));
         let files = ImageFiles {
             // The layout's extension, else the other of PNG and JPEG (BOP's
-            // PBR images are JPEG), each looked up once.
+            // PBR images are JPEG).
             rgb: std::iter::once(layout.image_ext)
                 .chain(
                     ["png", "jpg"]
                         .into_iter()
                         .filter(|&e| e != layout.image_ext),
                 )
-                .find_map(|ext| existing(image_dir.join(format!("{name}.{ext}")))),
-            depth: existing(
-                dir.join(layout.folder("depth"))
-                    .join(format!("{name}.{}", layout.depth_ext)),
-            ),
+                .find_map(|ext| image_files.file(&format!("{name}.{ext}"))),
+            depth: depth_files.file(&format!("{name}.{}", layout.depth_ext)),
             visible_masks: (0..instances.len())
-                .map(|gt_id| existing(masks_dir.join(format!("{name}_{gt_id:06}.png"))))
+                .map(|gt_id| mask_files.file(&format!("{name}_{gt_id:06}.png")))
                 .collect(),
         };
         images.insert(

@@ -19,8 +19,8 @@ use serde::de::DeserializeOwned;
 
 use super::records::{CameraRecord, ModelInfoRecord, PoseRecord, camera_matrix, gt_pose};
 use super::{
-    Dataset, DatasetKind, DatasetReader, GtInstance, ImageFiles, ImageGt, ImageId, ObjectInfo,
-    ObjectModel, Split, Target, TargetSet, existing, parse_split_list,
+    Dataset, DatasetKind, DatasetReader, FolderFiles, GtInstance, ImageFiles, ImageGt, ImageId,
+    ObjectInfo, ObjectModel, Split, Target, TargetSet, parse_split_list,
 };
 use crate::error::{Error, Result, read_text};
 use crate::math::Camera;
@@ -122,6 +122,8 @@ fn read_object_folder(
     let info_path = dir.join("info.yml");
     let info: BTreeMap<u32, CameraRecord> = read_yaml(&info_path)?;
     let lm = Camera::linemod();
+    let [rgb_files, depth_files, mask_files] =
+        ["rgb", "depth", "mask"].map(|folder| FolderFiles::list(dir.join(folder)));
     for frame in frames {
         let records = gt.get(&frame).ok_or_else(|| {
             Error::data(
@@ -164,10 +166,10 @@ fn read_object_folder(
             im_id: frame,
         };
         let name = format!("{frame:04}.png");
-        let mask = existing(dir.join("mask").join(&name));
+        let mask = mask_files.file(&name);
         let files = ImageFiles {
-            rgb: existing(dir.join("rgb").join(&name)),
-            depth: existing(dir.join("depth").join(&name)),
+            rgb: rgb_files.file(&name),
+            depth: depth_files.file(&name),
             visible_masks: instances
                 .iter()
                 .map(|g| mask.clone().filter(|_| g.obj_id == obj_id))

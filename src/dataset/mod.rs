@@ -154,9 +154,34 @@ pub struct ImageFiles {
     pub visible_masks: Vec<Option<PathBuf>>,
 }
 
-/// Returns `path` when it is a file.
-fn existing(path: PathBuf) -> Option<PathBuf> {
-    path.is_file().then_some(path)
+/// The files of one folder, listed once: which of its paths are files,
+/// for a folder of many images, at the cost of one listing rather than one
+/// `stat` a file (LM-O's test scene: 2,100 of them).
+struct FolderFiles {
+    dir: PathBuf,
+    names: std::collections::HashSet<std::ffi::OsString>,
+}
+
+impl FolderFiles {
+    /// Lists `dir`; a folder that cannot be read (a missing one) has no
+    /// files. Links count where they lead to a file.
+    fn list(dir: PathBuf) -> Self {
+        let names = std::fs::read_dir(&dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter(|e| e.file_type().is_ok_and(|t| t.is_file()) || e.path().is_file())
+            .map(|e| e.file_name())
+            .collect();
+        FolderFiles { dir, names }
+    }
+
+    /// `dir/name`, where it is a file.
+    fn file(&self, name: &str) -> Option<PathBuf> {
+        self.names
+            .contains(std::ffi::OsStr::new(name))
+            .then(|| self.dir.join(name))
+    }
 }
 
 /// The ground truth of one image.
