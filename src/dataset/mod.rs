@@ -451,3 +451,32 @@ pub fn open_dataset_split(root: &Path, kind: Option<DatasetKind>, split: Split) 
     }
     reader.read(root, kind, split)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_folder_listing_names_its_files_and_links_to_files_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path();
+        std::fs::write(root.join("000001.png"), b"png").unwrap();
+        std::fs::create_dir(root.join("000002.png")).unwrap();
+        #[cfg(unix)]
+        {
+            std::os::unix::fs::symlink(root.join("000001.png"), root.join("000003.png")).unwrap();
+            std::os::unix::fs::symlink(root.join("gone.png"), root.join("000004.png")).unwrap();
+        }
+        let files = FolderFiles::list(root.to_path_buf());
+        assert_eq!(files.file("000001.png"), Some(root.join("000001.png")));
+        assert_eq!(files.file("000002.png"), None, "a folder is no file");
+        assert_eq!(files.file("000005.png"), None);
+        #[cfg(unix)]
+        {
+            assert_eq!(files.file("000003.png"), Some(root.join("000003.png")));
+            assert_eq!(files.file("000004.png"), None, "a dangling link is no file");
+        }
+        let missing = FolderFiles::list(root.join("absent"));
+        assert_eq!(missing.file("000001.png"), None);
+    }
+}
