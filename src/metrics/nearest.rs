@@ -172,10 +172,10 @@ impl NearestVertexIndex {
     /// the others walk from the nearer of the query's own vertex and the
     /// previous answer, as [`Self::nearest`] with those two hints.
     ///
-    /// The stream goes in batches of `QUERY_BATCH` queries, each step over the
-    /// whole batch before the next: the queries, their cells' lists, the
-    /// nearest of each, then `found`. A query's own steps depend on each
-    /// other (a load that gives the next load's address, a chain of
+    /// The stream goes in batches of `QUERY_BATCH` queries, each step
+    /// over the whole batch before the next: the queries, their cells'
+    /// lists, the nearest of each, then `found`. A query's own steps depend
+    /// on each other (a load that gives the next load's address, a chain of
     /// comparisons), but the steps of different queries do not, so the
     /// processor overlaps them; taken one query at a time the search ran
     /// about 1.5 times as long (MegaPose on LM-O, 47 against 31 ns a
