@@ -3,8 +3,8 @@
 //!
 //! A user scores many result files on one dataset, and each run needs the
 //! same models' Delaunay graphs and Voronoi grids (`metrics::nearest`) and
-//! the same ground truths' depth renders (VSD). The first run computes each and writes it
-//! to the cache folder; later runs read it back.
+//! the same ground truths' depth renders (VSD). The first run computes
+//! each and writes it to the cache folder; later runs read it back.
 //!
 //! The cache never changes a result. An entry is named by a SHA-256
 //! [`Key`] of everything its value is computed from (the exact bits of the

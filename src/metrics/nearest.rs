@@ -141,23 +141,19 @@ impl NearestVertexIndex {
         let Some((&first, others)) = hints.split_first() else {
             return self.search_bvh(query, f64::INFINITY, usize::MAX);
         };
-        if let Some(nearest) = self.grid.as_ref().and_then(|g| g.nearest(graph, query)) {
-            let member = graph.nearest_member(nearest, query);
-            return (
-                graph.distance_sq(member, query).sqrt(),
-                graph.point_of(member),
-            );
-        }
-        let mut start = graph.vertex_of(first);
-        let mut start_sq = graph.distance_sq(start, query);
-        for &h in others {
-            let vertex = graph.vertex_of(h);
-            let d = graph.distance_sq(vertex, query);
-            if d < start_sq {
-                (start, start_sq) = (vertex, d);
+        let listed = self.grid.as_ref().and_then(|g| g.nearest(graph, query));
+        let nearest = listed.unwrap_or_else(|| {
+            let mut start = graph.vertex_of(first);
+            let mut start_sq = graph.distance_sq(start, query);
+            for &h in others {
+                let vertex = graph.vertex_of(h);
+                let d = graph.distance_sq(vertex, query);
+                if d < start_sq {
+                    (start, start_sq) = (vertex, d);
+                }
             }
-        }
-        let nearest = self.nearest_from(graph, query, start, start_sq);
+            self.nearest_from(graph, query, start, start_sq)
+        });
         let member = graph.nearest_member(nearest, query);
         (
             graph.distance_sq(member, query).sqrt(),

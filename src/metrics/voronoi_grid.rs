@@ -87,9 +87,10 @@ struct Geometry {
     origin: [f64; 3],
     /// A cell's edge.
     cell: f64,
-    /// Its inverse.
+    /// Its inverse, and the cells along x, y and z (every brick's
+    /// counted): kept so that finding a query's cell takes neither a
+    /// division nor a conversion.
     inverse: f64,
-    /// Cells along x, y and z, every brick's counted.
     cells: [f64; 3],
     /// How far from the nearest vertex a listed cell's centre may be.
     reach: f64,
@@ -478,12 +479,26 @@ mod tests {
         points
     }
 
-    #[test]
-    fn the_nearest_of_a_cell_list_is_the_nearest_of_all() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    /// A [`sheet`] drawn from `seed`, its graph and grid, and the generator
+    /// after the draw.
+    fn sheet_grid(
+        seed: u64,
+    ) -> (
+        rand_chacha::ChaCha8Rng,
+        Vec<Point3>,
+        DelaunayGraph,
+        VoronoiGrid,
+    ) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let points = sheet(&mut rng);
         let graph = graph_of(&points);
         let grid = VoronoiGrid::new(&graph).expect("a grid");
+        (rng, points, graph, grid)
+    }
+
+    #[test]
+    fn the_nearest_of_a_cell_list_is_the_nearest_of_all() {
+        let (mut rng, points, graph, grid) = sheet_grid(3);
         let (mut listed, mut beyond) = (0, 0);
         for _ in 0..20_000 {
             let q = Point3::new(
@@ -522,10 +537,7 @@ mod tests {
 
     #[test]
     fn lists_are_short_and_do_not_depend_on_the_threads() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
-        let points = sheet(&mut rng);
-        let graph = graph_of(&points);
-        let grid = VoronoiGrid::new(&graph).unwrap();
+        let (_, _, graph, grid) = sheet_grid(4);
         let cells = grid.starts.windows(2).filter(|w| w[1] > w[0]).count();
         let mean = grid.vertices.len() as f64 / cells as f64;
         assert!(mean < 20.0, "{mean} vertices a cell");
@@ -547,10 +559,7 @@ mod tests {
 
     #[test]
     fn a_decoded_grid_is_the_grid_and_bad_bytes_are_refused() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let points = sheet(&mut rng);
-        let graph = graph_of(&points);
-        let grid = VoronoiGrid::new(&graph).unwrap();
+        let (_, points, graph, grid) = sheet_grid(5);
         let bytes = grid.encode();
         assert_eq!(
             VoronoiGrid::decode(&bytes, &graph),
