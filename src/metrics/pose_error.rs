@@ -6,7 +6,11 @@
 //!
 //! The errors of one pair share its posed points: a [`PosedPair`] poses the
 //! points by both poses once, its [`ProjectedPair`] projects them once; the
-//! free functions are the same errors for a single use.
+//! free functions are the same errors for a single use. Each of the two
+//! passes also measures what the pair's errors under the identity need
+//! (the distances that ADD and the projection error average, the largest
+//! square that MSSD and MSPD take), so that no error reads the points
+//! again unless the model has other symmetries.
 
 use super::nearest::NearestVertexIndex;
 use super::numpy_mean;
@@ -20,26 +24,35 @@ pub struct PosedPair<'a> {
     gt: &'a Pose,
     est_points: Vec<Point3>,
     gt_points: Vec<Point3>,
+    /// ADD, measured while posing.
+    add: f64,
+    /// The largest `|R_e x + t_e - (R_g x + t_g)|²`: MSSD's square under
+    /// the identity.
+    largest_square: f64,
 }
 
 impl<'a> PosedPair<'a> {
-    /// Poses `points` (model frame) by `est` and by `gt`.
+    /// Poses `points` (model frame) by `est` and by `gt`, and measures the
+    /// distances between the two.
     pub fn new(points: &'a [Point3], est: &'a Pose, gt: &'a Pose) -> Self {
+        let est_points: Vec<Point3> = points.iter().map(|x| est.transform_point(x)).collect();
+        let gt_points: Vec<Point3> = points.iter().map(|x| gt.transform_point(x)).collect();
+        let squares = (est_points.iter().zip(&gt_points)).map(|(e, g)| (e - g).norm_squared());
+        let (add, largest_square) = mean_root_and_largest(squares.collect());
         PosedPair {
             points,
             est,
             gt,
-            est_points: points.iter().map(|x| est.transform_point(x)).collect(),
-            gt_points: points.iter().map(|x| gt.transform_point(x)).collect(),
+            est_points,
+            gt_points,
+            add,
+            largest_square,
         }
     }
 
     /// ADD (mm): `mean_i |(R_e x_i + t_e) - (R_g x_i + t_g)|`.
     pub fn add(&self) -> f64 {
-        let d: Vec<f64> = (self.est_points.iter().zip(&self.gt_points))
-            .map(|(e, g)| (e - g).norm())
-            .collect();
-        numpy_mean(&d)
+        self.add
     }
 
     /// ADD-S as BOP computes it (`adi`, mm): the mean over the
@@ -64,11 +77,7 @@ impl<'a> PosedPair<'a> {
     pub fn mssd(&self, symmetries: &[Pose]) -> f64 {
         min_farthest(symmetries, |sym, bound| {
             if is_identity(sym) {
-                largest_below(
-                    (self.est_points.iter().zip(&self.gt_points))
-                        .map(|(e, g)| (e - g).norm_squared()),
-                    bound,
-                )
+                self.largest_square
             } else {
                 let gt_sym = self.gt.compose(sym);
                 largest_below(
@@ -81,14 +90,22 @@ impl<'a> PosedPair<'a> {
     }
 
     /// The pair's points projected into the image by `camera`, for the
-    /// errors in pixels.
+    /// errors in pixels, and the pixel distances between the two.
     pub fn in_image<'p>(&'p self, camera: &'p Camera) -> ProjectedPair<'p> {
-        let project = |points: &[Point3]| points.iter().map(|y| camera.project(y)).collect();
+        let project = |points: &[Point3]| -> Vec<[f64; 2]> {
+            points.iter().map(|y| camera.project(y)).collect()
+        };
+        let est_pixels = project(&self.est_points);
+        let gt_pixels = project(&self.gt_points);
+        let squares =
+            (est_pixels.iter().zip(&gt_pixels)).map(|(&e, &g)| squared_pixel_distance(e, g));
+        let (projection_error, largest_square) = mean_root_and_largest(squares.collect());
         ProjectedPair {
             pair: self,
             camera,
-            est_pixels: project(&self.est_points),
-            gt_pixels: project(&self.gt_points),
+            est_pixels,
+            projection_error,
+            largest_square,
         }
     }
 }
@@ -98,17 +115,18 @@ pub struct ProjectedPair<'a> {
     pair: &'a PosedPair<'a>,
     camera: &'a Camera,
     est_pixels: Vec<[f64; 2]>,
-    gt_pixels: Vec<[f64; 2]>,
+    /// The projection error, measured while projecting.
+    projection_error: f64,
+    /// The largest squared pixel distance: MSPD's square under the
+    /// identity.
+    largest_square: f64,
 }
 
 impl ProjectedPair<'_> {
     /// 2D projection error (px): mean pixel distance between the
     /// projections of the model points in the two poses.
     pub fn projection_error(&self) -> f64 {
-        let d: Vec<f64> = (self.est_pixels.iter().zip(&self.gt_pixels))
-            .map(|(&e, &g)| pixel_distance(e, g))
-            .collect();
-        numpy_mean(&d)
+        self.projection_error
     }
 
     /// MSPD (px): MSSD with projected pixel positions instead of 3D points;
@@ -116,11 +134,7 @@ impl ProjectedPair<'_> {
     pub fn mspd(&self, symmetries: &[Pose]) -> f64 {
         min_farthest(symmetries, |sym, bound| {
             if is_identity(sym) {
-                largest_below(
-                    (self.est_pixels.iter().zip(&self.gt_pixels))
-                        .map(|(&e, &g)| squared_pixel_distance(e, g)),
-                    bound,
-                )
+                self.largest_square
             } else {
                 let gt_sym = self.pair.gt.compose(sym);
                 largest_below(
@@ -432,6 +446,34 @@ fn is_identity(pose: &Pose) -> bool {
     *pose == Pose::identity()
 }
 
+/// The numpy mean of the roots of `squares` (the distances themselves, in
+/// their order) and the largest square (`-inf` for none), as
+/// [`largest_below`] finds it: a square that is not a number is passed
+/// over, by the lanes' comparisons as by `f64::max`.
+fn mean_root_and_largest(squares: Vec<f64>) -> (f64, f64) {
+    let mut lanes = [f64::NEG_INFINITY; LANES];
+    let mut blocks = squares.chunks_exact(LANES);
+    for block in blocks.by_ref() {
+        for k in 0..LANES {
+            lanes[k] = if block[k] > lanes[k] {
+                block[k]
+            } else {
+                lanes[k]
+            };
+        }
+    }
+    let rest = blocks.remainder().iter().copied();
+    let largest = lanes
+        .into_iter()
+        .chain(rest)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let mut roots = squares;
+    for d in &mut roots {
+        *d = d.sqrt();
+    }
+    (numpy_mean(&roots), largest)
+}
+
 /// The largest of the distances whose squares are `squared`: the root of
 /// the largest square, which is the largest root (the square root is
 /// monotonic and correctly rounded), one root instead of one per point.
@@ -475,15 +517,9 @@ fn largest_below(squares: impl Iterator<Item = f64>, bound: f64) -> f64 {
     largest
 }
 
-/// `|a - b|` as numpy's `linalg.norm(a - b, axis=1)` computes it:
-/// `sqrt(dx² + dy²)` (no `hypot`, whose rescaling costs time and can differ
-/// in the last bit).
-#[inline]
-fn pixel_distance(a: [f64; 2], b: [f64; 2]) -> f64 {
-    squared_pixel_distance(a, b).sqrt()
-}
-
-/// `dx² + dy²`, the square of [`pixel_distance`].
+/// `dx² + dy²`, the square of the pixel distance as numpy's
+/// `linalg.norm(a - b, axis=1)` computes it, `sqrt(dx² + dy²)` (no
+/// `hypot`, whose rescaling costs time and can differ in the last bit).
 #[inline]
 fn squared_pixel_distance(a: [f64; 2], b: [f64; 2]) -> f64 {
     let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
