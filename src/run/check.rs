@@ -62,6 +62,22 @@ pub(super) fn check_and_parse_with(
     check_and_parse_results(file, &scope)
 }
 
+/// The estimates that a run of `task` scores from its checked results
+/// file: those the check parsed, where the file has no problem that ends
+/// reading it; `None` where it has one (a row the reader refuses, or for
+/// localization a repeated row), so that the run reads the file with the
+/// reader, whose error names the first fault.
+pub(super) fn scorable(
+    check: &ResultsCheck,
+    parsed: Vec<Estimate>,
+    task: Task,
+) -> Option<Vec<Estimate>> {
+    let ends_reading = |kind: ProblemKind| {
+        kind.stops_scoring() || (task == Task::Localization && kind == ProblemKind::Repeated)
+    };
+    (!check.problems.iter().any(|p| ends_reading(p.kind))).then_some(parsed)
+}
+
 /// run-eval's warning about a checked results file: the problems that did
 /// not stop the run, counted per kind, with the first. The file name is
 /// left out: it matters to the toolkit, which reads the dataset from it,

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use super::check::{check_and_parse_with, check_warning};
+use super::check::{check_and_parse_with, check_warning, scorable};
 use super::{
     Backend, MethodConfig, MethodSetup, RunConfig, describe_backend, load_model, method_setup,
     scoring_setup,
@@ -103,13 +103,15 @@ pub fn execute_detection(config: &RunConfig, progress: &dyn Progress) -> Result<
             let (checked, parsed) = check_and_parse_with(config, Task::Detection, &dataset)?;
             let told = [ProblemKind::Repeated, ProblemKind::OverLimit];
             warnings.extend(check_warning(&checked, &told));
-            let evaluation = if checked.problems.iter().any(|p| p.kind.stops_scoring()) {
-                // The reader's own error names the first fault.
-                let estimates = open_bop_results(file)?.keep_repeats();
-                evaluate_detection(&dataset, &settings, &images, estimates, file, progress)?
-            } else {
-                let estimates = parsed.into_iter().map(Ok);
-                evaluate_detection(&dataset, &settings, &images, estimates, file, progress)?
+            let evaluation = match scorable(&checked, parsed, Task::Detection) {
+                Some(parsed) => {
+                    let estimates = parsed.into_iter().map(Ok);
+                    evaluate_detection(&dataset, &settings, &images, estimates, file, progress)?
+                }
+                None => {
+                    let estimates = open_bop_results(file)?.keep_repeats();
+                    evaluate_detection(&dataset, &settings, &images, estimates, file, progress)?
+                }
             };
             let repeated = checked.counts().get(&ProblemKind::Repeated).copied();
             if let Some(repeated) = repeated {

@@ -46,7 +46,7 @@ use crate::backend::onnx::OnnxModel;
 use crate::backend::{DirectionModel, ModelSpec, Oracle};
 use crate::dataset::{Dataset, ImageId, ModelSet, open_dataset};
 use crate::error::{Error, Result};
-use crate::estimates::open_bop_results;
+use crate::estimates::{Estimate, open_bop_results};
 use crate::evaluation::criteria::{ADD_OR_ADDS, Criterion};
 use crate::evaluation::{Evaluation, Scoring};
 use crate::job::journal::{
@@ -294,13 +294,14 @@ fn run(
         return Err(Error::data(&j.dir, "is a file, not a folder"));
     }
     let prepared = Prepared::new(config)?;
-    let checked = match &config.backend {
-        Backend::Poses { .. } => Some(check::check_with(
-            config,
-            Task::Localization,
-            &prepared.dataset,
-        )?),
-        Backend::Method(_) => None,
+    let (checked, parsed) = match &config.backend {
+        Backend::Poses { .. } => {
+            let task = Task::Localization;
+            let (checked, parsed) = check::check_and_parse_with(config, task, &prepared.dataset)?;
+            let parsed = check::scorable(&checked, parsed, task);
+            (Some(checked), parsed)
+        }
+        Backend::Method(_) => (None, None),
     };
     let scoring = Scoring::new(&prepared.dataset, &prepared.protocol)?;
     let shard = journalling.and_then(|j| j.shard);
@@ -325,7 +326,9 @@ fn run(
             Ok((Some(Journal::create(path, &header)?), Vec::new()))
         }
     };
-    let (waves, estimates_read) = compute(&prepared, &scoring, &blocks, &owned, progress, &open)?;
+    let (waves, estimates_read) = compute(
+        &prepared, parsed, &scoring, &blocks, &owned, progress, &open,
+    )?;
     let scored = score_waves(scoring, &blocks, &owned, waves, estimates_read)?;
     let mut results = prepared.results(scored, shard);
     results
@@ -338,10 +341,13 @@ fn run(
 /// of estimates read (for saved poses), with the waves it already holds.
 type OpenJournal<'a> = dyn Fn(Option<usize>) -> Result<(Option<Journal>, Vec<Wave>)> + 'a;
 
-/// Computes the `owned` blocks of a run that the journal does not hold yet.
-/// Returns every wave and, for saved poses, the estimates read.
+/// Computes the `owned` blocks of a run that the journal does not hold yet,
+/// for saved poses from the estimates `parsed` where the check gave them
+/// (else read from the file). Returns every wave and, for saved poses, the
+/// estimates read.
 fn compute(
     prepared: &Prepared,
+    parsed: Option<Vec<Estimate>>,
     scoring: &Scoring,
     blocks: &[Vec<ImageId>],
     owned: &[usize],
@@ -355,7 +361,10 @@ fn compute(
     };
     match (&prepared.config.backend, &prepared.method) {
         (Backend::Poses { file }, _) => {
-            let candidates = scoring.candidates(open_bop_results(file)?, file)?;
+            let candidates = match parsed {
+                Some(parsed) => scoring.candidates(parsed.into_iter().map(Ok), file)?,
+                None => scoring.candidates(open_bop_results(file)?, file)?,
+            };
             let work = |block, images: &[ImageId]| {
                 Ok(BlockRecord {
                     block,
