@@ -249,7 +249,7 @@ impl Journal {
             path: path.to_path_buf(),
             file,
         };
-        journal.append_frame(header)?;
+        journal.append_frame(&Self::frame(header)?)?;
         Ok(journal)
     }
 
@@ -294,10 +294,13 @@ impl Journal {
 
     /// Appends a wave and syncs it to disk.
     pub fn append(&mut self, wave: &Wave) -> Result<()> {
-        self.append_frame(wave)
+        self.append_frame(&Self::frame(wave)?)
     }
 
-    fn append_frame(&mut self, value: &impl Serialize) -> Result<()> {
+    /// The frame that [`Self::append_frame`] appends for `value`: its
+    /// length, checksum and encoding. Made apart from the write, so that
+    /// a run encodes a wave while it holds it and writes it elsewhere.
+    pub fn frame(value: &impl Serialize) -> Result<Vec<u8>> {
         let mut payload = Vec::new();
         ciborium::into_writer(value, &mut payload)
             .map_err(|e| Error::Config(format!("encoding a journal frame: {e}")))?;
@@ -308,8 +311,13 @@ impl Journal {
         frame.extend_from_slice(&len.to_le_bytes());
         frame.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
         frame.extend_from_slice(&payload);
+        Ok(frame)
+    }
+
+    /// Appends a frame made by [`Self::frame`] and syncs it to disk.
+    pub fn append_frame(&mut self, frame: &[u8]) -> Result<()> {
         self.file
-            .write_all(&frame)
+            .write_all(frame)
             .and_then(|()| self.file.sync_data())
             .map_err(|e| Error::write(&self.path, e))
     }

@@ -108,12 +108,13 @@ pub fn owned_blocks(block_count: usize, shard: Option<Shard>) -> Vec<usize> {
 
 /// Computes the `owned` blocks that `done` (from a journal) lacks, in waves
 /// of one block per thread, appending each wave to `journal` (when the run
-/// keeps one); returns every wave, the earlier ones first.
+/// keeps one) while the next computes; returns every wave, the earlier ones
+/// first, once all are on disk.
 pub fn run_blocks(
     blocks: &[Vec<ImageId>],
     owned: &[usize],
     done: Vec<Wave>,
-    mut journal: Option<&mut Journal>,
+    journal: Option<&mut Journal>,
     work: impl Fn(usize, &[ImageId]) -> Result<BlockRecord> + Sync,
     progress: &dyn Progress,
 ) -> Result<Vec<Wave>> {
@@ -130,22 +131,43 @@ pub fn run_blocks(
     progress.begin("solving and scoring images", images_of(owned));
     progress.advance(images_of(owned) - images_of(&todo));
     let mut waves = done;
-    for wave in todo.chunks(rayon::current_num_threads().max(1)) {
-        let start = Instant::now();
-        let records = wave
-            .par_iter()
-            .map(|&b| work(b, &blocks[b]))
-            .collect::<Result<Vec<_>>>()?;
-        let wave_record = Wave {
-            seconds: start.elapsed().as_secs_f64(),
-            blocks: records,
-        };
-        if let Some(journal) = journal.as_mut() {
-            journal.append(&wave_record)?;
-        }
-        waves.push(wave_record);
-        progress.advance(images_of(wave));
-    }
+    std::thread::scope(|scope| {
+        // A thread of its own writes and syncs the journal, each wave while
+        // the next computes (0.3 to 0.5 ms a wave here, which the workers
+        // waited for); the run returns once every frame is on disk.
+        let (frames, received) = std::sync::mpsc::channel::<Vec<u8>>();
+        let writer = journal.map(|journal| {
+            scope.spawn(move || {
+                (received.into_iter()).try_for_each(|frame| journal.append_frame(&frame))
+            })
+        });
+        let computed = (|| -> Result<()> {
+            for wave in todo.chunks(rayon::current_num_threads().max(1)) {
+                let start = Instant::now();
+                let records = wave
+                    .par_iter()
+                    .map(|&b| work(b, &blocks[b]))
+                    .collect::<Result<Vec<_>>>()?;
+                let wave_record = Wave {
+                    seconds: start.elapsed().as_secs_f64(),
+                    blocks: records,
+                };
+                if writer.is_some() && frames.send(Journal::frame(&wave_record)?).is_err() {
+                    // The writer stopped at an error, which it returns.
+                    break;
+                }
+                waves.push(wave_record);
+                progress.advance(images_of(wave));
+            }
+            Ok(())
+        })();
+        drop(frames);
+        let written = writer.map_or(Ok(()), |writer| {
+            (writer.join())
+                .unwrap_or_else(|_| Err(Error::Internal("the journal writer panicked".into())))
+        });
+        computed.and(written)
+    })?;
     progress.end();
     Ok(waves)
 }
