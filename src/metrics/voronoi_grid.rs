@@ -314,7 +314,9 @@ impl VoronoiGrid {
         if !(0..3).all(|a| f[a] >= 0.0 && f[a] < g.cells[a]) {
             return None;
         }
-        let [x, y, z] = f.map(|c| c as usize);
+        // SAFETY: each coordinate is in `0..cells`, checked just above, and
+        // `cells` is below `MAX_CELLS`: it fits a `u32`.
+        let [x, y, z] = f.map(|c| unsafe { c.to_int_unchecked::<u32>() } as usize);
         let rank = self.brick_rank[g.brick_index([x / BRICK, y / BRICK, z / BRICK])];
         if rank == NO_BRICK {
             return None;
