@@ -295,7 +295,7 @@ impl<'a> DetectionScoring<'a> {
         }
         Ok(DetectionScoring {
             dataset,
-            models: load_models(dataset, settings, &obj_ids, 0)?,
+            models: load_models(dataset, settings, &obj_ids, 0, false)?,
             settings: settings.clone(),
             images: images.iter().copied().collect(),
         })

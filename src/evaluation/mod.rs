@@ -75,11 +75,19 @@ pub struct Scoring<'a> {
     mesh_keys: BTreeMap<u32, Key>,
 }
 
+/// Whether every target's image of `dataset` has depth: then the scoring
+/// computes VSD, rendering the models.
+fn has_depth(dataset: &Dataset) -> bool {
+    (dataset.targets.iter()).all(|t| dataset.images[&t.image].files.depth.is_some())
+}
+
 impl<'a> Scoring<'a> {
-    /// Loads what scoring `dataset` under `settings` needs.
+    /// Loads what scoring `dataset` under `settings` needs: the meshes'
+    /// faces only where it renders (VSD, on a dataset with depth).
     pub fn new(dataset: &'a Dataset, settings: &ProtocolSettings) -> Result<Self> {
         let obj_ids: BTreeSet<u32> = dataset.targets.iter().map(|t| t.obj_id).collect();
-        let models = load_eval_models(dataset, settings, &obj_ids)?;
+        let with_faces = has_depth(dataset);
+        let models = models::load_models(dataset, settings, &obj_ids, usize::MAX, with_faces)?;
         Self::with_models(dataset, settings, models)
     }
 
@@ -91,10 +99,7 @@ impl<'a> Scoring<'a> {
         settings: &ProtocolSettings,
         models: BTreeMap<u32, EvalModel>,
     ) -> Result<Self> {
-        let with_depth = dataset
-            .targets
-            .iter()
-            .all(|t| dataset.images[&t.image].files.depth.is_some());
+        let with_depth = has_depth(dataset);
         if with_depth && let Some(m) = models.values().find(|m| m.mesh.faces.is_empty()) {
             return Err(Error::data(
                 &m.path,

@@ -11,7 +11,7 @@ use crate::cache::Cache;
 use crate::dataset::{Dataset, ModelSet, ObjectInfo};
 use crate::error::{Error, Result};
 use crate::math::{Point3, Pose};
-use crate::mesh::{Mesh, load_mesh};
+use crate::mesh::{Mesh, load_mesh, load_mesh_vertices};
 use crate::metrics::nearest::NearestVertexIndex;
 use crate::metrics::symmetry::{BOP_MAX_SYM_DISC_STEP, symmetry_transformations};
 use crate::protocol::{PointSelection, ProtocolSettings};
@@ -41,27 +41,31 @@ pub struct EvalModel {
     pub symmetries: Vec<Pose>,
     /// Whether ADD(-S) uses ADD-S for this object.
     pub symmetric: bool,
-    /// The mesh itself (for rendering: VSD).
+    /// The mesh itself (for rendering: VSD); without its faces where the
+    /// scoring renders nothing (a dataset without depth, detection).
     pub mesh: Mesh,
 }
 
-/// Loads the models of `obj_ids` (in parallel) as `settings` asks.
+/// Loads the models of `obj_ids` (in parallel) as `settings` asks, the
+/// meshes whole.
 pub fn load_eval_models(
     dataset: &Dataset,
     settings: &ProtocolSettings,
     obj_ids: &BTreeSet<u32>,
 ) -> Result<BTreeMap<u32, EvalModel>> {
-    load_models(dataset, settings, obj_ids, usize::MAX)
+    load_models(dataset, settings, obj_ids, usize::MAX, true)
 }
 
 /// [`load_eval_models`] for about `nearest_queries` nearest-vertex queries
-/// per model: none (detection, whose errors need no ADD-S) builds no
-/// Delaunay graph.
+/// per model (none, for detection, whose errors need no ADD-S, builds no
+/// Delaunay graph), the meshes' faces read only `with_faces` (for
+/// rendering).
 pub(super) fn load_models(
     dataset: &Dataset,
     settings: &ProtocolSettings,
     obj_ids: &BTreeSet<u32>,
     nearest_queries: usize,
+    with_faces: bool,
 ) -> Result<BTreeMap<u32, EvalModel>> {
     let mut files = obj_ids
         .iter()
@@ -85,7 +89,11 @@ pub(super) fn load_models(
         .par_bridge()
         .map(|(_, obj_id, object, path)| {
             let (model, model_set) = object.model(settings.model_set);
-            let mut mesh = load_mesh(&path)?;
+            let mut mesh = if with_faces {
+                load_mesh(&path)?
+            } else {
+                load_mesh_vertices(&path)?
+            };
             if settings.models_dir.is_some() {
                 // PVNet's meshes are in metres.
                 for v in &mut mesh.vertices {

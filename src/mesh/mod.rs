@@ -1,7 +1,8 @@
 //! Triangle meshes of object models, read from PLY or OBJ files.
 //!
 //! Each file format is one [`MeshFormat`]; [`load_mesh`] picks the format by
-//! the file extension.
+//! the file extension, and [`load_mesh_vertices`] reads the vertices alone
+//! for uses without a surface.
 
 mod obj;
 mod ply;
@@ -77,6 +78,14 @@ pub trait MeshFormat: Sync {
     fn extensions(&self) -> &'static [&'static str];
     /// Reads and validates a mesh file.
     fn read(&self, path: &Path) -> Result<Mesh>;
+    /// Reads a mesh file's vertices and their attributes, without faces.
+    /// By default the whole file is read and its faces dropped; a format
+    /// that can stop before its faces does.
+    fn read_vertices(&self, path: &Path) -> Result<Mesh> {
+        let mut mesh = self.read(path)?;
+        mesh.faces.clear();
+        Ok(mesh)
+    }
 }
 
 /// The mesh formats the project reads.
@@ -84,18 +93,32 @@ pub const MESH_FORMATS: &[&dyn MeshFormat] = &[&PlyFormat, &ObjFormat];
 
 /// Reads a mesh, choosing the format by the file extension.
 pub fn load_mesh(path: &Path) -> Result<Mesh> {
+    let mesh = format_of(path)?.read(path)?;
+    mesh.validate(path)?;
+    Ok(mesh)
+}
+
+/// Reads a mesh's vertices (with their normals and colours) and no faces,
+/// choosing the format by the file extension: for uses that need the points
+/// alone (pose errors), which a PLY gives without parsing its faces.
+pub fn load_mesh_vertices(path: &Path) -> Result<Mesh> {
+    let mesh = format_of(path)?.read_vertices(path)?;
+    mesh.validate(path)?;
+    Ok(mesh)
+}
+
+/// The format of a mesh file, by its extension.
+fn format_of(path: &Path) -> Result<&'static dyn MeshFormat> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase)
         .unwrap_or_default();
-    let format = MESH_FORMATS
+    MESH_FORMATS
         .iter()
+        .copied()
         .find(|f| f.extensions().contains(&ext.as_str()))
-        .ok_or_else(|| Error::data(path, "unknown mesh format (expected .ply or .obj)"))?;
-    let mesh = format.read(path)?;
-    mesh.validate(path)?;
-    Ok(mesh)
+        .ok_or_else(|| Error::data(path, "unknown mesh format (expected .ply or .obj)"))
 }
 
 /// Splits a polygon into a triangle fan.

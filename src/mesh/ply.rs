@@ -21,86 +21,95 @@ impl MeshFormat for PlyFormat {
     }
 
     fn read(&self, path: &Path) -> Result<Mesh> {
-        let file = std::fs::File::open(path).map_err(|e| Error::read(path, e))?;
-        let malformed = |e: ParseError| Error::data(path, format!("malformed PLY: {e}"));
-        let mut reader = Reader::new(BufReader::new(file));
-        let header = Parser::<PlyVertex>::new()
-            .read_header(&mut reader)
-            .map_err(malformed)?;
-        let mut vertices: Option<Vec<PlyVertex>> = None;
-        let mut faces: Option<Vec<PlyFace>> = None;
-        for element in header.elements.values() {
-            match element.name.as_str() {
-                "vertex" => {
-                    vertices = Some(payload(&mut reader, element, &header).map_err(malformed)?)
-                }
-                "face" => faces = Some(payload(&mut reader, element, &header).map_err(malformed)?),
-                // Read past elements the mesh has no use for.
-                _ => drop(
-                    payload::<DefaultElement>(&mut reader, element, &header).map_err(malformed)?,
-                ),
+        read_ply(path, true)
+    }
+
+    fn read_vertices(&self, path: &Path) -> Result<Mesh> {
+        read_ply(path, false)
+    }
+}
+
+/// Reads the PLY file `path`, its faces only `with_faces`: without, the
+/// reading stops at the face element once it has the vertices.
+fn read_ply(path: &Path, with_faces: bool) -> Result<Mesh> {
+    let file = std::fs::File::open(path).map_err(|e| Error::read(path, e))?;
+    let malformed = |e: ParseError| Error::data(path, format!("malformed PLY: {e}"));
+    let mut reader = Reader::new(BufReader::new(file));
+    let header = Parser::<PlyVertex>::new()
+        .read_header(&mut reader)
+        .map_err(malformed)?;
+    let mut vertices: Option<Vec<PlyVertex>> = None;
+    let mut faces: Option<Vec<PlyFace>> = None;
+    for element in header.elements.values() {
+        match element.name.as_str() {
+            "vertex" => vertices = Some(payload(&mut reader, element, &header).map_err(malformed)?),
+            "face" if !with_faces && vertices.is_some() => break,
+            "face" if with_faces => {
+                faces = Some(payload(&mut reader, element, &header).map_err(malformed)?);
             }
+            // Read past elements the mesh has no use for.
+            _ => drop(payload::<DefaultElement>(&mut reader, element, &header).map_err(malformed)?),
         }
-        let vertices = vertices.ok_or_else(|| Error::data(path, "PLY has no 'vertex' element"))?;
-        check_count(path, &header, "vertex", "vertices", vertices.len())?;
-        let declares = |name: &str| header.elements["vertex"].properties.contains_key(name);
-        let with_normals = declares("nx") && declares("ny") && declares("nz");
-        let with_colors = declares("red") && declares("green") && declares("blue");
-        let mut mesh = Mesh::default();
-        mesh.vertices.reserve(vertices.len());
-        let mut normals = Vec::new();
-        let mut colors = Vec::new();
-        for (i, v) in vertices.iter().enumerate() {
-            let coord = |value: Option<f64>, name: &str| {
-                value.ok_or_else(|| {
-                    Error::data(path, format!("vertex {i} has no numeric '{name}' property"))
-                })
-            };
-            mesh.vertices.push(Point3::new(
-                coord(v.x, "x")?,
-                coord(v.y, "y")?,
-                coord(v.z, "z")?,
+    }
+    let vertices = vertices.ok_or_else(|| Error::data(path, "PLY has no 'vertex' element"))?;
+    check_count(path, &header, "vertex", "vertices", vertices.len())?;
+    let declares = |name: &str| header.elements["vertex"].properties.contains_key(name);
+    let with_normals = declares("nx") && declares("ny") && declares("nz");
+    let with_colors = declares("red") && declares("green") && declares("blue");
+    let mut mesh = Mesh::default();
+    mesh.vertices.reserve(vertices.len());
+    let mut normals = Vec::new();
+    let mut colors = Vec::new();
+    for (i, v) in vertices.iter().enumerate() {
+        let coord = |value: Option<f64>, name: &str| {
+            value.ok_or_else(|| {
+                Error::data(path, format!("vertex {i} has no numeric '{name}' property"))
+            })
+        };
+        mesh.vertices.push(Point3::new(
+            coord(v.x, "x")?,
+            coord(v.y, "y")?,
+            coord(v.z, "z")?,
+        ));
+        if with_normals {
+            normals.push(Vector3::new(
+                coord(v.nx, "nx")?,
+                coord(v.ny, "ny")?,
+                coord(v.nz, "nz")?,
             ));
-            if with_normals {
-                normals.push(Vector3::new(
-                    coord(v.nx, "nx")?,
-                    coord(v.ny, "ny")?,
-                    coord(v.nz, "nz")?,
+        }
+        if with_colors {
+            colors.push([
+                color(coord(v.red, "red")?),
+                color(coord(v.green, "green")?),
+                color(coord(v.blue, "blue")?),
+            ]);
+        }
+    }
+    mesh.normals = with_normals.then_some(normals);
+    mesh.colors = with_colors.then_some(colors);
+    if let Some(faces) = faces {
+        check_count(path, &header, "face", "faces", faces.len())?;
+        for (f, face) in faces.iter().enumerate() {
+            let indices = face.indices.as_ref().ok_or_else(|| {
+                Error::data(
+                    path,
+                    format!("face {f} has no integer 'vertex_indices' list"),
+                )
+            })?;
+            if indices.len() < 3 {
+                return Err(Error::data(
+                    path,
+                    format!(
+                        "face {f} has {} vertices (at least 3 needed)",
+                        indices.len()
+                    ),
                 ));
             }
-            if with_colors {
-                colors.push([
-                    color(coord(v.red, "red")?),
-                    color(coord(v.green, "green")?),
-                    color(coord(v.blue, "blue")?),
-                ]);
-            }
+            push_fan(&mut mesh.faces, indices);
         }
-        mesh.normals = with_normals.then_some(normals);
-        mesh.colors = with_colors.then_some(colors);
-        if let Some(faces) = faces {
-            check_count(path, &header, "face", "faces", faces.len())?;
-            for (f, face) in faces.iter().enumerate() {
-                let indices = face.indices.as_ref().ok_or_else(|| {
-                    Error::data(
-                        path,
-                        format!("face {f} has no integer 'vertex_indices' list"),
-                    )
-                })?;
-                if indices.len() < 3 {
-                    return Err(Error::data(
-                        path,
-                        format!(
-                            "face {f} has {} vertices (at least 3 needed)",
-                            indices.len()
-                        ),
-                    ));
-                }
-                push_fan(&mut mesh.faces, indices);
-            }
-        }
-        Ok(mesh)
     }
+    Ok(mesh)
 }
 
 /// The records of `element`, parsed into `E`.

@@ -1,6 +1,6 @@
 //! PLY (ASCII and binary little-endian) and OBJ readers, and their errors.
 
-use posebench::mesh::load_mesh;
+use posebench::mesh::{load_mesh, load_mesh_vertices};
 
 const ASCII: &str = "ply\nformat ascii 1.0\ncomment test\nelement vertex 4\n\
 property float x\nproperty float y\nproperty float z\n\
@@ -65,6 +65,49 @@ fn binary_little_endian_ply_reads_exact_float32_values() {
     assert_eq!(mesh.vertices[0].x, 0.1f32 as f64);
     assert_eq!(mesh.faces, vec![[0, 1, 2]]);
     assert!(mesh.normals.is_none() && mesh.colors.is_none());
+}
+
+#[test]
+fn vertices_read_alone_are_the_whole_reads_vertices_without_faces() {
+    let dir = tempfile::tempdir().unwrap();
+    let tri = [[0.1f32, -2.5, 3.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+    // A face index out of range: the whole read refuses it, the vertices
+    // alone never read it; a truncated face element likewise.
+    let files = [
+        ("ascii.ply", ASCII.as_bytes().to_vec(), true),
+        ("binary.ply", binary(&tri, &[[0, 1, 2]], 0), true),
+        ("range.ply", binary(&tri, &[[0, 1, 7]], 0), false),
+        ("cut.ply", binary(&tri, &[[0, 1, 2]], 7), false),
+    ];
+    for (name, bytes, whole_reads) in files {
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).unwrap();
+        let alone = load_mesh_vertices(&path).unwrap();
+        assert!(alone.faces.is_empty(), "{name}");
+        match load_mesh(&path) {
+            Ok(whole) => {
+                assert!(whole_reads && !whole.faces.is_empty(), "{name}");
+                assert_eq!(alone.vertices, whole.vertices, "{name}");
+                assert_eq!(alone.normals, whole.normals, "{name}");
+                assert_eq!(alone.colors, whole.colors, "{name}");
+            }
+            Err(_) => assert!(!whole_reads, "{name}"),
+        }
+    }
+    // Vertices after the faces: the faces are read past.
+    let late = "ply\nformat ascii 1.0\nelement face 1\nproperty list uchar int vertex_indices\n\
+                element vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
+                end_header\n3 0 1 2\n0 0 0\n1 0 0\n0 1 0\n";
+    let path = dir.path().join("late.ply");
+    std::fs::write(&path, late).unwrap();
+    let alone = load_mesh_vertices(&path).unwrap();
+    assert_eq!(alone.vertices, load_mesh(&path).unwrap().vertices);
+    assert!(alone.faces.is_empty());
+    // An OBJ is read whole, its faces dropped.
+    let path = dir.path().join("m.obj");
+    std::fs::write(&path, "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\n").unwrap();
+    let alone = load_mesh_vertices(&path).unwrap();
+    assert_eq!((alone.vertices.len(), alone.faces.len()), (3, 0));
 }
 
 #[test]
