@@ -35,10 +35,7 @@ impl<'a> PosedPair<'a> {
     /// Poses `points` (model frame) by `est` and by `gt`, and measures the
     /// distances between the two.
     pub fn new(points: &'a [Point3], est: &'a Pose, gt: &'a Pose) -> Self {
-        let est_points: Vec<Point3> = points.iter().map(|x| est.transform_point(x)).collect();
-        let gt_points: Vec<Point3> = points.iter().map(|x| gt.transform_point(x)).collect();
-        let squares = (est_points.iter().zip(&gt_points)).map(|(e, g)| (e - g).norm_squared());
-        let (add, largest_square) = mean_root_and_largest(squares.collect());
+        let (est_points, gt_points, add, largest_square) = pose_pair(points, est, gt);
         PosedPair {
             points,
             est,
@@ -92,14 +89,8 @@ impl<'a> PosedPair<'a> {
     /// The pair's points projected into the image by `camera`, for the
     /// errors in pixels, and the pixel distances between the two.
     pub fn in_image<'p>(&'p self, camera: &'p Camera) -> ProjectedPair<'p> {
-        let project = |points: &[Point3]| -> Vec<[f64; 2]> {
-            points.iter().map(|y| camera.project(y)).collect()
-        };
-        let est_pixels = project(&self.est_points);
-        let gt_pixels = project(&self.gt_points);
-        let squares =
-            (est_pixels.iter().zip(&gt_pixels)).map(|(&e, &g)| squared_pixel_distance(e, g));
-        let (projection_error, largest_square) = mean_root_and_largest(squares.collect());
+        let (est_pixels, projection_error, largest_square) =
+            project_pair(&self.est_points, &self.gt_points, camera);
         ProjectedPair {
             pair: self,
             camera,
@@ -446,10 +437,82 @@ fn is_identity(pose: &Pose) -> bool {
     *pose == Pose::identity()
 }
 
+/// The points posed by `est` and by `gt`, the mean of their distances (ADD)
+/// and the largest square (MSSD's under the identity): [`PosedPair::new`].
+/// Compiled for AVX2 too, chosen at run time, whose wider lanes pose and
+/// take roots faster; without FMA, so that every bit is the same.
+fn pose_pair(points: &[Point3], est: &Pose, gt: &Pose) -> (Vec<Point3>, Vec<Point3>, f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { pose_pair_avx2(points, est, gt) };
+    }
+    pose_pair_portable(points, est, gt)
+}
+
+/// [`pose_pair`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn pose_pair_avx2(
+    points: &[Point3],
+    est: &Pose,
+    gt: &Pose,
+) -> (Vec<Point3>, Vec<Point3>, f64, f64) {
+    pose_pair_portable(points, est, gt)
+}
+
+#[inline(always)]
+fn pose_pair_portable(
+    points: &[Point3],
+    est: &Pose,
+    gt: &Pose,
+) -> (Vec<Point3>, Vec<Point3>, f64, f64) {
+    let est_points: Vec<Point3> = points.iter().map(|x| est.transform_point(x)).collect();
+    let gt_points: Vec<Point3> = points.iter().map(|x| gt.transform_point(x)).collect();
+    let squares = (est_points.iter().zip(&gt_points)).map(|(e, g)| (e - g).norm_squared());
+    let (add, largest_square) = mean_root_and_largest(squares.collect());
+    (est_points, gt_points, add, largest_square)
+}
+
+/// The posed points projected by `camera` (the estimate's kept), the mean
+/// of the pixel distances (the projection error) and their largest square
+/// (MSPD's under the identity): [`PosedPair::in_image`]. Compiled for AVX2
+/// too, as [`pose_pair`].
+fn project_pair(est: &[Point3], gt: &[Point3], camera: &Camera) -> (Vec<[f64; 2]>, f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { project_pair_avx2(est, gt, camera) };
+    }
+    project_pair_portable(est, gt, camera)
+}
+
+/// [`project_pair`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn project_pair_avx2(est: &[Point3], gt: &[Point3], camera: &Camera) -> (Vec<[f64; 2]>, f64, f64) {
+    project_pair_portable(est, gt, camera)
+}
+
+#[inline(always)]
+fn project_pair_portable(
+    est: &[Point3],
+    gt: &[Point3],
+    camera: &Camera,
+) -> (Vec<[f64; 2]>, f64, f64) {
+    let project =
+        |points: &[Point3]| -> Vec<[f64; 2]> { points.iter().map(|y| camera.project(y)).collect() };
+    let (est_pixels, gt_pixels) = (project(est), project(gt));
+    let squares = (est_pixels.iter().zip(&gt_pixels)).map(|(&e, &g)| squared_pixel_distance(e, g));
+    let (mean, largest) = mean_root_and_largest(squares.collect());
+    (est_pixels, mean, largest)
+}
+
 /// The numpy mean of the roots of `squares` (the distances themselves, in
 /// their order) and the largest square (`-inf` for none), as
 /// [`largest_below`] finds it: a square that is not a number is passed
 /// over, by the lanes' comparisons as by `f64::max`.
+#[inline(always)]
 fn mean_root_and_largest(squares: Vec<f64>) -> (f64, f64) {
     let mut lanes = [f64::NEG_INFINITY; LANES];
     let mut blocks = squares.chunks_exact(LANES);
@@ -524,4 +587,113 @@ fn largest_below(squares: impl Iterator<Item = f64>, bound: f64) -> f64 {
 fn squared_pixel_distance(a: [f64; 2], b: [f64; 2]) -> f64 {
     let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
     dx * dx + dy * dy
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    /// Seeded points about the origin, poses in front of a LINEMOD camera.
+    fn pairs() -> Vec<(Vec<Point3>, Pose, Pose)> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let pose = |rng: &mut rand_chacha::ChaCha8Rng| {
+            let axis = nalgebra::Unit::new_normalize(crate::math::Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                1.0,
+            ));
+            let angle = rng.random_range(-3.0..3.0);
+            Pose {
+                rotation: nalgebra::Rotation3::from_axis_angle(&axis, angle).into_inner(),
+                translation: crate::math::Vector3::new(
+                    rng.random_range(-50.0..50.0),
+                    rng.random_range(-50.0..50.0),
+                    rng.random_range(500.0..900.0),
+                ),
+            }
+        };
+        (0..20)
+            .map(|k| {
+                let n = [1, 3, 4, 5, 7, 8, 9, 300][k % 8];
+                let points = (0..n)
+                    .map(|_| {
+                        Point3::new(
+                            rng.random_range(-60.0..60.0),
+                            rng.random_range(-60.0..60.0),
+                            rng.random_range(-60.0..60.0),
+                        )
+                    })
+                    .collect();
+                (points, pose(&mut rng), pose(&mut rng))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_errors_measured_while_posing_are_the_bits_of_their_definitions() {
+        let camera = Camera::linemod();
+        for (points, est, gt) in pairs() {
+            let posed = PosedPair::new(&points, &est, &gt);
+            let e: Vec<Point3> = points.iter().map(|x| est.transform_point(x)).collect();
+            let g: Vec<Point3> = points.iter().map(|x| gt.transform_point(x)).collect();
+            let norms: Vec<f64> = e.iter().zip(&g).map(|(e, g)| (e - g).norm()).collect();
+            assert_eq!(posed.add().to_bits(), numpy_mean(&norms).to_bits());
+            let largest = norms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            assert_eq!(posed.mssd(&[Pose::identity()]).to_bits(), largest.to_bits());
+            let (pe, pg): (Vec<[f64; 2]>, Vec<[f64; 2]>) = (
+                e.iter().map(|y| camera.project(y)).collect(),
+                g.iter().map(|y| camera.project(y)).collect(),
+            );
+            let pixels: Vec<f64> = (pe.iter().zip(&pg))
+                .map(|(&a, &b)| squared_pixel_distance(a, b).sqrt())
+                .collect();
+            let projected = posed.in_image(&camera);
+            assert_eq!(
+                projected.projection_error().to_bits(),
+                numpy_mean(&pixels).to_bits()
+            );
+            let largest = pixels.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            assert_eq!(
+                projected.mspd(&[Pose::identity()]).to_bits(),
+                largest.to_bits()
+            );
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_passes_give_the_portable_bits() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2 on this CPU: the portable passes alone run");
+            return;
+        }
+        let bits = |v: &[Point3]| -> Vec<u64> {
+            v.iter()
+                .flat_map(|p| p.coords.iter().map(|c| c.to_bits()))
+                .collect::<Vec<_>>()
+        };
+        let camera = Camera::linemod();
+        for (points, est, gt) in pairs() {
+            let portable = pose_pair_portable(&points, &est, &gt);
+            // SAFETY: the CPU has AVX2, checked above.
+            let avx2 = unsafe { pose_pair_avx2(&points, &est, &gt) };
+            assert_eq!(bits(&portable.0), bits(&avx2.0));
+            assert_eq!(bits(&portable.1), bits(&avx2.1));
+            assert_eq!(
+                (portable.2.to_bits(), portable.3.to_bits()),
+                (avx2.2.to_bits(), avx2.3.to_bits())
+            );
+            let portable = project_pair_portable(&avx2.0, &avx2.1, &camera);
+            // SAFETY: as above.
+            let projected = unsafe { project_pair_avx2(&avx2.0, &avx2.1, &camera) };
+            let pixel_bits =
+                |v: &[[f64; 2]]| -> Vec<u64> { v.iter().flatten().map(|c| c.to_bits()).collect() };
+            assert_eq!(pixel_bits(&portable.0), pixel_bits(&projected.0));
+            assert_eq!(
+                (portable.1.to_bits(), portable.2.to_bits()),
+                (projected.1.to_bits(), projected.2.to_bits())
+            );
+        }
+    }
 }
