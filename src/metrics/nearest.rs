@@ -175,7 +175,9 @@ impl NearestVertexIndex {
     /// comparisons), but the steps of different queries do not, so the
     /// processor overlaps them; taken one query at a time the search ran
     /// about 1.5 times as long (MegaPose on LM-O, 47 against 31 ns a
-    /// query).
+    /// query). Always inlined, so that a caller compiled for more of the
+    /// CPU (AVX2: `pose_error`'s ADD-S) compiles the search so too.
+    #[inline(always)]
     pub fn nearest_each(
         &self,
         mut query: impl FnMut(usize) -> Point3,

@@ -415,8 +415,37 @@ pub fn mspd(points: &[Point3], symmetries: &[Pose], camera: &Camera, est: &Pose,
 /// The search runs in the model frame (each query mapped back by the
 /// inverse pose; see [`NearestVertexIndex::nearest_each`]); the distance to
 /// the vertex found is then measured in the camera frame, exactly as the
-/// toolkit's k-d tree measures it.
+/// toolkit's k-d tree measures it. Compiled for AVX2 too, as
+/// [`pose_pair`] (its three-operand instructions save moves in the
+/// search).
 fn mean_nearest_distance(
+    from: &[Point3],
+    to: &[Point3],
+    to_pose: &Pose,
+    index: &NearestVertexIndex,
+) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { mean_nearest_distance_avx2(from, to, to_pose, index) };
+    }
+    mean_nearest_distance_portable(from, to, to_pose, index)
+}
+
+/// [`mean_nearest_distance`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn mean_nearest_distance_avx2(
+    from: &[Point3],
+    to: &[Point3],
+    to_pose: &Pose,
+    index: &NearestVertexIndex,
+) -> f64 {
+    mean_nearest_distance_portable(from, to, to_pose, index)
+}
+
+#[inline(always)]
+fn mean_nearest_distance_portable(
     from: &[Point3],
     to: &[Point3],
     to_pose: &Pose,
@@ -694,6 +723,22 @@ mod tests {
                 (portable.1.to_bits(), portable.2.to_bits()),
                 (projected.1.to_bits(), projected.2.to_bits())
             );
+        }
+        // ADD-S, by the walks (a graph, no grid) and by the grid's lists
+        // (an index kept in a cache folder).
+        let folder = tempfile::tempdir().unwrap();
+        let cache = crate::cache::Cache::at(folder.path());
+        for (points, est, gt) in pairs() {
+            let (e, g, _, _) = pose_pair_portable(&points, &est, &gt);
+            for index in [
+                NearestVertexIndex::new(&points),
+                NearestVertexIndex::for_queries_cached(&points, usize::MAX, &cache),
+            ] {
+                let portable = mean_nearest_distance_portable(&g, &e, &est, &index);
+                // SAFETY: as above.
+                let avx2 = unsafe { mean_nearest_distance_avx2(&g, &e, &est, &index) };
+                assert_eq!(portable.to_bits(), avx2.to_bits());
+            }
         }
     }
 }
