@@ -16,6 +16,35 @@ use super::nearest::NearestVertexIndex;
 use super::numpy_mean;
 use crate::math::{Camera, Point3, Pose};
 
+/// Defines `$name`, which calls `$avx2` where the CPU has AVX2 and
+/// `$portable` elsewhere, and `$avx2`: `$portable` (an `#[inline(always)]`
+/// function of the same arguments, holding the body) compiled for AVX2.
+/// Without FMA, so that every lane rounds as the portable code does: the
+/// same bits on any CPU. The doc comments that open the invocation are
+/// `$name`'s.
+macro_rules! avx2_dispatch {
+    ($(#[$attr:meta])* $vis:vis fn $name:ident / $avx2:ident => $portable:ident(
+        $($arg:ident: $ty:ty),* $(,)?
+    ) -> $ret:ty) => {
+        $(#[$attr])*
+        $vis fn $name($($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked just above.
+                return unsafe { $avx2($($arg),*) };
+            }
+            $portable($($arg),*)
+        }
+
+        #[doc = concat!("[`", stringify!($name), "`] compiled for AVX2.")]
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn $avx2($($arg: $ty),*) -> $ret {
+            $portable($($arg),*)
+        }
+    };
+}
+
 /// The model points of one pair under the estimate and under the ground
 /// truth (camera frame), each posed once for every error of the pair.
 pub struct PosedPair<'a> {
@@ -240,38 +269,20 @@ const ERROR_BLOCK: usize = 256;
 /// the order, and four lanes let the compiler keep them in registers.
 const LANES: usize = 4;
 
-/// The MSSD (mm) and MSPD (px) of the estimate `est` of the model whose
-/// points are `points` against each of `targets` (built over the same
-/// points): the points posed and projected block by block, each block
-/// compared with every target's symmetries while it is in the cache. Equal
-/// bit for bit to [`PosedPair::mssd`] and [`ProjectedPair::mspd`]: the same
-/// squares (`dx² + dy² (+ dz²)` in order), the largest kept, its root
-/// taken once.
-pub fn detection_errors(
-    points: &[Point3],
-    est: &Pose,
-    camera: &Camera,
-    targets: &[&SymmetricTarget],
-) -> Vec<(f64, f64)> {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { detection_errors_avx2(points, est, camera, targets) };
-    }
-    detection_errors_portable(points, est, camera, targets)
-}
-
-/// [`detection_errors`] compiled for AVX2 (four f64 lanes). Without FMA, so
-/// every lane rounds as the portable code does: the same bits on any CPU.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn detection_errors_avx2(
-    points: &[Point3],
-    est: &Pose,
-    camera: &Camera,
-    targets: &[&SymmetricTarget],
-) -> Vec<(f64, f64)> {
-    detection_errors_portable(points, est, camera, targets)
+avx2_dispatch! {
+    /// The MSSD (mm) and MSPD (px) of the estimate `est` of the model whose
+    /// points are `points` against each of `targets` (built over the same
+    /// points): the points posed and projected block by block, each block
+    /// compared with every target's symmetries while it is in the cache. Equal
+    /// bit for bit to [`PosedPair::mssd`] and [`ProjectedPair::mspd`]: the same
+    /// squares (`dx² + dy² (+ dz²)` in order), the largest kept, its root
+    /// taken once.
+    pub fn detection_errors / detection_errors_avx2 => detection_errors_portable(
+        points: &[Point3],
+        est: &Pose,
+        camera: &Camera,
+        targets: &[&SymmetricTarget],
+    ) -> Vec<(f64, f64)>
 }
 
 #[inline(always)]
@@ -409,39 +420,22 @@ pub fn mspd(points: &[Point3], symmetries: &[Pose], camera: &Camera, est: &Pose,
         .mspd(symmetries)
 }
 
-/// The mean over `from` of the distance to the nearest of `to`, the points
-/// of one model posed by `to_pose`, with `index` built over that model.
-///
-/// The search runs in the model frame (each query mapped back by the
-/// inverse pose; see [`NearestVertexIndex::nearest_each`]); the distance to
-/// the vertex found is then measured in the camera frame, exactly as the
-/// toolkit's k-d tree measures it. Compiled for AVX2 too, as
-/// [`pose_pair`] (its three-operand instructions save moves in the
-/// search).
-fn mean_nearest_distance(
-    from: &[Point3],
-    to: &[Point3],
-    to_pose: &Pose,
-    index: &NearestVertexIndex,
-) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { mean_nearest_distance_avx2(from, to, to_pose, index) };
-    }
-    mean_nearest_distance_portable(from, to, to_pose, index)
-}
-
-/// [`mean_nearest_distance`] compiled for AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn mean_nearest_distance_avx2(
-    from: &[Point3],
-    to: &[Point3],
-    to_pose: &Pose,
-    index: &NearestVertexIndex,
-) -> f64 {
-    mean_nearest_distance_portable(from, to, to_pose, index)
+avx2_dispatch! {
+    /// The mean over `from` of the distance to the nearest of `to`, the points
+    /// of one model posed by `to_pose`, with `index` built over that model.
+    ///
+    /// The search runs in the model frame (each query mapped back by the
+    /// inverse pose; see [`NearestVertexIndex::nearest_each`]); the distance to
+    /// the vertex found is then measured in the camera frame, exactly as the
+    /// toolkit's k-d tree measures it. Compiled for AVX2 too, as
+    /// [`pose_pair`] (its three-operand instructions save moves in the
+    /// search).
+    fn mean_nearest_distance / mean_nearest_distance_avx2 => mean_nearest_distance_portable(
+        from: &[Point3],
+        to: &[Point3],
+        to_pose: &Pose,
+        index: &NearestVertexIndex,
+    ) -> f64
 }
 
 #[inline(always)]
@@ -466,28 +460,16 @@ fn is_identity(pose: &Pose) -> bool {
     *pose == Pose::identity()
 }
 
-/// The points posed by `est` and by `gt`, the mean of their distances (ADD)
-/// and the largest square (MSSD's under the identity): [`PosedPair::new`].
-/// Compiled for AVX2 too, chosen at run time, whose wider lanes pose and
-/// take roots faster; without FMA, so that every bit is the same.
-fn pose_pair(points: &[Point3], est: &Pose, gt: &Pose) -> (Vec<Point3>, Vec<Point3>, f64, f64) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { pose_pair_avx2(points, est, gt) };
-    }
-    pose_pair_portable(points, est, gt)
-}
-
-/// [`pose_pair`] compiled for AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn pose_pair_avx2(
-    points: &[Point3],
-    est: &Pose,
-    gt: &Pose,
-) -> (Vec<Point3>, Vec<Point3>, f64, f64) {
-    pose_pair_portable(points, est, gt)
+avx2_dispatch! {
+    /// The points posed by `est` and by `gt`, the mean of their distances (ADD)
+    /// and the largest square (MSSD's under the identity): [`PosedPair::new`].
+    /// Compiled for AVX2 too, chosen at run time, whose wider lanes pose and
+    /// take roots faster; without FMA, so that every bit is the same.
+    fn pose_pair / pose_pair_avx2 => pose_pair_portable(
+        points: &[Point3],
+        est: &Pose,
+        gt: &Pose,
+    ) -> (Vec<Point3>, Vec<Point3>, f64, f64)
 }
 
 #[inline(always)]
@@ -503,24 +485,16 @@ fn pose_pair_portable(
     (est_points, gt_points, add, largest_square)
 }
 
-/// The posed points projected by `camera` (the estimate's kept), the mean
-/// of the pixel distances (the projection error) and their largest square
-/// (MSPD's under the identity): [`PosedPair::in_image`]. Compiled for AVX2
-/// too, as [`pose_pair`].
-fn project_pair(est: &[Point3], gt: &[Point3], camera: &Camera) -> (Vec<[f64; 2]>, f64, f64) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { project_pair_avx2(est, gt, camera) };
-    }
-    project_pair_portable(est, gt, camera)
-}
-
-/// [`project_pair`] compiled for AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn project_pair_avx2(est: &[Point3], gt: &[Point3], camera: &Camera) -> (Vec<[f64; 2]>, f64, f64) {
-    project_pair_portable(est, gt, camera)
+avx2_dispatch! {
+    /// The posed points projected by `camera` (the estimate's kept), the mean
+    /// of the pixel distances (the projection error) and their largest square
+    /// (MSPD's under the identity): [`PosedPair::in_image`]. Compiled for AVX2
+    /// too, as [`pose_pair`].
+    fn project_pair / project_pair_avx2 => project_pair_portable(
+        est: &[Point3],
+        gt: &[Point3],
+        camera: &Camera,
+    ) -> (Vec<[f64; 2]>, f64, f64)
 }
 
 #[inline(always)]
