@@ -292,11 +292,6 @@ impl Journal {
         Ok((journal, content.waves))
     }
 
-    /// Appends a wave and syncs it to disk.
-    pub fn append(&mut self, wave: &Wave) -> Result<()> {
-        self.append_frame(&Self::frame(wave)?)
-    }
-
     /// The frame that [`Self::append_frame`] appends for `value`: its
     /// length, checksum and encoding. Made apart from the write, so that
     /// a run encodes a wave while it holds it and writes it elsewhere.
@@ -382,8 +377,12 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join(JOURNAL_FILE);
         let mut journal = Journal::create(&path, &header()).unwrap();
-        journal.append(&wave(0)).unwrap();
-        journal.append(&wave(1)).unwrap();
+        journal
+            .append_frame(&Journal::frame(&wave(0)).unwrap())
+            .unwrap();
+        journal
+            .append_frame(&Journal::frame(&wave(1)).unwrap())
+            .unwrap();
         drop(journal);
         let whole = std::fs::read(&path).unwrap();
         let content = parse_journal(&path, &whole).unwrap();
@@ -402,7 +401,9 @@ mod tests {
         std::fs::write(&path, &whole[..whole.len() - 3]).unwrap();
         let (mut journal, waves) = Journal::resume(&path, &header()).unwrap();
         assert_eq!(waves, vec![wave(0)]);
-        journal.append(&wave(2)).unwrap();
+        journal
+            .append_frame(&Journal::frame(&wave(2)).unwrap())
+            .unwrap();
         assert_eq!(read_journal(&path).unwrap().waves, vec![wave(0), wave(2)]);
     }
 
@@ -411,8 +412,12 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join(JOURNAL_FILE);
         let mut journal = Journal::create(&path, &header()).unwrap();
-        journal.append(&wave(0)).unwrap();
-        journal.append(&wave(1)).unwrap();
+        journal
+            .append_frame(&Journal::frame(&wave(0)).unwrap())
+            .unwrap();
+        journal
+            .append_frame(&Journal::frame(&wave(1)).unwrap())
+            .unwrap();
         let mut bytes = std::fs::read(&path).unwrap();
         let first_end = parse_journal(&path, &bytes).unwrap();
         assert_eq!(first_end.waves.len(), 2);
