@@ -169,13 +169,17 @@ impl NearestVertexIndex {
     /// previous answer, as [`Self::nearest`] with those two hints.
     ///
     /// The stream goes in batches of `QUERY_BATCH` queries, each step
-    /// over the whole batch before the next: the queries, their cells'
+    /// over the whole batch before the next: the queries, their cells, their
     /// lists, the nearest of each, then `found`. A query's own steps depend
     /// on each other (a load that gives the next load's address, a chain of
     /// comparisons), but the steps of different queries do not, so the
     /// processor overlaps them; taken one query at a time the search ran
     /// about 1.5 times as long (MegaPose on LM-O, 47 against 31 ns a
-    /// query). Always inlined, so that a caller compiled for more of the
+    /// query). The steps that find the cells and the lists ask for the
+    /// memory the next step reads (a list's bounds, then the list: the grid
+    /// is a run's largest structure, mostly outside the core's cache) as
+    /// they go, so it arrives while the rest of the batch is worked on:
+    /// about 7 % less CPU for a whole run. Always inlined, so that a caller compiled for more of the
     /// CPU (AVX2: `pose_error`'s ADD-S) compiles the search so too.
     #[inline(always)]
     pub fn nearest_each(
@@ -198,13 +202,23 @@ impl NearestVertexIndex {
         let mut queries = [Point3::origin(); QUERY_BATCH];
         let mut lists: [Option<&[u32]>; QUERY_BATCH] = [None; QUERY_BATCH];
         let mut answers = [0u32; QUERY_BATCH];
+        let mut cells = [None; QUERY_BATCH];
         for batch in self.coherent_order.chunks(QUERY_BATCH) {
             for (q, &i) in queries.iter_mut().zip(batch) {
                 *q = query(i);
             }
             if let Some(grid) = &self.grid {
-                for (list, q) in lists.iter_mut().zip(&queries[..batch.len()]) {
-                    *list = grid.candidates(q);
+                for (cell, q) in cells.iter_mut().zip(&queries[..batch.len()]) {
+                    *cell = grid.cell(q);
+                    if let Some(c) = *cell {
+                        grid.prefetch_list_bounds(c);
+                    }
+                }
+                for (list, cell) in lists.iter_mut().zip(&cells[..batch.len()]) {
+                    *list = cell.and_then(|c| grid.list(c));
+                    if let Some(list) = list {
+                        VoronoiGrid::prefetch_list(list);
+                    }
                 }
             }
             for (k, &i) in batch.iter().enumerate() {

@@ -304,6 +304,12 @@ impl VoronoiGrid {
     /// empty), `None` beyond the reach or for a query that is not finite.
     #[inline(always)]
     pub fn candidates(&self, q: &Point3) -> Option<&[u32]> {
+        self.list(self.cell(q)?)
+    }
+
+    /// The listed cell holding `q`.
+    #[inline(always)]
+    pub fn cell(&self, q: &Point3) -> Option<usize> {
         let g = &self.geometry;
         let f = [
             (q.x - g.origin[0]) * g.inverse,
@@ -321,7 +327,25 @@ impl VoronoiGrid {
         if rank == NO_BRICK {
             return None;
         }
-        let c = rank as usize * BRICK_CELLS + x % BRICK + BRICK * (y % BRICK + BRICK * (z % BRICK));
+        Some(rank as usize * BRICK_CELLS + x % BRICK + BRICK * (y % BRICK + BRICK * (z % BRICK)))
+    }
+
+    /// Asks the processor for the bounds of cell `c`'s list, ahead of
+    /// [`Self::list`].
+    #[inline(always)]
+    pub fn prefetch_list_bounds(&self, c: usize) {
+        prefetch(self.starts.as_ptr().wrapping_add(c));
+    }
+
+    /// Asks the processor for the start of `list`, ahead of reading it.
+    #[inline(always)]
+    pub fn prefetch_list(list: &[u32]) {
+        prefetch(list.as_ptr());
+    }
+
+    /// Cell `c`'s list.
+    #[inline(always)]
+    pub fn list(&self, c: usize) -> Option<&[u32]> {
         let (start, end) = (self.starts[c] as usize, self.starts[c + 1] as usize);
         (end > start).then(|| &self.vertices[start..end])
     }
@@ -345,6 +369,20 @@ impl VoronoiGrid {
         }
         best
     }
+}
+
+/// Asks the processor to bring the cache line at `p` in ahead of its use
+/// (nothing on targets other than x86-64).
+#[inline(always)]
+fn prefetch<T>(p: *const T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE is part of every x86-64 target, and a prefetch reads
+    // nothing the program sees: any address is allowed.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
 }
 
 /// The Morton code of brick `b`.
