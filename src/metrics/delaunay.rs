@@ -400,6 +400,12 @@ impl DelaunayGraph {
         &self.neighbours[4 * self.offsets[k] as usize..4 * self.offsets[k + 1] as usize]
     }
 
+    /// The coordinates of every internal id.
+    #[inline]
+    pub fn coordinates(&self) -> &[[f64; 3]] {
+        &self.coordinates
+    }
+
     /// The coordinates of internal id `vertex`.
     #[inline]
     pub fn coordinates_of(&self, vertex: u32) -> &[f64; 3] {

@@ -164,9 +164,12 @@ impl NearestVertexIndex {
     /// The nearest vertex to each query of a stream whose `k`-th query
     /// belongs to the `k`-th vertex of [`Self::coherent_order`]: `found(i,
     /// nearest)` for each vertex `i` and the index of the vertex nearest to
-    /// `query(i)`. A query in a listed cell of the grid measures its list;
-    /// the others walk from the nearer of the query's own vertex and the
-    /// previous answer, as [`Self::nearest`] with those two hints.
+    /// `query(i)`. A query in a listed cell of the grid is answered by
+    /// `scan` of its list: [`VoronoiGrid::nearest_of`], or its copy for the
+    /// CPU the caller is compiled for ([`VoronoiGrid::nearest_of_avx2`]),
+    /// which answers the same. The others walk from the nearer of the
+    /// query's own vertex and the previous answer, as [`Self::nearest`]
+    /// with those two hints.
     ///
     /// The stream goes in batches of `QUERY_BATCH` queries, each step
     /// over the whole batch before the next: the queries, their cells, their
@@ -179,13 +182,15 @@ impl NearestVertexIndex {
     /// memory the next step reads (a list's bounds, then the list: the grid
     /// is a run's largest structure, mostly outside the core's cache) as
     /// they go, so it arrives while the rest of the batch is worked on:
-    /// about 7 % less CPU for a whole run. Always inlined, so that a caller compiled for more of the
-    /// CPU (AVX2: `pose_error`'s ADD-S) compiles the search so too.
+    /// about 7 % less CPU for a whole run. Always inlined, so that a caller
+    /// compiled for more of the CPU (AVX2: `pose_error`'s ADD-S) compiles
+    /// the search so too.
     #[inline(always)]
-    pub fn nearest_each(
+    pub(crate) fn nearest_each(
         &self,
         mut query: impl FnMut(usize) -> Point3,
         mut found: impl FnMut(usize, usize),
+        scan: impl Fn(&DelaunayGraph, &[u32], &Point3) -> u32,
     ) {
         let Some(graph) = &self.graph else {
             let mut previous = 0;
@@ -224,7 +229,7 @@ impl NearestVertexIndex {
             for (k, &i) in batch.iter().enumerate() {
                 let q = &queries[k];
                 let nearest = match lists[k] {
-                    Some(list) => VoronoiGrid::nearest_of(graph, list, q),
+                    Some(list) => scan(graph, list, q),
                     None => {
                         let own = graph.vertex_of(i);
                         let (own_sq, previous_sq) =
@@ -391,7 +396,11 @@ mod tests {
     fn a_stream_over_no_vertices_finds_nothing() {
         let index = NearestVertexIndex::new(&[]);
         let mut found = 0;
-        index.nearest_each(|_| Point3::origin(), |_, _| found += 1);
+        index.nearest_each(
+            |_| Point3::origin(),
+            |_, _| found += 1,
+            VoronoiGrid::nearest_of,
+        );
         assert_eq!(found, 0);
     }
 
@@ -408,7 +417,11 @@ mod tests {
                 NearestVertexIndex::for_queries(&vertices, 1),
             ] {
                 let mut answers = vec![Vec::new(); n];
-                index.nearest_each(query, |i, nearest| answers[i].push(nearest));
+                index.nearest_each(
+                    query,
+                    |i, nearest| answers[i].push(nearest),
+                    VoronoiGrid::nearest_of,
+                );
                 for (i, answer) in answers.iter().enumerate() {
                     assert_eq!(answer.len(), 1, "vertex {i} of {n}");
                     let found = (vertices[answer[0]] - query(i)).norm();
@@ -447,8 +460,9 @@ mod tests {
                     |i: usize| rotation * vertices[i] + nalgebra::Vector3::new(shift, 0.3, -shift);
                 let (mut by_kept, mut by_built) =
                     (vec![0; vertices.len()], vec![0; vertices.len()]);
-                kept.nearest_each(query, |i, nearest| by_kept[i] = nearest);
-                built.nearest_each(query, |i, nearest| by_built[i] = nearest);
+                let scan = VoronoiGrid::nearest_of;
+                kept.nearest_each(query, |i, nearest| by_kept[i] = nearest, scan);
+                built.nearest_each(query, |i, nearest| by_built[i] = nearest, scan);
                 for i in 0..vertices.len() {
                     let q = query(i);
                     let brute = brute_force_distance(&vertices, &q);

@@ -12,8 +12,10 @@
 //! square that MSSD and MSPD take), so that no error reads the points
 //! again unless the model has other symmetries.
 
+use super::delaunay::DelaunayGraph;
 use super::nearest::NearestVertexIndex;
 use super::numpy_mean;
+use super::voronoi_grid::VoronoiGrid;
 use crate::math::{Camera, Point3, Pose};
 
 /// Defines `$name`, which calls `$avx2` where the CPU has AVX2 and
@@ -420,36 +422,59 @@ pub fn mspd(points: &[Point3], symmetries: &[Pose], camera: &Camera, est: &Pose,
         .mspd(symmetries)
 }
 
-avx2_dispatch! {
-    /// The mean over `from` of the distance to the nearest of `to`, the points
-    /// of one model posed by `to_pose`, with `index` built over that model.
-    ///
-    /// The search runs in the model frame (each query mapped back by the
-    /// inverse pose; see [`NearestVertexIndex::nearest_each`]); the distance to
-    /// the vertex found is then measured in the camera frame, exactly as the
-    /// toolkit's k-d tree measures it. Compiled for AVX2 too, as
-    /// [`pose_pair`] (its three-operand instructions save moves in the
-    /// search).
-    fn mean_nearest_distance / mean_nearest_distance_avx2 => mean_nearest_distance_portable(
-        from: &[Point3],
-        to: &[Point3],
-        to_pose: &Pose,
-        index: &NearestVertexIndex,
-    ) -> f64
-}
-
-#[inline(always)]
-fn mean_nearest_distance_portable(
+/// The mean over `from` of the distance to the nearest of `to`, the points
+/// of one model posed by `to_pose`, with `index` built over that model.
+///
+/// The search runs in the model frame (each query mapped back by the
+/// inverse pose; see [`NearestVertexIndex::nearest_each`]); the distance to
+/// the vertex found is then measured in the camera frame, exactly as the
+/// toolkit's k-d tree measures it. Where the CPU has AVX2, the search is
+/// compiled for it, as [`pose_pair`] is (its three-operand instructions
+/// save moves), and measures the grid's lists with
+/// [`VoronoiGrid::nearest_of_avx2`].
+fn mean_nearest_distance(
     from: &[Point3],
     to: &[Point3],
     to_pose: &Pose,
     index: &NearestVertexIndex,
+) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { mean_nearest_distance_avx2(from, to, to_pose, index) };
+    }
+    mean_nearest_distance_with(from, to, to_pose, index, VoronoiGrid::nearest_of)
+}
+
+/// [`mean_nearest_distance`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn mean_nearest_distance_avx2(
+    from: &[Point3],
+    to: &[Point3],
+    to_pose: &Pose,
+    index: &NearestVertexIndex,
+) -> f64 {
+    mean_nearest_distance_with(from, to, to_pose, index, |graph, list, q| {
+        VoronoiGrid::nearest_of_avx2(graph, list, q)
+    })
+}
+
+/// [`mean_nearest_distance`], the grid's lists measured by `scan`.
+#[inline(always)]
+fn mean_nearest_distance_with(
+    from: &[Point3],
+    to: &[Point3],
+    to_pose: &Pose,
+    index: &NearestVertexIndex,
+    scan: impl Fn(&DelaunayGraph, &[u32], &Point3) -> u32,
 ) -> f64 {
     let to_model = to_pose.inverse();
     let mut d = vec![0.0; from.len()];
     index.nearest_each(
         |i| to_model.transform_point(&from[i]),
         |i, nearest| d[i] = (from[i] - to[nearest]).norm(),
+        scan,
     );
     numpy_mean(&d)
 }
@@ -739,7 +764,8 @@ mod tests {
                 NearestVertexIndex::new(&points),
                 NearestVertexIndex::for_queries_cached(&points, usize::MAX, &cache),
             ] {
-                let portable = mean_nearest_distance_portable(&g, &e, &est, &index);
+                let portable =
+                    mean_nearest_distance_with(&g, &e, &est, &index, VoronoiGrid::nearest_of);
                 // SAFETY: as above.
                 let avx2 = unsafe { mean_nearest_distance_avx2(&g, &e, &est, &index) };
                 assert_eq!(portable.to_bits(), avx2.to_bits());
