@@ -448,7 +448,9 @@ impl VoronoiGrid {
         let positions = _mm256_blendv_pd(_mm256_set1_pd(f64::INFINITY), best_at, at_least);
         let first = _mm256_min_pd(positions, _mm256_permute_pd::<0b0101>(positions));
         let first = _mm256_min_pd(first, _mm256_permute2f128_pd::<1>(first, first));
-        let position = _mm_cvtsd_f64(_mm256_castpd256_pd128(first)) as usize;
+        // (A whole number below the list's length plus four: the truncation
+        // is exact, and no saturation is needed.)
+        let position = _mm_cvttsd_si64(_mm256_castpd256_pd128(first)) as usize;
         list[position.min(last)]
     }
 }
