@@ -362,6 +362,21 @@ mod tests {
         assert!(e.contains("journal format 1"), "{e}");
     }
 
+    /// Appends wave `block`'s frame, as a run's writer thread does.
+    fn append_wave(journal: &mut Journal, block: usize) {
+        journal
+            .append_frame(&Journal::frame(&wave(block)).unwrap())
+            .unwrap();
+    }
+
+    /// A new journal at `path` holding waves 0 and 1.
+    fn journal_of_two_waves(path: &Path) -> Journal {
+        let mut journal = Journal::create(path, &header()).unwrap();
+        append_wave(&mut journal, 0);
+        append_wave(&mut journal, 1);
+        journal
+    }
+
     #[test]
     fn nested_settings_are_named_by_their_path() {
         let ours = r#"{"seed":0,"backend":{"method":{"points":500,"voting":{"theta":0.9}}}}"#;
@@ -376,14 +391,7 @@ mod tests {
     fn waves_read_back_and_a_torn_tail_is_dropped_then_cut() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join(JOURNAL_FILE);
-        let mut journal = Journal::create(&path, &header()).unwrap();
-        journal
-            .append_frame(&Journal::frame(&wave(0)).unwrap())
-            .unwrap();
-        journal
-            .append_frame(&Journal::frame(&wave(1)).unwrap())
-            .unwrap();
-        drop(journal);
+        drop(journal_of_two_waves(&path));
         let whole = std::fs::read(&path).unwrap();
         let content = parse_journal(&path, &whole).unwrap();
         assert_eq!(content.waves, vec![wave(0), wave(1)]);
@@ -401,9 +409,7 @@ mod tests {
         std::fs::write(&path, &whole[..whole.len() - 3]).unwrap();
         let (mut journal, waves) = Journal::resume(&path, &header()).unwrap();
         assert_eq!(waves, vec![wave(0)]);
-        journal
-            .append_frame(&Journal::frame(&wave(2)).unwrap())
-            .unwrap();
+        append_wave(&mut journal, 2);
         assert_eq!(read_journal(&path).unwrap().waves, vec![wave(0), wave(2)]);
     }
 
@@ -411,13 +417,7 @@ mod tests {
     fn damage_before_the_last_frame_is_an_error() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join(JOURNAL_FILE);
-        let mut journal = Journal::create(&path, &header()).unwrap();
-        journal
-            .append_frame(&Journal::frame(&wave(0)).unwrap())
-            .unwrap();
-        journal
-            .append_frame(&Journal::frame(&wave(1)).unwrap())
-            .unwrap();
+        let _journal = journal_of_two_waves(&path);
         let mut bytes = std::fs::read(&path).unwrap();
         let first_end = parse_journal(&path, &bytes).unwrap();
         assert_eq!(first_end.waves.len(), 2);
